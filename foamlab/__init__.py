@@ -1,0 +1,21 @@
+"""foamlab: simulation (§4) and rendering (§5) of liquid foams after Kück, Vogelgsang, Greiner (2002).
+
+Data flow: ``Scene`` (a preset) -> ``Simulator`` -> ``FoamState`` -> ``foamlab.render`` -> image.
+"""
+
+from .errors import PresetError, SimulationError
+from .scene import Scene
+from .state import FoamState
+
+__version__ = "0.1.0"
+
+
+def __getattr__(name):  # the simulator pulls in numba: import it only when asked for
+    if name == "Simulator":
+        from .sim.simulator import Simulator
+
+        return Simulator
+    raise AttributeError(name)
+
+
+__all__ = ["Scene", "FoamState", "Simulator", "PresetError", "SimulationError"]
