@@ -1,0 +1,63 @@
+"""Named accuracy levels: each a documented set of integrator, step, solver and neighbour skin.
+
+| level    | integrator | step                    | velocity solver           | skin   | max move |
+|----------|------------|-------------------------|---------------------------|--------|----------|
+| draft    | euler      | dt 1/50 s, cfl 0.8      | 4 Jacobi sweeps, warm     | 1.0 r  | 0.25 r   |
+| balanced | heun       | dt 1/100 s, cfl 0.5     | CG to 1e-4                | 0.6 r  | 0.2 r    |
+| accurate | rk23       | tol 1e-4 r (adaptive)   | CG to 1e-8                | 0.4 r  | 0.05 r   |
+
+``r`` is the mean bubble radius at the start (skin) or each bubble's own radius (max move, tol).
+A preset's ``accuracy`` can also be an object: ``{"level": "balanced", "dt": 0.002, ...}`` overrides
+single settings (see ``foamlab.scene.AccuracySettings``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, replace
+
+from ..errors import PresetError
+
+
+@dataclass(frozen=True)
+class Accuracy:
+    level: str
+    integrator: str
+    dt: float
+    tol: float
+    solver: str
+    solver_tol: float
+    jacobi_sweeps: int
+    cg_max_iter: int
+    skin: float       # as a fraction of the mean radius
+    max_move: float   # as a fraction of each bubble's radius
+    cfl: float
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+LEVELS = {
+    "draft": Accuracy("draft", "euler", 0.02, 1e-2, "jacobi", 1e-2, 4, 200, 1.0, 0.25, 0.8),
+    "balanced": Accuracy("balanced", "heun", 0.01, 1e-3, "cg", 1e-4, 8, 500, 0.6, 0.2, 0.5),
+    "accurate": Accuracy("accurate", "rk23", 0.002, 1e-4, "cg", 1e-8, 20, 2000, 0.4, 0.05, 0.5),
+}
+
+
+def resolve(spec) -> Accuracy:
+    """A level name, an ``AccuracySettings`` struct or a dict of settings -> :class:`Accuracy`."""
+    if isinstance(spec, Accuracy):
+        return spec
+    if isinstance(spec, str):
+        if spec not in LEVELS:
+            raise PresetError("accuracy", f"unknown level {spec!r}; allowed: {', '.join(LEVELS)}")
+        return LEVELS[spec]
+    if isinstance(spec, dict):
+        from ..scene import Scene
+
+        spec = Scene.from_dict({"accuracy": spec}).accuracy
+        if isinstance(spec, str):
+            return LEVELS[spec]
+    base = LEVELS[spec.level]
+    changes = {f: getattr(spec, f) for f in base.as_dict() if f != "level"
+               and getattr(spec, f, None) is not None}
+    return replace(base, **changes)

@@ -1,0 +1,227 @@
+"""The structural forces of §4.1–4.3, one small function per term, and the kernels that sum them.
+
+Conventions (``u_ij`` from j towards i, ``R_ij = r_i + r_j``, surfaces, coincident centres) are in
+docs/model.md. Each kernel also accumulates ``lam_i``, a bound on the stiffness a bubble feels
+(``sum dF/dd`` over its contacts), from which the simulator derives a stable explicit step size.
+"""
+
+from __future__ import annotations
+
+import numba as nb
+import numpy as np
+
+from .objects import surface_distance
+
+# ---------------------------------------------------------------------------------- the terms
+
+
+@nb.njit(cache=True, inline="always")
+def repulsion(k_r, d, R):
+    """§4.1: ``F^r_ij = k_r (1/d - 1/R)(p_i - p_j) = k_r (1 - d/R) u_ij``; returns its size."""
+    return k_r * (1.0 - d / R)
+
+
+@nb.njit(cache=True, inline="always")
+def attraction(k_a, n_i, n_j, d, r_i, r_j):
+    """§4.1: ``F^a_ij = k_a c_nb c_dist (p_j - p_i)/d``, ``c_nb = (1/|NB_i| + 1/|NB_j|)/2``,
+    ``c_dist = (d - max r)/min r``; returns its size along ``-u_ij`` (negative pushes apart)."""
+    c_nb = 0.5 * (1.0 / n_i + 1.0 / n_j)
+    return k_a * c_nb * (d - max(r_i, r_j)) / min(r_i, r_j)
+
+
+@nb.njit(cache=True, inline="always")
+def object_repulsion(k_r, s, r):
+    """§4.2 (mirror-image analogy, docs/model.md): ``F^or = k_r (1 - s/r) n``; returns its size."""
+    return k_r * (1.0 - s / r)
+
+
+@nb.njit(cache=True, inline="always")
+def object_attraction(k_a, contacts, s, r):
+    """§4.2: ``F^oa = -k_a c^o_nb (2s - r)/r n`` with ``c^o_nb = 1/(|NB_i| + |NO_i|)``;
+    returns its size towards the surface."""
+    return k_a * (2.0 * s - r) / (r * contacts)
+
+
+@nb.njit(cache=True, inline="always")
+def coincident_direction(id_i, id_j):
+    """A fixed, antisymmetric unit vector for a pair with coincident centres (docs/model.md)."""
+    a, b = min(id_i, id_j), max(id_i, id_j)
+    sgn = 1.0 if id_i < id_j else -1.0
+    f1 = 0.6180339887 * (a * 7919 + b)
+    f2 = 0.7548776662 * (a + b * 104729)
+    phi = 2.0 * np.pi * (f1 - np.floor(f1))
+    ct = 2.0 * (f2 - np.floor(f2)) - 1.0
+    st = np.sqrt(max(0.0, 1.0 - ct * ct))
+    return sgn * st * np.cos(phi), sgn * st * np.sin(phi), sgn * ct
+
+
+@nb.njit(cache=True, inline="always")
+def _unit(pos, ids, i, j, R):
+    dx = pos[i, 0] - pos[j, 0]
+    dy = pos[i, 1] - pos[j, 1]
+    dz = pos[i, 2] - pos[j, 2]
+    d = np.sqrt(dx * dx + dy * dy + dz * dz)
+    if d <= 1e-12 * R:
+        ux, uy, uz = coincident_direction(ids[i], ids[j])
+        return d, ux, uy, uz
+    return d, dx / d, dy / d, dz / d
+
+
+# -------------------------------------------------------------------------------- the kernels
+
+
+@nb.njit(cache=True, parallel=True)
+def count_contacts(pos, rad, nl_start, nl_index, n_nb):
+    """``n_nb[i] = |NB_i|``: the neighbours in the Verlet list that overlap (d < r_i + r_j)."""
+    for i in nb.prange(len(rad)):
+        c = 0
+        for k in range(nl_start[i], nl_start[i + 1]):
+            j = nl_index[k]
+            dx = pos[i, 0] - pos[j, 0]
+            dy = pos[i, 1] - pos[j, 1]
+            dz = pos[i, 2] - pos[j, 2]
+            R = rad[i] + rad[j]
+            if dx * dx + dy * dy + dz * dz < R * R:
+                c += 1
+        n_nb[i] = c
+
+
+@nb.njit(cache=True, parallel=True)
+def fill_contacts(pos, rad, nl_start, nl_index, c_start, c_index):
+    """The contact graph as CSR (``c_start`` from the cumulative ``n_nb``)."""
+    for i in nb.prange(len(rad)):
+        c = c_start[i]
+        for k in range(nl_start[i], nl_start[i + 1]):
+            j = nl_index[k]
+            dx = pos[i, 0] - pos[j, 0]
+            dy = pos[i, 1] - pos[j, 1]
+            dz = pos[i, 2] - pos[j, 2]
+            R = rad[i] + rad[j]
+            if dx * dx + dy * dy + dz * dz < R * R:
+                c_index[c] = j
+                c += 1
+
+
+@nb.njit(cache=True, parallel=True)
+def repulsion_forces(pos, rad, ids, nl_start, nl_index, k_r, gravity, F, lam):
+    """``F_i = F_g + sum_j F^r_ij`` over the Verlet list (only overlapping pairs act)."""
+    for i in nb.prange(len(rad)):
+        fx, fy, fz = gravity[0], gravity[1], gravity[2]
+        l = 0.0
+        for k in range(nl_start[i], nl_start[i + 1]):
+            j = nl_index[k]
+            R = rad[i] + rad[j]
+            dx = pos[i, 0] - pos[j, 0]
+            dy = pos[i, 1] - pos[j, 1]
+            dz = pos[i, 2] - pos[j, 2]
+            if dx * dx + dy * dy + dz * dz >= R * R:
+                continue
+            d, ux, uy, uz = _unit(pos, ids, i, j, R)
+            f = repulsion(k_r, d, R)
+            fx += f * ux
+            fy += f * uy
+            fz += f * uz
+            l += 2.0 * k_r / R
+        F[i, 0] = fx
+        F[i, 1] = fy
+        F[i, 2] = fz
+        lam[i] = l
+
+
+@nb.njit(cache=True, parallel=True)
+def attraction_forces(pos, rad, ids, c_start, c_index, n_nb, k_a, F, lam):
+    """Adds ``sum_j F^a_ij`` over the contact graph."""
+    for i in nb.prange(len(rad)):
+        fx, fy, fz = 0.0, 0.0, 0.0
+        l = 0.0
+        for k in range(c_start[i], c_start[i + 1]):
+            j = c_index[k]
+            R = rad[i] + rad[j]
+            d, ux, uy, uz = _unit(pos, ids, i, j, R)
+            f = attraction(k_a, n_nb[i], n_nb[j], d, rad[i], rad[j])
+            fx -= f * ux
+            fy -= f * uy
+            fz -= f * uz
+            l += k_a * (1.0 / n_nb[i] + 1.0 / n_nb[j]) / min(rad[i], rad[j])
+        F[i, 0] += fx
+        F[i, 1] += fy
+        F[i, 2] += fz
+        lam[i] += l
+
+
+@nb.njit(cache=True, parallel=True)
+def object_forces(pos, rad, n_nb, kind, geom, coef, svel, F, kof, g, n_obj, lam):
+    """Adds the object repulsion and attraction of every touching surface (s < r) and sets the
+    friction terms ``kof_i = mean k_of`` and ``g_i = mean k_of w`` over the touching surfaces."""
+    for i in nb.prange(len(rad)):
+        x, y, z, r = pos[i, 0], pos[i, 1], pos[i, 2], rad[i]
+        touching = 0
+        for k in range(len(kind)):
+            s, nx, ny, nz = surface_distance(kind[k], geom[k], x, y, z)
+            if s < r:
+                touching += 1
+        n_obj[i] = touching
+        kof[i] = 0.0
+        g[i, 0] = 0.0
+        g[i, 1] = 0.0
+        g[i, 2] = 0.0
+        if touching == 0:
+            continue
+        contacts = n_nb[i] + touching
+        fx, fy, fz = 0.0, 0.0, 0.0
+        ko, gx, gy, gz, l = 0.0, 0.0, 0.0, 0.0, 0.0
+        for k in range(len(kind)):
+            s, nx, ny, nz = surface_distance(kind[k], geom[k], x, y, z)
+            if s >= r:
+                continue
+            f = object_repulsion(coef[k, 0], s, r)
+            if coef[k, 1] != 0.0:
+                f -= object_attraction(coef[k, 1], contacts, s, r)
+                l += 2.0 * coef[k, 1] / (r * contacts)
+            fx += f * nx
+            fy += f * ny
+            fz += f * nz
+            l += coef[k, 0] / r
+            ko += coef[k, 2]
+            gx += coef[k, 2] * svel[k, 0]
+            gy += coef[k, 2] * svel[k, 1]
+            gz += coef[k, 2] * svel[k, 2]
+        F[i, 0] += fx
+        F[i, 1] += fy
+        F[i, 2] += fz
+        kof[i] = ko / touching
+        g[i, 0] = gx / touching
+        g[i, 1] = gy / touching
+        g[i, 2] = gz / touching
+        lam[i] += l
+
+
+@nb.njit(cache=True, parallel=True)
+def pair_energy(pos, rad, nl_start, nl_index, k_r):
+    """``sum over overlapping pairs k_r R/2 (1 - d/R)^2`` (each pair once)."""
+    e = 0.0
+    for i in nb.prange(len(rad)):
+        for k in range(nl_start[i], nl_start[i + 1]):
+            j = nl_index[k]
+            if j <= i:
+                continue
+            R = rad[i] + rad[j]
+            dx = pos[i, 0] - pos[j, 0]
+            dy = pos[i, 1] - pos[j, 1]
+            dz = pos[i, 2] - pos[j, 2]
+            d = np.sqrt(dx * dx + dy * dy + dz * dz)
+            if d < R:
+                e += 0.5 * k_r * R * (1.0 - d / R) ** 2
+    return e
+
+
+@nb.njit(cache=True, parallel=True)
+def object_energy(pos, rad, kind, geom, coef):
+    """``sum over touching surfaces k_r r/2 (1 - s/r)^2``."""
+    e = 0.0
+    for i in nb.prange(len(rad)):
+        for k in range(len(kind)):
+            s, nx, ny, nz = surface_distance(kind[k], geom[k], pos[i, 0], pos[i, 1], pos[i, 2])
+            if s < rad[i]:
+                e += 0.5 * coef[k, 0] * rad[i] * (1.0 - s / rad[i]) ** 2
+    return e

@@ -1,0 +1,172 @@
+"""Time integration of ``dp/dt = v(t, p)`` (§4.4): one stepping interface, the error control once.
+
+Every method is an explicit Runge–Kutta tableau; :func:`advance` runs any of them:
+
+- ``euler`` (order 1) and ``heun`` (order 2) take fixed steps: ``dt``, shortened to ``cfl`` times the
+  stability limit the force kernels estimate (``2 / max lam_i``), then split evenly over the interval;
+- ``rk23`` (Bogacki–Shampine 3(2)) and ``rk45`` (Dormand–Prince 5(4)) are embedded pairs with error
+  control: a step is accepted when ``max_i |err_i| / (tol r_i) <= 1``.
+
+Whatever the method, no step moves a bubble further than ``max_move`` of its radius (the step is
+shortened before it is taken, from the first stage, and rejected and retried shorter if a later stage
+moved further), and a step that yields a non-finite value is rejected and retried at a quarter of its
+length; when that cannot succeed, :class:`foamlab.SimulationError` is raised and the caller keeps its
+last good state.
+
+Why not scipy.integrate's steppers: they cannot cap the displacement per bubble, reject a step on
+non-finite values and retry, or let rupture and sources change the number of unknowns between steps,
+and their error norm is not relative to each bubble's radius.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import SimulationError
+
+
+@dataclass(frozen=True)
+class Tableau:
+    name: str
+    order: int
+    c: tuple
+    a: tuple
+    b: tuple
+    b_err: tuple | None = None  # b - b_hat: the embedded error estimate
+    fsal: bool = False
+
+
+EULER = Tableau("euler", 1, (0.0,), ((),), (1.0,))
+HEUN = Tableau("heun", 2, (0.0, 1.0), ((), (1.0,)), (0.5, 0.5))
+RK23 = Tableau(
+    "rk23", 3, (0.0, 0.5, 0.75, 1.0),
+    ((), (0.5,), (0.0, 0.75), (2 / 9, 1 / 3, 4 / 9)),
+    (2 / 9, 1 / 3, 4 / 9, 0.0),
+    (2 / 9 - 7 / 24, 1 / 3 - 1 / 4, 4 / 9 - 1 / 3, -1 / 8), fsal=True)
+RK45 = Tableau(
+    "rk45", 5, (0.0, 1 / 5, 3 / 10, 4 / 5, 8 / 9, 1.0, 1.0),
+    ((), (1 / 5,), (3 / 40, 9 / 40), (44 / 45, -56 / 15, 32 / 9),
+     (19372 / 6561, -25360 / 2187, 64448 / 6561, -212 / 729),
+     (9017 / 3168, -355 / 33, 46732 / 5247, 49 / 176, -5103 / 18656),
+     (35 / 384, 0.0, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84)),
+    (35 / 384, 0.0, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84, 0.0),
+    (35 / 384 - 5179 / 57600, 0.0, 500 / 1113 - 7571 / 16695, 125 / 192 - 393 / 640,
+     -2187 / 6784 + 92097 / 339200, 11 / 84 - 187 / 2100, -1 / 40), fsal=True)
+
+TABLEAUS = {t.name: t for t in (EULER, HEUN, RK23, RK45)}
+ADAPTIVE = ("rk23", "rk45")
+
+
+@dataclass
+class StepControl:
+    integrator: str
+    dt: float          # fixed step (euler, heun) or first trial step (rk23, rk45)
+    tol: float         # error tolerance as a fraction of each radius (rk23, rk45)
+    max_move: float    # largest move in one step, as a fraction of the bubble's radius
+    cfl: float         # fixed steps: at most cfl * the estimated stability limit (0: off)
+    max_rejects: int = 60
+
+
+def rk_step(f, t, y, h, k1, tab: Tableau):
+    """One step of tableau ``tab``: (y_new, error estimate or None, last stage or None)."""
+    ks = [k1]
+    for s in range(1, len(tab.c)):
+        ys = y.copy()
+        for j, a in enumerate(tab.a[s]):
+            if a != 0.0:
+                ys += (h * a) * ks[j]
+        ks.append(f(t + tab.c[s] * h, ys))
+    y_new = y.copy()
+    for bj, k in zip(tab.b, ks):
+        if bj != 0.0:
+            y_new += (h * bj) * k
+    err = None
+    if tab.b_err is not None:
+        err = np.zeros_like(y)
+        for ej, k in zip(tab.b_err, ks):
+            if ej != 0.0:
+                err += (h * ej) * k
+    return y_new, err, (ks[-1] if tab.fsal else None)
+
+
+def _ratio(v, r):
+    """max_i |v_i| / r_i."""
+    if len(r) == 0:
+        return 0.0
+    return float(np.sqrt(np.max(np.einsum("ij,ij->i", v, v) / (r * r))))
+
+
+def advance(system, duration: float, ctl: StepControl, stats: dict):
+    """Advance ``system`` by exactly ``duration`` seconds.
+
+    ``system`` provides ``t``, ``y`` (positions), ``radii``, ``rhs(t, y) -> v``, ``stable_dt``
+    (from the last ``rhs``), ``accept(t, y, h, v)`` (commits a step, runs events) and ``version``
+    (changes when events or parameters change the unknowns; a cached stage is then dropped)."""
+    tab = TABLEAUS[ctl.integrator]
+    adaptive = ctl.integrator in ADAPTIVE
+    t_end = system.t + duration
+    eps = 1e-12 * max(1.0, abs(t_end))
+    h_next = getattr(system, "h_next", None) or ctl.dt
+    k1, k1_version = None, None
+    rejects = 0
+    while t_end - system.t > eps:
+        t, y, r = system.t, system.y, system.radii
+        if k1 is None or k1_version != system.version:
+            k1 = system.rhs(t, y)
+            k1_version = system.version
+            if not np.all(np.isfinite(k1)):
+                raise SimulationError(
+                    f"non-finite velocities at t = {t:.6g} s from a finite state; parameters "
+                    "or positions are outside what the model can handle")
+        remaining = t_end - t
+        if adaptive:
+            h = min(h_next, remaining)
+        else:
+            h_fix = ctl.dt
+            if ctl.cfl > 0 and system.stable_dt < math.inf:
+                h_fix = min(h_fix, ctl.cfl * system.stable_dt)
+            h = remaining / math.ceil(remaining / h_fix - 1e-9) if h_fix < remaining else remaining
+            if rejects:
+                h = min(h, h_next)
+        vr = _ratio(k1, r)
+        if h * vr > ctl.max_move:
+            h = 0.9 * ctl.max_move / vr  # 0.9: later stages may move a little further
+            stats["capped_steps"] += 1
+        y_new, err, k_last = rk_step(system.rhs, t, y, h, k1, tab)
+        reason = None
+        if not np.all(np.isfinite(y_new)) or (err is not None and not np.all(np.isfinite(err))):
+            reason, shrink = "non-finite", 0.25
+        else:
+            moved = _ratio(y_new - y, r)
+            if moved > ctl.max_move * 1.000001:
+                reason, shrink = "max_move", 0.9 * ctl.max_move / moved
+            elif adaptive:
+                en = _ratio(err, r) / ctl.tol
+                if en > 1.0:
+                    reason, shrink = "error", max(0.2, 0.9 * en ** (-1.0 / tab.order))
+                else:
+                    h_next = h * min(5.0, 0.9 * en ** (-1.0 / tab.order)) if en > 0 else 5.0 * h
+        if reason is not None:
+            stats["rejected_steps"] += 1
+            rejects += 1
+            h_next = h * shrink
+            if rejects > ctl.max_rejects or h_next < 1e-14 * max(1.0, abs(t)):
+                raise SimulationError(
+                    f"step rejected {rejects} times at t = {t:.6g} s (last reason: {reason}, "
+                    f"step {h:.3g} s); the last good state is kept")
+            continue
+        rejects = 0
+        if not adaptive:
+            h_next = ctl.dt
+        stats["steps"] += 1
+        version = system.version
+        system.accept(t + h, y_new, h)
+        if k_last is not None and system.version == version:
+            k1 = k_last  # FSAL: the last stage is the next step's first
+        else:
+            k1 = None
+    system.t = t_end if abs(system.t - t_end) <= eps else system.t
+    system.h_next = h_next

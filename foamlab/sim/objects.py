@@ -1,0 +1,84 @@
+"""Scene objects as contact surfaces (§4.2, §6; conventions in docs/model.md).
+
+Every object becomes one or more surfaces, each with a signed distance ``s`` from a bubble centre
+(positive on the free side) and a unit normal ``n`` into the free side:
+
+- a plane: one half-space ``m . p >= o``;
+- a box, prism or convex container: one half-space per face (free side: inside all of them);
+- a sphere obstacle: ``s = |p - c| - R`` (free side: outside).
+
+A moving object (constant ``velocity`` w) is at its preset place plus ``w t`` at time t.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numba as nb
+import numpy as np
+
+from ..scene import Sphere
+
+HALFSPACE, SPHERE = 0, 1
+
+
+@dataclass
+class Surfaces:
+    """Flat arrays the kernels read: ``geom`` (S, 4) = (m, o) or (c, R) at t = 0, ``kind`` (S,),
+    ``coef`` (S, 3) = (k_r, k_a, k_of), ``velocity`` (S, 3), ``owner`` (S,) object index."""
+
+    kind: np.ndarray
+    geom: np.ndarray
+    coef: np.ndarray
+    velocity: np.ndarray
+    owner: np.ndarray
+
+    @property
+    def count(self) -> int:
+        return len(self.kind)
+
+    @property
+    def moving(self) -> bool:
+        return bool(np.any(self.velocity != 0))
+
+    def at(self, t: float) -> np.ndarray:
+        """The geometry at time t: half-space offsets move by ``m . w t``, sphere centres by ``w t``."""
+        g = self.geom.copy()
+        if t != 0 and self.count:
+            hs = self.kind == HALFSPACE
+            g[hs, 3] += np.einsum("ij,ij->i", g[hs, :3], self.velocity[hs]) * t
+            g[~hs, :3] += self.velocity[~hs] * t
+        return g
+
+
+def compile_surfaces(objects, k_r: float, k_a: float) -> Surfaces:
+    """Turn scene objects into :class:`Surfaces`; an object's own k_r / k_a default to the foam's."""
+    kind, geom, coef, vel, owner = [], [], [], [], []
+    for idx, o in enumerate(objects):
+        c = (o.k_r if o.k_r is not None else k_r, o.k_a if o.k_a is not None else k_a, o.k_of)
+        if isinstance(o, Sphere):
+            rows, kinds = [[*o.center, o.radius]], [SPHERE]
+        else:
+            rows = o.halfspaces().tolist()
+            kinds = [HALFSPACE] * len(rows)
+        for r, k in zip(rows, kinds):
+            kind.append(k)
+            geom.append(r)
+            coef.append(c)
+            vel.append(o.velocity)
+            owner.append(idx)
+    return Surfaces(np.array(kind, np.int64), np.array(geom, float).reshape(-1, 4),
+                    np.array(coef, float).reshape(-1, 3), np.array(vel, float).reshape(-1, 3),
+                    np.array(owner, np.int64))
+
+
+@nb.njit(cache=True, inline="always")
+def surface_distance(kind, g, x, y, z):
+    """(s, nx, ny, nz): signed distance to the surface and the unit normal into the free side."""
+    if kind == HALFSPACE:
+        return g[0] * x + g[1] * y + g[2] * z - g[3], g[0], g[1], g[2]
+    dx, dy, dz = x - g[0], y - g[1], z - g[2]
+    d = np.sqrt(dx * dx + dy * dy + dz * dz)
+    if d <= 1e-300:
+        return -g[3], 0.0, 0.0, 1.0
+    return d - g[3], dx / d, dy / d, dz / d

@@ -1,0 +1,315 @@
+"""The simulator: assembles only the effects a scene calls for, and advances the foam (§4).
+
+``Simulator(scene, seed=0, state=None)`` builds a pipeline from the scene: the attraction pass only
+when ``k_a > 0``, the linear velocity solve only when ``k_v > 0``, the object pass only with objects,
+events only with rupture or sources, gravity only when it is non-zero. ``set_params`` may change any
+coefficient from another thread while ``advance`` runs; changes take effect at the next step, and
+the pipeline is rebuilt when one crosses zero. ``stats`` says which effects are active and how long
+each phase took.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+
+import msgspec
+import numpy as np
+
+from ..errors import PresetError
+from ..scene import Scene
+from ..state import FoamState
+from . import accuracy as _accuracy
+from . import events, forces, velocity
+from .integrators import StepControl, advance
+from .neighbours import NeighbourList
+from .objects import compile_surfaces
+
+PHASES = ("neighbours", "contacts", "forces", "objects", "velocity", "integrate", "events")
+LIVE_PARAMS = ("k_r", "k_a", "k_v", "k_air", "gravity", "rupture_rate", "source_rate", "accuracy")
+
+
+class Simulator:
+    """Advances a :class:`FoamState` under the §4 model of a :class:`Scene`."""
+
+    def __init__(self, scene: Scene, seed: int = 0, state: FoamState | None = None):
+        if not isinstance(scene, Scene):
+            raise TypeError(f"scene: expected a foamlab.Scene, got {type(scene).__name__}")
+        if not isinstance(seed, (int, np.integer)) or seed < 0:
+            raise ValueError(f"seed: must be a non-negative integer, got {seed!r}")
+        self.seed = int(seed)
+        self.rng = np.random.default_rng(self.seed)
+        st = scene.initial_state() if state is None else state
+        self._pos = st.positions.copy()
+        self._rad = st.radii.copy()
+        self._ids = st.ids.copy()
+        self._vel = st.velocities.copy()
+        self.t = float(st.time)
+        self._next_id = int(self._ids.max()) + 1 if len(self._ids) else 0
+        self._lock = threading.Lock()
+        self._pending: dict = {}
+        self.version = 0
+        self.h_next = None
+        self.stats = {"steps": 0, "rejected_steps": 0, "capped_steps": 0, "neighbour_rebuilds": 0,
+                      "phase_seconds": {p: 0.0 for p in PHASES}, "solver_iterations": 0,
+                      "residual": 0.0, "stable_dt": math.inf, "ruptured": 0, "born": 0}
+        mean_r = float(self._rad.mean()) if len(self._rad) else _source_mean_radius(scene)
+        self._length = mean_r
+        self._configure(scene)
+        self._publish()
+
+    # ------------------------------------------------------------------------------ public
+    @property
+    def state(self) -> FoamState:
+        """A copy of the current frame (safe to read from any thread)."""
+        pos, rad, vel, ids, t = self._snapshot
+        return FoamState(pos.copy(), rad.copy(), vel.copy(), ids.copy(), t)
+
+    @property
+    def time(self) -> float:
+        return self._snapshot[4]
+
+    @property
+    def effects(self) -> list[str]:
+        return list(self._effects)
+
+    def advance(self, seconds: float) -> FoamState:
+        """Advance simulated time by exactly ``seconds`` (sub-steps as the accuracy needs)."""
+        if isinstance(seconds, bool) or not isinstance(seconds, (int, float, np.floating)) \
+                or not math.isfinite(seconds) or seconds < 0:
+            raise ValueError(f"seconds: must be a finite number >= 0, got {seconds!r}")
+        self._apply_pending()
+        t0 = time.perf_counter()
+        try:
+            advance(self, float(seconds), self._control, self.stats)
+        finally:
+            self.stats["last_advance_seconds"] = time.perf_counter() - t0
+            self._publish()
+        return self.state
+
+    def set_params(self, **changes) -> None:
+        """Change live parameters (``k_r``, ``k_a``, ``k_v``, ``k_air``, ``gravity``,
+        ``rupture_rate``, ``source_rate``, ``accuracy``); validated now, applied at the next step.
+        Safe to call from another thread while :meth:`advance` runs."""
+        unknown = sorted(set(changes) - set(LIVE_PARAMS))
+        if unknown:
+            raise PresetError(unknown[0], f"not a live parameter; allowed: {', '.join(LIVE_PARAMS)}")
+        with self._lock:
+            merged = {**self._pending, **changes}
+            scene = _changed_scene(self.scene, merged)  # raises PresetError naming the field
+            _accuracy.resolve(scene.accuracy)
+            self._pending = merged
+            self._pending_scene = scene
+
+    def potential_energy(self) -> float:
+        """``U`` of docs/model.md: overlapping pairs plus touching object surfaces."""
+        pos, rad = self._pos, self._rad
+        e = 0.0
+        if len(rad) > 1:
+            self._nl.update(pos, rad)
+            e += forces.pair_energy(pos, rad, self._nl.start, self._nl.index, self.scene.foam.k_r)
+        if self._surf.count:
+            s = self._surf
+            e += forces.object_energy(pos, rad, s.kind, s.at(self.t), s.coef)
+        return float(e)
+
+    # ------------------------------------------------------------------ pipeline assembly
+    def _configure(self, scene: Scene) -> None:
+        self.scene = scene
+        f = scene.foam
+        acc = _accuracy.resolve(scene.accuracy)
+        self.accuracy = acc
+        self._control = StepControl(acc.integrator, acc.dt, acc.tol, acc.max_move, acc.cfl)
+        self._surf = compile_surfaces(scene.objects, f.k_r, f.k_a)
+        self._gravity = np.array(f.gravity, float)
+        skin = acc.skin * self._length
+        if not hasattr(self, "_nl") or self._nl.skin != skin:
+            self._nl = NeighbourList(skin)
+        eff = ["repulsion", "air"]
+        if f.k_a > 0:
+            eff.append("attraction")
+        if f.k_v > 0:
+            eff.append("viscosity")
+        if self._surf.count:
+            eff.append("objects")
+            if np.any(self._surf.coef[:, 2] > 0):
+                eff.append("friction")
+        if np.any(self._gravity != 0):
+            eff.append("gravity")
+        if f.rupture_rate > 0:
+            eff.append("rupture")
+        if any(s.rate > 0 for s in f.sources):
+            eff.append("sources")
+        self._effects = tuple(eff)
+        self._needs_counts = ("attraction" in eff or "viscosity" in eff
+                              or (self._surf.count and np.any(self._surf.coef[:, 1] > 0)))
+        self.stats["effects"] = list(eff)
+        self.stats["accuracy"] = acc.level
+        self.version += 1
+
+    def _apply_pending(self) -> None:
+        with self._lock:
+            if not self._pending:
+                return
+            scene = self._pending_scene
+            self._pending = {}
+        self._configure(scene)
+        self.h_next = None
+
+    # ------------------------------------------------ the system the integrator advances
+    @property
+    def y(self):
+        return self._pos
+
+    @property
+    def radii(self):
+        return self._rad
+
+    def rhs(self, t: float, y: np.ndarray) -> np.ndarray:
+        """``v(t, p)``: the massless velocities (§4.4) of positions ``y`` at time ``t``."""
+        ph = self.stats["phase_seconds"]
+        rad, n = self._rad, len(self._rad)
+        f = self.scene.foam
+        F = np.empty((n, 3))
+        lam = np.zeros(n)
+        t0 = time.perf_counter()
+        g = self._gravity if "gravity" in self._effects else np.zeros(3)
+        if n > 1:
+            if self._nl.update(y, rad):
+                self.stats["neighbour_rebuilds"] += 1
+            t1 = time.perf_counter()
+            ph["neighbours"] += t1 - t0
+            t0 = t1
+            nl = self._nl
+        n_nb = np.zeros(n, np.int32)
+        c_start = np.zeros(n + 1, np.int64)
+        c_index = np.zeros(0, np.int32)
+        if n > 1 and self._needs_counts:
+            forces.count_contacts(y, rad, nl.start, nl.index, n_nb)
+            np.cumsum(n_nb, out=c_start[1:])
+            c_index = np.empty(int(c_start[-1]), np.int32)
+            forces.fill_contacts(y, rad, nl.start, nl.index, c_start, c_index)
+            t1 = time.perf_counter()
+            ph["contacts"] += t1 - t0
+            t0 = t1
+        if n > 1:
+            forces.repulsion_forces(y, rad, self._ids, nl.start, nl.index, f.k_r, g, F, lam)
+            if "attraction" in self._effects:
+                forces.attraction_forces(y, rad, self._ids, c_start, c_index, n_nb, f.k_a, F, lam)
+        else:
+            F[:] = g
+        t1 = time.perf_counter()
+        ph["forces"] += t1 - t0
+        t0 = t1
+        D = np.full(n, f.k_air)
+        if self._surf.count:
+            s = self._surf
+            kof = np.empty(n)
+            gf = np.empty((n, 3))
+            n_obj = np.empty(n, np.int32)
+            forces.object_forces(y, rad, n_nb, s.kind, s.at(t), s.coef, s.velocity,
+                                 F, kof, gf, n_obj, lam)
+            F += gf
+            D += kof
+            t1 = time.perf_counter()
+            ph["objects"] += t1 - t0
+            t0 = t1
+        v = self._vel_guess(n)
+        if "viscosity" in self._effects and n > 1:
+            acc = self.accuracy
+            if acc.solver == "jacobi":
+                it, res = velocity.jacobi(F, D, n_nb, c_start, c_index, f.k_v, v, acc.jacobi_sweeps)
+            else:
+                it, res = velocity.cg(F, D, n_nb, c_start, c_index, f.k_v, v, acc.solver_tol,
+                                      acc.cg_max_iter)
+            self.stats["solver_iterations"] = it
+            self.stats["residual"] = res
+            drag = D + f.k_v * (n_nb > 0)
+        else:
+            velocity.explicit_velocities(F, D, v)
+            drag = D
+        self._v_last = v
+        lmax = float(np.max(lam / drag)) if n else 0.0
+        self.stable_dt = 2.0 / lmax if lmax > 0 else math.inf
+        self.stats["stable_dt"] = self.stable_dt
+        ph["velocity"] += time.perf_counter() - t0
+        return v
+
+    def _vel_guess(self, n):
+        v = getattr(self, "_v_last", None)
+        return v.copy() if v is not None and len(v) == n else np.zeros((n, 3))
+
+    def accept(self, t: float, y: np.ndarray, h: float) -> None:
+        """Commit a step: new positions, their mean velocity over the step, then events."""
+        t0 = time.perf_counter()
+        self._vel = (y - self._pos) / h
+        self._pos = y
+        self.t = t
+        if "rupture" in self._effects or "sources" in self._effects:
+            self._events(h)
+        self.stats["phase_seconds"]["events"] += time.perf_counter() - t0
+        self._publish()
+        if self._pending:
+            self._apply_pending()
+
+    def _events(self, h: float) -> None:
+        f = self.scene.foam
+        changed = False
+        if "rupture" in self._effects and len(self._rad):
+            keep = events.rupture_mask(self.rng, len(self._rad), f.rupture_rate, h)
+            if not keep.all():
+                self.stats["ruptured"] += int((~keep).sum())
+                self._pos, self._rad = self._pos[keep], self._rad[keep]
+                self._vel, self._ids = self._vel[keep], self._ids[keep]
+                if getattr(self, "_v_last", None) is not None and len(self._v_last) == len(keep):
+                    self._v_last = self._v_last[keep]
+                changed = True
+        if "sources" in self._effects:
+            p, r = events.new_bubbles(self.rng, f.sources, 1.0, h)
+            if len(r):
+                m = len(r)
+                self.stats["born"] += m
+                ids = np.arange(self._next_id, self._next_id + m, dtype=np.int64)
+                self._next_id += m
+                self._pos = np.concatenate([self._pos, p])
+                self._rad = np.concatenate([self._rad, r])
+                self._vel = np.concatenate([self._vel, np.zeros((m, 3))])
+                self._ids = np.concatenate([self._ids, ids])
+                if getattr(self, "_v_last", None) is not None:
+                    self._v_last = np.concatenate([self._v_last, np.zeros((m, 3))])
+                changed = True
+        if changed:
+            self._nl.invalidate()
+            self.version += 1
+
+    def _publish(self) -> None:
+        self._snapshot = (self._pos, self._rad, self._vel, self._ids, self.t)
+        self.stats["count"] = len(self._rad)
+        self.stats["time"] = self.t
+
+
+def _source_mean_radius(scene: Scene) -> float:
+    rs = [s.radius_mean for s in scene.foam.sources]
+    return float(np.mean(rs)) if rs else 1.0
+
+
+def _changed_scene(scene: Scene, changes: dict) -> Scene:
+    """The scene with live parameter changes, validated like a preset (errors name the field)."""
+    d = scene.to_dict()
+    foam = d["foam"]
+    for k, v in changes.items():
+        if k == "accuracy":
+            d["accuracy"] = v if isinstance(v, (str, dict)) else msgspec.to_builtins(v)
+        elif k == "source_rate":
+            if not foam["sources"]:
+                raise PresetError("foam.sources", "the scene has no sources to set a rate for")
+            for s in foam["sources"]:
+                s["rate"] = v
+        elif k == "gravity":
+            foam["gravity"] = list(np.asarray(v, dtype=float).reshape(-1)) \
+                if isinstance(v, (list, tuple, np.ndarray)) else v
+        else:
+            foam[k] = float(v) if isinstance(v, (int, np.integer, np.floating)) \
+                and not isinstance(v, bool) else v
+    return Scene.from_dict(d)
