@@ -205,7 +205,7 @@ class Scene(_Strict):
         if not isinstance(d, dict):
             raise PresetError("", f"a preset must be a JSON object, got {type(d).__name__}")
         try:
-            scene = msgspec.convert(d, type=cls, strict=True)
+            scene = msgspec.convert(_plain(d), type=cls, strict=True)
         except msgspec.ValidationError as e:
             raise _translate(e, cls) from None
         scene._check()
@@ -271,6 +271,19 @@ class Scene(_Strict):
 
 
 # --------------------------------------------------------------------------------- validation
+
+def _plain(x):
+    """numpy arrays and scalars -> lists and Python numbers (the API accepts both)."""
+    if isinstance(x, dict):
+        return {k: _plain(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_plain(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return _plain(x.tolist())
+    if isinstance(x, np.generic):
+        return x.item()
+    return x
+
 
 _FIELD_PATH = re.compile(r"^(.*) - at `\$(.*)`$", re.S)
 

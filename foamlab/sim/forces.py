@@ -10,6 +10,8 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
+from ._jit import kernel
+
 from .objects import surface_distance
 
 # ---------------------------------------------------------------------------------- the terms
@@ -70,7 +72,7 @@ def _unit(pos, ids, i, j, R):
 # -------------------------------------------------------------------------------- the kernels
 
 
-@nb.njit(cache=True, parallel=True)
+@kernel
 def count_contacts(pos, rad, nl_start, nl_index, n_nb):
     """``n_nb[i] = |NB_i|``: the neighbours in the Verlet list that overlap (d < r_i + r_j)."""
     for i in nb.prange(len(rad)):
@@ -86,7 +88,7 @@ def count_contacts(pos, rad, nl_start, nl_index, n_nb):
         n_nb[i] = c
 
 
-@nb.njit(cache=True, parallel=True)
+@kernel
 def fill_contacts(pos, rad, nl_start, nl_index, c_start, c_index):
     """The contact graph as CSR (``c_start`` from the cumulative ``n_nb``)."""
     for i in nb.prange(len(rad)):
@@ -102,7 +104,7 @@ def fill_contacts(pos, rad, nl_start, nl_index, c_start, c_index):
                 c += 1
 
 
-@nb.njit(cache=True, parallel=True)
+@kernel
 def repulsion_forces(pos, rad, ids, nl_start, nl_index, k_r, gravity, F, lam):
     """``F_i = F_g + sum_j F^r_ij`` over the Verlet list (only overlapping pairs act)."""
     for i in nb.prange(len(rad)):
@@ -128,7 +130,7 @@ def repulsion_forces(pos, rad, ids, nl_start, nl_index, k_r, gravity, F, lam):
         lam[i] = l
 
 
-@nb.njit(cache=True, parallel=True)
+@kernel
 def attraction_forces(pos, rad, ids, c_start, c_index, n_nb, k_a, F, lam):
     """Adds ``sum_j F^a_ij`` over the contact graph."""
     for i in nb.prange(len(rad)):
@@ -149,7 +151,7 @@ def attraction_forces(pos, rad, ids, c_start, c_index, n_nb, k_a, F, lam):
         lam[i] += l
 
 
-@nb.njit(cache=True, parallel=True)
+@kernel
 def object_forces(pos, rad, n_nb, kind, geom, coef, svel, F, kof, g, n_obj, lam):
     """Adds the object repulsion and attraction of every touching surface (s < r) and sets the
     friction terms ``kof_i = mean k_of`` and ``g_i = mean k_of w`` over the touching surfaces."""
@@ -196,7 +198,7 @@ def object_forces(pos, rad, n_nb, kind, geom, coef, svel, F, kof, g, n_obj, lam)
         lam[i] += l
 
 
-@nb.njit(cache=True, parallel=True)
+@kernel
 def pair_energy(pos, rad, nl_start, nl_index, k_r):
     """``sum over overlapping pairs k_r R/2 (1 - d/R)^2`` (each pair once)."""
     e = 0.0
@@ -215,7 +217,7 @@ def pair_energy(pos, rad, nl_start, nl_index, k_r):
     return e
 
 
-@nb.njit(cache=True, parallel=True)
+@kernel
 def object_energy(pos, rad, kind, geom, coef):
     """``sum over touching surfaces k_r r/2 (1 - s/r)^2``."""
     e = 0.0

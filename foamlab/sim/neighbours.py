@@ -16,6 +16,8 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
+from ._jit import kernel
+
 _P1, _P2, _P3 = 73856093, 19349663, 83492791
 
 
@@ -29,7 +31,7 @@ def _key(cx, cy, cz):
     return cx + (cy << 21) + (cz << 42)
 
 
-@nb.njit(cache=True, parallel=True)
+@kernel
 def _cell_ranges(pos, rad, half_skin, origin, inv_h, lo, hi):
     """Cell coordinates [lo, hi] of each bubble's box, and the number of cells it covers."""
     n = len(rad)
@@ -72,7 +74,7 @@ def _fill_table(lo, hi, mask, bucket_start, entry_bubble, entry_key):
                     fill[b] = e + 1
 
 
-@nb.njit(cache=True, parallel=True)
+@kernel
 def _query(pos, rad, skin, lo, hi, mask, bucket_start, entry_bubble, entry_key, start, out, write):
     """For every bubble, the others within ``r_i + r_j + skin`` (each pair found from one cell only).
 
@@ -108,7 +110,7 @@ def _query(pos, rad, skin, lo, hi, mask, bucket_start, entry_bubble, entry_key, 
             start[i + 1] = k
 
 
-@nb.njit(cache=True, parallel=True)
+@kernel
 def max_displacement_ratio(pos, ref, half_skin):
     """max_i |p_i - ref_i| / (skin / 2): the list is stale when this reaches 1."""
     n = len(pos)

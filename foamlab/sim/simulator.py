@@ -102,6 +102,15 @@ class Simulator:
             self._pending = merged
             self._pending_scene = scene
 
+    def evaluate(self) -> dict:
+        """The §4.4 quantities at the current positions: ``velocities``, ``b`` (= F^ra + g + F_g),
+        ``drag`` (kof + k_air), ``n_nb`` (|NB_i|), ``n_obj`` (|NO_i|) and the solver ``residual``."""
+        self._apply_pending()
+        v = self.rhs(self.t, self._pos).copy()
+        b, D, n_nb, n_obj = self._last_eval
+        return {"velocities": v, "b": b.copy(), "drag": D.copy(), "n_nb": n_nb.copy(),
+                "n_obj": n_obj.copy(), "residual": self.stats["residual"]}
+
     def potential_energy(self) -> float:
         """``U`` of docs/model.md: overlapping pairs plus touching object surfaces."""
         pos, rad = self._pos, self._rad
@@ -230,6 +239,7 @@ class Simulator:
             velocity.explicit_velocities(F, D, v)
             drag = D
         self._v_last = v
+        self._last_eval = (F, D, n_nb, n_obj if self._surf.count else np.zeros(n, np.int32))
         lmax = float(np.max(lam / drag)) if n else 0.0
         self.stable_dt = 2.0 / lmax if lmax > 0 else math.inf
         self.stats["stable_dt"] = self.stable_dt

@@ -1,0 +1,70 @@
+"""The numba kernels against the plain numpy reference (foamlab/sim/reference.py) on random foams."""
+
+import numpy as np
+import pytest
+
+from foamlab import Simulator
+from foamlab.sim import reference
+
+from .helpers import random_foam, scene
+
+OBJECTS = [
+    {"kind": "plane", "point": [0, 0, 0.5], "normal": [0.1, 0.2, 1.0], "k_of": 0.7},
+    {"kind": "sphere", "center": [3, 3, 3], "radius": 1.5, "k_of": 0.3, "k_a": 0.05},
+    {"kind": "box", "min": [-0.5, -0.5, -0.5], "max": [6.2, 6.1, 6.3], "k_of": 0.2,
+     "velocity": [0.1, 0, 0], "k_r": 2.0},
+]
+
+TIGHT = {"level": "accurate", "solver": "cg", "solver_tol": 1e-12, "cg_max_iter": 5000}
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+@pytest.mark.parametrize("k_a,k_v", [(0.0, 0.0), (0.4, 0.0), (0.0, 1.5), (0.4, 1.5)])
+def test_velocities_match_reference(seed, k_a, k_v):
+    foam = random_foam(300, seed=seed)
+    sc = scene({"k_a": k_a, "k_v": k_v, "gravity": [0.0, 0.05, -0.3]}, OBJECTS, accuracy=TIGHT)
+    sim = Simulator(sc, state=foam)
+    got = sim.evaluate()
+    ref = reference.evaluate(sc, foam.positions, foam.radii, foam.ids, time=0.0)
+    assert got["n_nb"].sum() > 300, "the foam must be dense enough to test contacts"
+    np.testing.assert_array_equal(got["n_nb"], ref.n_nb)
+    np.testing.assert_array_equal(got["n_obj"], ref.n_obj)
+    np.testing.assert_allclose(got["b"], ref.b, rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(got["drag"], ref.kof + sc.foam.k_air, rtol=1e-12)
+    scale = np.abs(ref.velocities).max()
+    np.testing.assert_allclose(got["velocities"], ref.velocities, rtol=0, atol=1e-8 * scale)
+
+
+def test_moving_objects_match_reference_at_later_time():
+    foam = random_foam(200, seed=5)
+    objs = [dict(OBJECTS[1], velocity=[0.5, -0.2, 0.1]), OBJECTS[2]]
+    sc = scene({"k_a": 0.2, "k_v": 1.0}, objs, accuracy=TIGHT)
+    foam.time = 1.7
+    sim = Simulator(sc, state=foam)
+    got = sim.evaluate()
+    ref = reference.evaluate(sc, foam.positions, foam.radii, foam.ids, time=1.7)
+    np.testing.assert_allclose(got["b"], ref.b, rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(got["velocities"], ref.velocities, atol=1e-8 * np.abs(ref.velocities).max())
+
+
+@pytest.mark.parametrize("solver,tol", [("jacobi", 2e-1), ("cg", 1e-5)])
+def test_cheap_solvers_report_their_residual(solver, tol):
+    foam = random_foam(300, seed=3)
+    acc = {"level": "balanced", "solver": solver, "solver_tol": 1e-6, "jacobi_sweeps": 6}
+    sc = scene({"k_v": 2.0, "k_a": 0.2}, OBJECTS[:1], accuracy=acc)
+    got = Simulator(sc, state=foam).evaluate()
+    ref = reference.evaluate(sc, foam.positions, foam.radii, foam.ids)
+    res = np.linalg.norm(ref.rhs - ref.A @ got["velocities"]) / np.linalg.norm(ref.rhs)
+    assert got["residual"] == pytest.approx(res, rel=1e-6, abs=1e-12)
+    assert res < tol
+
+
+def test_euler_step_matches_reference_step():
+    foam = random_foam(250, seed=8)
+    sc = scene({"k_a": 0.3, "k_v": 1.0, "gravity": [0, 0, -0.2]}, OBJECTS[:2],
+               accuracy={**TIGHT, "integrator": "euler", "dt": 0.004, "cfl": 0.0, "max_move": 1.0})
+    sim = Simulator(sc, state=foam)
+    sim.advance(0.004)
+    expect = reference.step(sc, foam.positions, foam.radii, foam.ids, time=0.0, dt=0.004,
+                            solver="direct")
+    np.testing.assert_allclose(sim.state.positions, expect, atol=1e-9)
