@@ -233,7 +233,8 @@ class Scene(_Strict):
         return cls.from_dict(d)
 
     def to_dict(self) -> dict:
-        return msgspec.to_builtins(self)
+        """Plain JSON data (lists, dicts, numbers): exactly what :meth:`save` writes."""
+        return msgspec.json.decode(msgspec.json.encode(self))
 
     def to_json(self) -> str:
         return json.dumps(self.to_dict(), indent=2)
@@ -254,7 +255,7 @@ class Scene(_Strict):
         if self.version != PRESET_VERSION:
             raise PresetError("version", f"unsupported preset version {self.version}; "
                               f"this foamlab reads version {PRESET_VERSION}")
-        _check_finite(self.to_dict(), "")
+        _check_finite(msgspec.to_builtins(self), "")
         _check_initial(self.foam.initial, "foam.initial")
         for i, s in enumerate(self.foam.sources):
             p = f"foam.sources[{i}]"
@@ -304,9 +305,20 @@ def _translate(e: msgspec.ValidationError, cls) -> PresetError:
         what = "required field is missing"
     elif what.startswith("Invalid value") and path.endswith("kind"):
         what = f"{what}; allowed kinds: {', '.join(OBJECT_KINDS)}"
-    elif "Object missing required field `kind`" in msg or "Expected `object`" in what and "objects[" in path:
-        pass
+    elif what.startswith("Invalid enum value"):
+        choices = _CHOICES.get(re.sub(r"\[\d+\]", "", path).split(".")[-1])
+        if choices:
+            what = f"{what}; allowed: {', '.join(choices)}"
     return PresetError(path, what.replace("`", "'"))
+
+
+_CHOICES = {
+    "appearance": ("opaque", "glass", "hidden"),
+    "accuracy": ("draft", "balanced", "accurate", "or an object of settings"),
+    "level": ("draft", "balanced", "accurate"),
+    "integrator": ("euler", "heun", "rk23", "rk45"),
+    "solver": ("jacobi", "cg"),
+}
 
 
 def _allowed_fields(path: str) -> list[str]:

@@ -252,13 +252,13 @@ class Simulator:
 
     def accept(self, t: float, y: np.ndarray, h: float) -> None:
         """Commit a step: new positions, their mean velocity over the step, then events."""
-        t0 = time.perf_counter()
         self._vel = (y - self._pos) / h
         self._pos = y
         self.t = t
         if "rupture" in self._effects or "sources" in self._effects:
+            t0 = time.perf_counter()
             self._events(h)
-        self.stats["phase_seconds"]["events"] += time.perf_counter() - t0
+            self.stats["phase_seconds"]["events"] += time.perf_counter() - t0
         self._publish()
         if self._pending:
             self._apply_pending()

@@ -1,0 +1,83 @@
+"""Only the effects a scene calls for (issue 2, item 8)."""
+
+import threading
+
+import numpy as np
+import pytest
+
+from foamlab import PresetError, Simulator
+
+from .helpers import random_foam, scene
+
+
+def effects(foam, objects=()):
+    return set(Simulator(scene(foam, objects), state=random_foam(50)).stats["effects"])
+
+
+def test_effects_follow_the_scene():
+    assert effects({}) == {"repulsion", "air"}
+    assert effects({"k_a": 0.1}) == {"repulsion", "air", "attraction"}
+    assert effects({"k_v": 0.1}) == {"repulsion", "air", "viscosity"}
+    assert effects({"gravity": [0, 0, -1]}) == {"repulsion", "air", "gravity"}
+    assert effects({"rupture_rate": 0.1}) == {"repulsion", "air", "rupture"}
+    assert "objects" in effects({}, [{"kind": "plane", "k_of": 0.0}])
+    assert "friction" not in effects({}, [{"kind": "plane", "k_of": 0.0}])
+    assert "friction" in effects({}, [{"kind": "plane", "k_of": 0.5}])
+
+
+def test_unused_phases_cost_nothing():
+    sim = Simulator(scene({}), state=random_foam(300))
+    sim.advance(0.2)
+    ph = sim.stats["phase_seconds"]
+    assert ph["contacts"] == 0.0 and ph["objects"] == 0.0 and ph["events"] == 0.0
+    assert sim.stats["solver_iterations"] == 0
+    assert ph["forces"] > 0.0
+
+
+def test_pipeline_rebuilt_when_a_parameter_crosses_zero():
+    sim = Simulator(scene({"k_v": 1.0}), state=random_foam(200))
+    sim.advance(0.05)
+    assert "viscosity" in sim.stats["effects"]
+    sim.set_params(k_v=0.0, k_a=0.5)
+    sim.advance(0.05)
+    assert "viscosity" not in sim.stats["effects"] and "attraction" in sim.stats["effects"]
+    assert sim.scene.foam.k_v == 0.0
+
+
+def test_set_params_validates_and_names_the_field():
+    sim = Simulator(scene({}), state=random_foam(20))
+    with pytest.raises(PresetError, match="k_air"):
+        sim.set_params(k_air=0.0)
+    with pytest.raises(PresetError, match="k_r"):
+        sim.set_params(k_r=float("nan"))
+    with pytest.raises(PresetError, match="gravity"):
+        sim.set_params(gravity=[0, 1])
+    with pytest.raises(PresetError, match="bogus"):
+        sim.set_params(bogus=1)
+    with pytest.raises(PresetError, match="accuracy"):
+        sim.set_params(accuracy="ultra")
+    assert sim.scene.foam.k_air == 0.1  # nothing applied
+
+
+def test_set_params_from_another_thread_while_advancing():
+    sim = Simulator(scene({"k_v": 1.0, "gravity": [0, 0, -0.5]}), state=random_foam(400))
+    done = threading.Event()
+    errors = []
+
+    def tweak():
+        try:
+            for k in range(200):
+                sim.set_params(k_a=0.1 * (k % 3), gravity=[0, 0, -0.1 * (k % 5)])
+        except Exception as e:  # pragma: no cover - reported below
+            errors.append(e)
+        done.set()
+
+    th = threading.Thread(target=tweak)
+    th.start()
+    while not done.is_set():
+        sim.advance(0.01)
+    th.join()
+    sim.advance(0.01)
+    assert not errors
+    assert sim.scene.foam.k_a == pytest.approx(0.1 * (199 % 3))
+    assert np.all(np.isfinite(sim.state.positions))

@@ -1,0 +1,57 @@
+"""The Verlet list against brute force, and its cost with very unequal radii."""
+
+import numpy as np
+import pytest
+
+from foamlab.sim.neighbours import NeighbourList
+
+
+def brute(pos, rad, skin):
+    d = np.linalg.norm(pos[:, None] - pos[None], axis=-1)
+    cut = rad[:, None] + rad[None] + skin
+    m = (d < cut) & ~np.eye(len(rad), dtype=bool)
+    return {(i, j) for i, j in zip(*np.nonzero(m))}
+
+
+def listed(nl):
+    return {(i, int(j)) for i in range(len(nl.start) - 1) for j in nl.index[nl.start[i]:nl.start[i + 1]]}
+
+
+@pytest.mark.parametrize("ratio", [1, 5, 20, 100])
+def test_list_equals_brute_force(ratio):
+    rng = np.random.default_rng(ratio)
+    n = 600
+    rad = np.where(rng.random(n) < 0.03, 0.3 * ratio, 0.3)
+    pos = rng.uniform(0, 12, (n, 3))
+    nl = NeighbourList(skin=0.15)
+    nl.build(pos, rad)
+    assert listed(nl) == brute(pos, rad, 0.15)
+
+
+def test_rebuild_only_when_moved_half_the_skin():
+    rng = np.random.default_rng(0)
+    pos = rng.uniform(0, 5, (100, 3))
+    rad = np.full(100, 0.4)
+    nl = NeighbourList(skin=0.2)
+    assert nl.update(pos, rad)
+    moved = pos.copy()
+    moved[7] += [0.09, 0, 0]
+    assert not nl.update(moved, rad)
+    moved[7] += [0.02, 0, 0]
+    assert nl.update(moved, rad)
+    assert nl.builds == 2
+
+
+def test_unequal_radii_cost_scales_with_volume_not_quadratically():
+    """1:20 radii: cells entered per bubble stay bounded as the foam grows."""
+    per = []
+    for n in (2000, 8000):
+        rng = np.random.default_rng(1)
+        side = (n / 2000) ** (1 / 3) * 20
+        rad = np.where(rng.random(n) < 0.002, 4.0, 0.2)
+        pos = rng.uniform(0, side, (n, 3))
+        nl = NeighbourList(skin=0.1)
+        nl.build(pos, rad)
+        per.append(nl.cells_entered / n)
+        assert listed(nl) == brute(pos, rad, 0.1) if n == 2000 else True
+    assert per[1] < 1.5 * per[0]

@@ -1,0 +1,64 @@
+"""python -m foamlab simulate: frames at the preset's rate; bad input exits 2 with one line."""
+
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from foamlab import Scene
+from foamlab.state import load_frames
+
+ROOT = os.path.join(os.path.dirname(__file__), "..")
+
+
+def run(*args):
+    return subprocess.run([sys.executable, "-m", "foamlab", *args], capture_output=True, text=True,
+                          cwd=ROOT, timeout=300)
+
+
+@pytest.fixture
+def small_preset(tmp_path):
+    s = Scene.from_dict({"name": "tiny", "frame_rate": 20.0,
+                         "foam": {"k_v": 1.0, "gravity": [0, 0, -1],
+                                  "initial": {"count": 40, "box": [[0, 0, 1], [3, 3, 3]], "radius_mean": 0.4}},
+                         "objects": [{"kind": "plane"}]})
+    p = tmp_path / "tiny.json"
+    s.save(p)
+    return p
+
+
+def test_simulate_writes_frames(small_preset, tmp_path):
+    out = tmp_path / "f.npz"
+    r = run("simulate", str(small_preset), "--seconds", "0.5", "--out", str(out), "--quiet")
+    assert r.returncode == 0, r.stderr
+    frames, scene_json = load_frames(out)
+    assert len(frames) == 11  # frame 0 and 10 frames at 20 per second
+    np.testing.assert_allclose([f.time for f in frames], np.arange(11) / 20.0, atol=1e-12)
+    assert Scene.from_json(scene_json).name == "tiny"
+    assert frames[-1].positions[:, 2].mean() < frames[0].positions[:, 2].mean()  # it fell
+
+
+@pytest.mark.parametrize("args,msg", [
+    (["simulate", "nope.json", "--seconds", "1"], "cannot read preset"),
+    (["simulate", "{preset}", "--seconds", "-2"], "--seconds"),
+    (["simulate", "{preset}", "--seconds", "nan"], "--seconds"),
+    (["simulate", "{preset}"], "--seconds"),
+    (["simulate", "{preset}", "--seconds", "1", "--accuracy", "ultra"], "--accuracy"),
+    (["simulate", "{preset}", "--seconds", "1", "--out", "x.txt"], ".npz"),
+    (["frobnicate"], "unknown command"),
+])
+def test_bad_input_one_line_exit_2(args, msg, small_preset):
+    r = run(*[a.replace("{preset}", str(small_preset)) for a in args])
+    assert r.returncode == 2
+    lines = [l for l in r.stderr.splitlines() if l.strip()]
+    assert len(lines) == 1 and msg in lines[0], r.stderr
+    assert "Traceback" not in r.stderr
+
+
+def test_bad_preset_value_exit_2(tmp_path):
+    p = tmp_path / "bad.json"
+    p.write_text('{"foam": {"k_air": 0}}')
+    r = run("simulate", str(p), "--seconds", "1")
+    assert r.returncode == 2 and "foam.k_air" in r.stderr
