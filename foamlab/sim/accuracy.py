@@ -3,7 +3,7 @@
 | level    | integrator | step                    | velocity solver           | skin   | max move |
 |----------|------------|-------------------------|---------------------------|--------|----------|
 | draft    | euler      | dt 1/50 s, cfl 0.8      | 4 Jacobi sweeps, warm     | 1.0 r  | 0.25 r   |
-| balanced | heun       | dt 1/100 s, cfl 0.5     | CG to 1e-4                | 0.6 r  | 0.2 r    |
+| balanced | heun       | dt 1/100 s, cfl 0.5     | CG to 1e-3                | 0.6 r  | 0.2 r    |
 | accurate | rk23       | tol 1e-4 r (adaptive)   | CG to 1e-8                | 0.4 r  | 0.05 r   |
 
 ``r`` is the mean bubble radius at the start (skin) or each bubble's own radius (max move, tol).
@@ -38,7 +38,7 @@ class Accuracy:
 
 LEVELS = {
     "draft": Accuracy("draft", "euler", 0.02, 1e-2, "jacobi", 1e-2, 4, 200, 1.0, 0.25, 0.8),
-    "balanced": Accuracy("balanced", "heun", 0.01, 1e-3, "cg", 1e-4, 8, 500, 0.6, 0.2, 0.5),
+    "balanced": Accuracy("balanced", "heun", 0.01, 1e-3, "cg", 1e-3, 8, 500, 0.6, 0.2, 0.5),
     "accurate": Accuracy("accurate", "rk23", 0.002, 1e-4, "cg", 1e-8, 20, 2000, 0.4, 0.05, 0.5),
 }
 

@@ -2,7 +2,8 @@
 
 The paper exploits the temporal coherence of sphere overlaps (Kim, Guibas, Shin 1998). foamlab keeps a
 Verlet list: all pairs with ``d_ij < r_i + r_j + skin``, rebuilt only when some bubble has moved more
-than ``skin / 2`` since the last build (then no pair can have come into contact unseen).
+than ``skin / 2`` since the last build, relative to the foam's mean motion (then no pair can have
+come into contact unseen).
 
 The list is built over a hashed cell grid that copes with unequal radii: every bubble is entered in
 each cell its box ``[p - r - skin/2, p + r + skin/2]`` covers, and a pair is reported only from the
@@ -50,8 +51,10 @@ def _cell_ranges(pos, rad, half_skin, origin, inv_h, lo, hi):
 
 
 @nb.njit(cache=True)
-def _fill_table(lo, hi, mask, bucket_start, entry_bubble, entry_key):
-    """Counting sort of (bubble, cell) entries by hash bucket."""
+def _fill_table(pos, rad, lo, hi, mask, bucket_start, e_idx, e_key, e_lo, e_pos):
+    """Counting sort of (bubble, cell) entries by hash bucket; each entry carries what the query
+    reads (cell key, the bubble's lower cell corner, centre and radius) so that it reads memory in
+    order."""
     n = len(lo)
     nbk = mask + 1
     fill = np.zeros(nbk + 1, np.int64)
@@ -69,56 +72,79 @@ def _fill_table(lo, hi, mask, bucket_start, entry_bubble, entry_key):
                 for cx in range(lo[i, 0], hi[i, 0] + 1):
                     b = _bucket(cx, cy, cz, mask)
                     e = fill[b]
-                    entry_bubble[e] = i
-                    entry_key[e] = _key(cx, cy, cz)
+                    e_idx[e] = i
+                    e_key[e] = _key(cx, cy, cz)
+                    for a in range(3):
+                        e_lo[e, a] = lo[i, a]
+                        e_pos[e, a] = pos[i, a]
+                    e_pos[e, 3] = rad[i]
                     fill[b] = e + 1
 
 
 @kernel
-def _query(pos, rad, skin, lo, hi, mask, bucket_start, entry_bubble, entry_key, start, out, write):
-    """For every bubble, the others within ``r_i + r_j + skin`` (each pair found from one cell only).
-
-    With ``write`` False it counts into ``start[i + 1]``; with True it writes into ``out`` from
-    ``start[i]``."""
+def _query(pos, rad, skin, lo, hi, mask, bucket_start, e_idx, e_key, e_lo, e_pos, out, count):
+    """For every bubble, the others within ``r_i + r_j + skin``, each pair found from one cell only
+    (the lower corner of the two boxes' intersection). Writes up to ``out.shape[1]`` per bubble into
+    ``out[i]`` and the true number into ``count[i]`` (a larger number means: retry with more room)."""
     n = len(rad)
+    cap = out.shape[1]
     for i in nb.prange(n):
-        k = start[i] if write else 0
+        k = 0
+        xi, yi, zi, ri = pos[i, 0], pos[i, 1], pos[i, 2], rad[i]
+        l0, l1, l2 = lo[i, 0], lo[i, 1], lo[i, 2]
         for cz in range(lo[i, 2], hi[i, 2] + 1):
             for cy in range(lo[i, 1], hi[i, 1] + 1):
                 for cx in range(lo[i, 0], hi[i, 0] + 1):
                     key = _key(cx, cy, cz)
                     b = _bucket(cx, cy, cz, mask)
                     for e in range(bucket_start[b], bucket_start[b + 1]):
-                        if entry_key[e] != key:
+                        if e_key[e] != key:
                             continue
-                        j = entry_bubble[e]
+                        if (cx != max(l0, e_lo[e, 0]) or cy != max(l1, e_lo[e, 1])
+                                or cz != max(l2, e_lo[e, 2])):
+                            continue
+                        j = e_idx[e]
                         if j == i:
                             continue
-                        # report the pair only from the lower corner of the boxes' intersection
-                        if (cx != max(lo[i, 0], lo[j, 0]) or cy != max(lo[i, 1], lo[j, 1])
-                                or cz != max(lo[i, 2], lo[j, 2])):
-                            continue
-                        dx = pos[i, 0] - pos[j, 0]
-                        dy = pos[i, 1] - pos[j, 1]
-                        dz = pos[i, 2] - pos[j, 2]
-                        cut = rad[i] + rad[j] + skin
+                        dx = xi - e_pos[e, 0]
+                        dy = yi - e_pos[e, 1]
+                        dz = zi - e_pos[e, 2]
+                        cut = ri + e_pos[e, 3] + skin
                         if dx * dx + dy * dy + dz * dz < cut * cut:
-                            if write:
-                                out[k] = j
+                            if k < cap:
+                                out[i, k] = j
                             k += 1
-        if not write:
-            start[i + 1] = k
+        count[i] = k
+
+
+@kernel
+def _compact(count, out, start, index):
+    for i in nb.prange(len(count)):
+        s = start[i]
+        for k in range(count[i]):
+            index[s + k] = out[i, k]
 
 
 @kernel
 def max_displacement_ratio(pos, ref, half_skin):
-    """max_i |p_i - ref_i| / (skin / 2): the list is stale when this reaches 1."""
+    """max_i |(p_i - ref_i) - c| / (skin / 2), with c the mean displacement.
+
+    For any common vector c, ``|d(p_i - p_j)| <= |dp_i - c| + |dp_j - c|``: no pair can have closed
+    in by more than the skin while this stays below 1. Taking c as the mean motion means a foam
+    that slides as a whole does not force rebuilds (the object surfaces are not in the list)."""
     n = len(pos)
+    cx, cy, cz = 0.0, 0.0, 0.0
+    for i in nb.prange(n):
+        cx += pos[i, 0] - ref[i, 0]
+        cy += pos[i, 1] - ref[i, 1]
+        cz += pos[i, 2] - ref[i, 2]
+    if n > 0:
+        cx, cy, cz = cx / n, cy / n, cz / n
     m = 0.0
     for i in nb.prange(n):
-        dx = pos[i, 0] - ref[i, 0]
-        dy = pos[i, 1] - ref[i, 1]
-        dz = pos[i, 2] - ref[i, 2]
+        dx = pos[i, 0] - ref[i, 0] - cx
+        dy = pos[i, 1] - ref[i, 1] - cy
+        dz = pos[i, 2] - ref[i, 2] - cz
         m = max(m, dx * dx + dy * dy + dz * dz)
     return np.sqrt(m) / half_skin if half_skin > 0 else (np.inf if m > 0 else 0.0)
 
@@ -135,6 +161,7 @@ class NeighbourList:
         self.ref = None
         self.builds = 0
         self.cells_entered = 0
+        self._cap = 32  # room per bubble in the one-pass query; grows when a bubble needs more
 
     def invalidate(self):
         self.ref = None
@@ -167,15 +194,24 @@ class NeighbourList:
         self.cells_entered = total
         mask = (1 << max(4, int(np.ceil(np.log2(2 * total))))) - 1
         bucket_start = np.empty(mask + 2, np.int64)
-        entry_bubble = np.empty(total, np.int32)
-        entry_key = np.empty(total, np.int64)
-        _fill_table(lo, hi, mask, bucket_start, entry_bubble, entry_key)
+        e_idx = np.empty(total, np.int32)
+        e_key = np.empty(total, np.int64)
+        e_lo = np.empty((total, 3), np.int64)
+        e_pos = np.empty((total, 4))
+        _fill_table(pos, rad, lo, hi, mask, bucket_start, e_idx, e_key, e_lo, e_pos)
+        count = np.empty(n, np.int64)
+        while True:
+            out = np.empty((n, self._cap), np.int32)
+            _query(pos, rad, self.skin, lo, hi, mask, bucket_start, e_idx, e_key, e_lo, e_pos,
+                   out, count)
+            most = int(count.max())
+            if most <= self._cap:
+                break
+            self._cap = most + 8
         start = np.zeros(n + 1, np.int64)
-        dummy = np.zeros(0, np.int32)
-        _query(pos, rad, self.skin, lo, hi, mask, bucket_start, entry_bubble, entry_key,
-               start, dummy, False)
-        np.cumsum(start, out=start)
+        np.cumsum(count, out=start[1:])
         index = np.empty(int(start[-1]), np.int32)
-        _query(pos, rad, self.skin, lo, hi, mask, bucket_start, entry_bubble, entry_key,
-               start, index, True)
+        _compact(count, out, start, index)
+        if most < self._cap // 3 and self._cap > 32:
+            self._cap = max(32, 2 * most)
         self.start, self.index = start, index

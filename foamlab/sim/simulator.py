@@ -71,6 +71,12 @@ class Simulator:
         return self._snapshot[4]
 
     @property
+    def scene(self) -> Scene:
+        """The scene with the current parameters, including changes not yet applied."""
+        with self._lock:
+            return self._pending_scene if self._pending else self._scene
+
+    @property
     def effects(self) -> list[str]:
         return list(self._effects)
 
@@ -97,7 +103,7 @@ class Simulator:
             raise PresetError(unknown[0], f"not a live parameter; allowed: {', '.join(LIVE_PARAMS)}")
         with self._lock:
             merged = {**self._pending, **changes}
-            scene = _changed_scene(self.scene, merged)  # raises PresetError naming the field
+            scene = _changed_scene(self._scene, merged)  # raises PresetError naming the field
             _accuracy.resolve(scene.accuracy)
             self._pending = merged
             self._pending_scene = scene
@@ -117,7 +123,7 @@ class Simulator:
         e = 0.0
         if len(rad) > 1:
             self._nl.update(pos, rad)
-            e += forces.pair_energy(pos, rad, self._nl.start, self._nl.index, self.scene.foam.k_r)
+            e += forces.pair_energy(pos, rad, self._nl.start, self._nl.index, self._scene.foam.k_r)
         if self._surf.count:
             s = self._surf
             e += forces.object_energy(pos, rad, s.kind, s.at(self.t), s.coef)
@@ -125,7 +131,7 @@ class Simulator:
 
     # ------------------------------------------------------------------ pipeline assembly
     def _configure(self, scene: Scene) -> None:
-        self.scene = scene
+        self._scene = scene
         f = scene.foam
         acc = _accuracy.resolve(scene.accuracy)
         self.accuracy = acc
@@ -179,7 +185,7 @@ class Simulator:
         """``v(t, p)``: the massless velocities (§4.4) of positions ``y`` at time ``t``."""
         ph = self.stats["phase_seconds"]
         rad, n = self._rad, len(self._rad)
-        f = self.scene.foam
+        f = self._scene.foam
         F = np.empty((n, 3))
         lam = np.zeros(n)
         t0 = time.perf_counter()
@@ -264,7 +270,7 @@ class Simulator:
             self._apply_pending()
 
     def _events(self, h: float) -> None:
-        f = self.scene.foam
+        f = self._scene.foam
         changed = False
         if "rupture" in self._effects and len(self._rad):
             keep = events.rupture_mask(self.rng, len(self._rad), f.rupture_rate, h)
@@ -317,7 +323,7 @@ def _changed_scene(scene: Scene, changes: dict) -> Scene:
             for s in foam["sources"]:
                 s["rate"] = v
         elif k == "gravity":
-            foam["gravity"] = list(np.asarray(v, dtype=float).reshape(-1)) \
+            foam["gravity"] = np.asarray(v, dtype=float).reshape(-1).tolist() \
                 if isinstance(v, (list, tuple, np.ndarray)) else v
         else:
             foam[k] = float(v) if isinstance(v, (int, np.integer, np.floating)) \

@@ -55,3 +55,25 @@ def test_unequal_radii_cost_scales_with_volume_not_quadratically():
         per.append(nl.cells_entered / n)
         assert listed(nl) == brute(pos, rad, 0.1) if n == 2000 else True
     assert per[1] < 1.5 * per[0]
+
+
+def test_a_foam_moving_as_a_whole_keeps_its_list():
+    rng = np.random.default_rng(2)
+    pos = rng.uniform(0, 5, (200, 3))
+    rad = np.full(200, 0.4)
+    nl = NeighbourList(skin=0.2)
+    nl.update(pos, rad)
+    before = listed(nl)
+    shifted = pos + [3.0, -1.0, 0.5]
+    shifted[3] += [0.05, 0, 0]
+    assert not nl.update(shifted, rad)  # relative motion below half the skin: still valid
+    assert brute(shifted, rad, 0.0) <= before  # and every contact is in the list
+
+
+def test_crowded_bubbles_grow_the_room_per_bubble():
+    rng = np.random.default_rng(3)
+    pos = rng.uniform(0, 2, (400, 3))  # about 100 neighbours each, more than the initial room
+    rad = np.full(400, 0.5)
+    nl = NeighbourList(skin=0.1)
+    nl.build(pos, rad)
+    assert listed(nl) == brute(pos, rad, 0.1)
