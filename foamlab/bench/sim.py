@@ -1,0 +1,633 @@
+"""``python -m foamlab bench sim``: what one simulation step costs, and against what.
+
+Every figure is a median over repeats, and every comparison is a ratio against a baseline timed in
+the same run on the same machine (figures vary by up to 25% between runs; see
+``/work/shared/notes/anchors.md``). Nothing here asserts a time. Sections:
+
+1. per-step cost (ms a step, ns a bubble-step) at each accuracy level, for a foam like anchors.md's;
+2. the same foam stepped by the plain numpy/scipy reference (``foamlab.sim.reference.step``, explicit
+   Euler + Jacobi-preconditioned CG to 1e-6), and reference / foamlab (target >= 20x at N = 10,000);
+3. scaling: ns a bubble-step at the largest N over that at 3,000 (target <= 1.5);
+4. effects: the step with one effect switched off (or on) at a time, with the phase split;
+5. frame cost of each preset in ``presets/*.json`` at ``balanced`` (target: slide-3000 <= 40 ms);
+6. peak memory at the largest N (target <= 1 GB);
+7. numba compile time, cold (empty cache folder) and cached;
+8. LAMMPS side by side (``--lammps``; only when the ``lammps`` module imports; never a dependency).
+
+The foam (§4, anchors.md): radii normal(1, 0.12), packing fraction 0.7 in a cube that is also the
+box container, ``k_r 1, k_a 0.3, k_v 1, k_air 0.1``, gravity ``(0, 0, -0.1)``; fixed-step levels
+step ``dt = 0.01``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import glob
+import json
+import math
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+
+from ..scene import Scene
+
+LEVELS = ("draft", "balanced", "accurate")
+FULL_SIZES = (1_000, 3_000, 10_000, 30_000, 100_000)
+QUICK_SIZES = (1_000, 10_000)
+EFFECTS_N = 10_000
+DT = 0.01
+PACKING = 0.7
+RADIUS_MEAN, RADIUS_STD = 1.0, 0.12
+# "matched": foamlab taking the reference's own step (explicit Euler, CG to 1e-6, dt 0.01)
+MATCHED = {"level": "draft", "integrator": "euler", "solver": "cg", "solver_tol": 1e-6,
+           "cg_max_iter": 10_000}
+REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+
+class UsageError(Exception):
+    """Bad command-line input: reported as one line, exit status 2."""
+
+
+# ------------------------------------------------------------------------------------- scenes
+
+def cube_side(n: int, packing: float = PACKING, mean: float = RADIUS_MEAN,
+              std: float = RADIUS_STD) -> float:
+    """Side L of the cube holding ``n`` bubbles at ``packing``: ``n 4/3 pi E[r^3] = packing L^3``
+    with ``E[r^3] = mean^3 + 3 mean std^2`` for normal radii."""
+    return (n * 4.0 / 3.0 * math.pi * (mean ** 3 + 3 * mean * std ** 2) / packing) ** (1.0 / 3.0)
+
+
+def foam_scene(n: int, accuracy="balanced", *, k_a: float = 0.3, k_v: float = 1.0,
+               k_air: float = 0.1, gravity=(0.0, 0.0, -0.1), objects: bool = True,
+               rupture_rate: float = 0.0, source_rate: float = 0.0, seed: int = 0) -> Scene:
+    """The benchmark foam: ``n`` bubbles in a cube of packing fraction 0.7, which is also the box
+    container (``objects=False`` drops it); a source, if any, fills the top tenth of the cube."""
+    L = cube_side(n)
+    box = [[0.0, 0.0, 0.0], [L, L, L]]
+    foam = {"k_r": 1.0, "k_a": k_a, "k_v": k_v, "k_air": k_air, "gravity": list(gravity),
+            "rupture_rate": rupture_rate,
+            "initial": {"count": n, "box": box, "radius_mean": RADIUS_MEAN,
+                        "radius_std": RADIUS_STD, "seed": seed}}
+    if source_rate > 0:
+        foam["sources"] = [{"rate": source_rate, "box": [[0.0, 0.0, 0.9 * L], [L, L, L]],
+                            "radius_mean": RADIUS_MEAN, "radius_std": RADIUS_STD}]
+    objs = [{"kind": "box", "min": box[0], "max": box[1], "k_of": 1.0}] if objects else []
+    return Scene.from_dict({"name": f"bench-{n}", "foam": foam, "objects": objs,
+                            "accuracy": accuracy})
+
+
+# ------------------------------------------------------------------------------------- timing
+
+def _steps_for(n: int) -> int:
+    """Fixed steps per timed repeat: enough wall time to time, little at large N."""
+    return max(3, min(50, int(200_000 / max(n, 1))))
+
+
+def time_simulator(scene: Scene, repeats: int, steps: int, warmup_s: float = 0.05):
+    """Advance a fresh ``Simulator`` by ``warmup_s`` (compiles, relaxes the packing), then
+    ``repeats`` times by ``steps * DT`` seconds. Returns a dict: ``ms_step`` (median over repeats of
+    wall / accepted steps), ``steps`` and ``rejected`` (per repeat, mean), ``rebuilds`` (per step),
+    ``phases`` (ms a step, from ``stats["phase_seconds"]``), ``effects``, ``n`` and the simulator."""
+    from .. import Simulator
+
+    sim = Simulator(scene, seed=0)
+    if warmup_s > 0:
+        sim.advance(warmup_s)
+    per_step, steps_taken, rejected = [], [], []
+    st = sim.stats
+    s0, r0, b0 = st["steps"], st["rejected_steps"], st["neighbour_rebuilds"]
+    ph0 = dict(st["phase_seconds"])
+    wall_total = 0.0
+    for _ in range(repeats):
+        a, rj = st["steps"], st["rejected_steps"]
+        t0 = time.perf_counter()
+        sim.advance(steps * DT)
+        wall = time.perf_counter() - t0
+        wall_total += wall
+        k = st["steps"] - a
+        steps_taken.append(k)
+        rejected.append(st["rejected_steps"] - rj)
+        per_step.append(wall / max(k, 1))
+    total_steps = max(st["steps"] - s0, 1)
+    phases = {p: (st["phase_seconds"][p] - ph0.get(p, 0.0)) * 1e3 / total_steps
+              for p in st["phase_seconds"]}
+    phases["other"] = wall_total * 1e3 / total_steps - sum(phases.values())
+    return {"ms_step": statistics.median(per_step) * 1e3, "ms_step_min": min(per_step) * 1e3,
+            "steps": statistics.mean(steps_taken), "rejected": statistics.mean(rejected),
+            "rebuilds": (st["neighbour_rebuilds"] - b0) / total_steps,
+            "phases": phases, "effects": list(st.get("effects", [])),
+            "n": len(sim.state.radii), "sim": sim}
+
+
+def time_reference(scene: Scene, state, repeats: int):
+    """``repeats`` explicit-Euler steps of ``foamlab.sim.reference.step`` (CG, rtol 1e-6) from
+    ``state``; median ms a step, the contacts / forces / solve split and CG iterations a step."""
+    from ..sim import reference
+
+    p, r, ids, t = state.positions.copy(), state.radii, state.ids, state.time
+    walls, timings, iters = [], {}, []
+    for _ in range(repeats):
+        info = {}
+        t0 = time.perf_counter()
+        v = reference.velocities_cg(scene, p, r, ids, t, timings=timings, info=info)
+        p = p + DT * v
+        walls.append(time.perf_counter() - t0)
+        t += DT
+        iters.append(info.get("iterations", 0))
+    split = {k: v * 1e3 / repeats for k, v in timings.items()}
+    return {"ms_step": statistics.median(walls) * 1e3, "split": split,
+            "iterations": statistics.mean(iters)}
+
+
+# -------------------------------------------------------------------------------------- tables
+
+class Report:
+    """Tables printed as they come (rich, when it imports) and kept for ``--markdown``."""
+
+    def __init__(self, markdown: str | None):
+        self.markdown = markdown
+        self.parts: list[str] = []
+        try:
+            from rich.console import Console
+
+            self.console = Console(width=max(160, Console().width))
+        except ImportError:  # pragma: no cover - rich is installed with foamlab's venv
+            self.console = None
+
+    def text(self, line: str) -> None:
+        self.parts.append(line + "\n")
+        print(line, flush=True)
+
+    def table(self, title: str, headers: list[str], rows: list[list], notes: list[str] = ()):
+        rows = [[_cell(c) for c in row] for row in rows]
+        md = [f"### {title}", "", "| " + " | ".join(headers) + " |",
+              "| " + " | ".join("---" for _ in headers) + " |"]
+        md += ["| " + " | ".join(row) + " |" for row in rows]
+        md += [""] + [f"{n}  " for n in notes] + [""]
+        self.parts.append("\n".join(md) + "\n")
+        if self.console is not None:
+            from rich.table import Table
+
+            t = Table(title=title, title_justify="left")
+            for h in headers:
+                t.add_column(h, justify="right" if h != headers[0] else "left")
+            for row in rows:
+                t.add_row(*row)
+            self.console.print(t)
+            for n in notes:
+                self.console.print(n, markup=False, highlight=False)
+            self.console.print()
+        else:  # pragma: no cover
+            print("\n".join(md), flush=True)
+        sys.stdout.flush()
+
+    def save(self) -> None:
+        if self.markdown:
+            from ..state import atomic_write_bytes
+
+            atomic_write_bytes(self.markdown, "\n".join(self.parts).encode())
+
+
+def _cell(x) -> str:
+    if isinstance(x, float):
+        if not math.isfinite(x):
+            return "-"
+        if x == 0:
+            return "0"
+        if abs(x) >= 100:
+            return f"{x:,.0f}"
+        if abs(x) >= 10:
+            return f"{x:.1f}"
+        if abs(x) >= 0.01:
+            return f"{x:.2f}"
+        return f"{x:.2g}"
+    if isinstance(x, int):
+        return f"{x:,}"
+    return str(x)
+
+
+def _verdict(value: float, target: float, smaller_is_better: bool) -> str:
+    if not math.isfinite(value):
+        return "n/a"
+    ok = value <= target if smaller_is_better else value >= target
+    return "meets" if ok else "misses"
+
+
+# ------------------------------------------------------------------------------------ sections
+
+def section_steps(rep: Report, sizes, repeats):
+    """1: ms a step and ns a bubble-step, per size and level."""
+    results = {}
+    rows = []
+    for n in sizes:
+        for level in LEVELS:
+            res = time_simulator(foam_scene(n, level), repeats, _steps_for(n))
+            results[(n, level)] = res
+            ns = res["ms_step"] * 1e6 / n
+            ph = res["phases"]
+            rows.append([n, level, res["ms_step"], res["ms_step_min"], ns, res["steps"],
+                         res["rejected"],
+                         res["rebuilds"], ph.get("neighbours", 0.0) + ph.get("contacts", 0.0),
+                         ph.get("forces", 0.0) + ph.get("objects", 0.0), ph.get("velocity", 0.0)])
+            res.pop("sim")
+    rep.table("1. Per-step cost (foamlab)",
+              ["N", "level", "ms/step", "min ms/step", "ns/bubble-step", "steps/repeat",
+               "rejected/repeat",
+               "rebuilds/step", "neighbours+contacts ms", "forces+objects ms", "velocity ms"],
+              rows, [f"Median over {repeats} repeats after a 0.05 s warm-up; per step = wall / "
+                     "accepted steps (rejected steps' cost included). Phases from "
+                     "sim.stats['phase_seconds'], ms a step. min = the least disturbed repeat "
+                     "(other processes on the machine inflate the median)."])
+    return results
+
+
+def section_reference(rep: Report, sizes, repeats, sim_results):
+    """2: the numpy reference on the same foam, and reference / foamlab."""
+    from .. import Simulator
+
+    rows = []
+    ratios = {}
+    for n in sizes:
+        scene = foam_scene(n, "balanced")
+        sim = Simulator(scene, seed=0)
+        sim.advance(0.05)  # the same relaxed foam foamlab is timed on
+        ref = time_reference(scene, sim.state, max(1, min(repeats, 3) if n >= 30_000 else repeats))
+        matched = time_simulator(foam_scene(n, MATCHED), repeats, _steps_for(n))
+        sp = ref["split"]
+        row = [n, ref["ms_step"], f"{sp.get('contacts', 0):.1f} / {sp.get('forces', 0):.1f} / "
+               f"{sp.get('solve', 0):.1f}", ref["iterations"] / 3, matched["ms_step"],
+               ref["ms_step"] / matched["ms_step"]]
+        ratios[(n, "matched")] = ref["ms_step"] / matched["ms_step"]
+        for level in LEVELS:
+            r = ref["ms_step"] / sim_results[(n, level)]["ms_step"]
+            ratios[(n, level)] = r
+            row.append(r)
+        rows.append(row)
+    notes = ["reference = foamlab.sim.reference.step (cKDTree + scipy.sparse Jacobi-preconditioned "
+             "CG to 1e-6, explicit Euler, dt 0.01); matched = foamlab with the same method "
+             "(euler, CG 1e-6, dt 0.01). Ratios are reference ms / foamlab ms (larger: foamlab "
+             "faster); a balanced step (Heun) evaluates the velocities twice."]
+    if EFFECTS_N in sizes:
+        notes.append(f"Target >= 20x at N = {EFFECTS_N:,}: matched {ratios[(EFFECTS_N, 'matched')]:.1f}x "
+                     f"({_verdict(ratios[(EFFECTS_N, 'matched')], 20, False)}), balanced "
+                     f"{ratios[(EFFECTS_N, 'balanced')]:.1f}x "
+                     f"({_verdict(ratios[(EFFECTS_N, 'balanced')], 20, False)}).")
+    rep.table("2. Numpy reference vs foamlab",
+              ["N", "reference ms/step", "contacts / forces / solve ms", "CG its/component",
+               "matched ms/step", "ref/matched", "ref/draft", "ref/balanced", "ref/accurate"],
+              rows, notes)
+    return ratios
+
+
+def section_scaling(rep: Report, sizes, sim_results):
+    """3: ns a bubble-step at the largest N over that at 3,000 (or the smallest measured)."""
+    big = max(sizes)
+    small = 3_000 if 3_000 in sizes and big > 3_000 else min(sizes)
+    rows = []
+    for level in LEVELS:
+        a = sim_results[(small, level)]["ms_step"] * 1e6 / small
+        b = sim_results[(big, level)]["ms_step"] * 1e6 / big
+        ratio = b / a
+        verdict = _verdict(ratio, 1.5, True) if (small, big) == (3_000, 100_000) else "n/a"
+        rows.append([level, a, b, ratio, verdict])
+    rep.table(f"3. Scaling: ns/bubble-step at N = {big:,} over N = {small:,}",
+              ["level", f"ns @ {small:,}", f"ns @ {big:,}", "ratio", "target <= 1.5 (100k / 3k)"],
+              rows)
+
+
+EFFECT_VARIANTS = [
+    ("all (k_a, k_v, objects, gravity)", {}),
+    ("k_a = 0", {"k_a": 0.0}),
+    ("k_v = 0", {"k_v": 0.0}),
+    ("no objects", {"objects": False}),
+    ("no gravity", {"gravity": (0.0, 0.0, 0.0)}),
+    ("rupture 0.05/s + source 200/s on", {"rupture_rate": 0.05, "source_rate": 200.0}),
+]
+
+
+def section_effects(rep: Report, repeats, n=EFFECTS_N, level="balanced"):
+    """4: one effect off (or rupture/sources on) at a time, at N = 10,000, ``balanced``."""
+    rows = []
+    base = None
+    for label, kw in EFFECT_VARIANTS:
+        res = time_simulator(foam_scene(n, level, **kw), repeats, _steps_for(n))
+        res.pop("sim")
+        base = base or res["ms_step"]
+        ph = res["phases"]
+        extra = [e for e in res["effects"] if e not in ("repulsion", "air")]
+        rows.append([label, " ".join(extra), res["ms_step"],
+                     res["ms_step"] / base] +
+                    [ph.get(p, 0.0) for p in ("neighbours", "contacts", "forces", "objects",
+                                               "velocity", "events", "other")])
+    rep.table(f"4. Effects at N = {n:,}, {level}",
+              ["variant", "effects besides repulsion, air", "ms/step", "vs all", "neighbours",
+               "contacts",
+               "forces", "objects", "velocity", "events", "other"],
+              rows, ["Phase columns: ms a step from sim.stats['phase_seconds']; other = wall - "
+                     "phases (integrator, Python)."])
+
+
+def section_presets(rep: Report, repeats, folder=None):
+    """5: one 1/25-s frame of each preset at ``balanced``."""
+    from .. import Simulator
+
+    folder = folder or os.path.join(REPO, "presets")
+    paths = sorted(glob.glob(os.path.join(folder, "*.json")))
+    rows = []
+    for path in paths:
+        name = os.path.splitext(os.path.basename(path))[0]
+        try:
+            scene = Scene.load(path).replace(accuracy="balanced")
+            sim = Simulator(scene, seed=0)
+            sim.advance(1 / 25)  # warm-up frame
+            walls, steps = [], []
+            for _ in range(repeats):
+                s0 = sim.stats["steps"]
+                t0 = time.perf_counter()
+                sim.advance(1 / 25)
+                walls.append(time.perf_counter() - t0)
+                steps.append(sim.stats["steps"] - s0)
+            ms = statistics.median(walls) * 1e3
+            target = _verdict(ms, 40, True) if name.startswith("slide-3000") else ""
+            rows.append([name, sim.stats.get("count", 0), ms, statistics.mean(steps), target])
+        except Exception as e:  # a broken preset is a finding, not a crash of the benchmark
+            rows.append([name, "-", "-", "-", f"error: {type(e).__name__}: {e}"[:120]])
+    if not rows:
+        rep.text(f"5. Frame cost: no presets in {folder}; skipped.\n")
+        return
+    rep.table("5. Frame cost of the presets (balanced, one 1/25-s frame)",
+              ["preset", "bubbles", "ms/frame", "steps/frame", "target (slide-3000 <= 40 ms)"],
+              rows, [f"Median over {repeats} frames after one warm-up frame."])
+
+
+_MEMORY_CODE = r"""
+import json, resource, sys, time, tracemalloc
+from foamlab.bench.sim import foam_scene
+from foamlab import Simulator
+before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+Simulator(foam_scene(300, "balanced")).advance(0.02)   # compile outside the traced part
+base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+tracemalloc.start()
+sim = Simulator(foam_scene(int(sys.argv[1]), sys.argv[2]), seed=0)
+sim.advance(0.05)
+cur, peak = tracemalloc.get_traced_memory()
+print(json.dumps({"traced_peak": peak, "maxrss_kb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss,
+                  "import_compile_rss_kb": base}))
+"""
+
+
+def _run_python(code: str, args=(), env=None, timeout=900):
+    """Run ``code`` in a fresh interpreter (repository on the path); its last stdout line is JSON."""
+    e = dict(os.environ)
+    e["PYTHONPATH"] = REPO + (os.pathsep + e["PYTHONPATH"] if e.get("PYTHONPATH") else "")
+    e.update(env or {})
+    t0 = time.perf_counter()
+    p = subprocess.run([sys.executable, "-c", code, *map(str, args)], capture_output=True,
+                       text=True, env=e, timeout=timeout)
+    wall = time.perf_counter() - t0
+    if p.returncode != 0:
+        tail = (p.stderr.strip().splitlines() or ["?"])[-1]
+        raise RuntimeError(f"subprocess failed ({p.returncode}): {tail}")
+    return json.loads(p.stdout.strip().splitlines()[-1]), wall
+
+
+def section_memory(rep: Report, n):
+    """6: tracemalloc peak (numpy allocations) and the process's peak RSS, in a fresh process."""
+    rows = []
+    for level in ("balanced", "accurate"):
+        try:
+            m, _ = _run_python(_MEMORY_CODE, [n, level])
+            rss = m["maxrss_kb"] / 1024
+            rows.append([n, level, m["traced_peak"] / 2 ** 20, m["import_compile_rss_kb"] / 1024,
+                         rss, _verdict(rss, 1024, True) if n >= 100_000 else "n/a"])
+        except Exception as e:
+            rows.append([n, level, "-", "-", "-", f"error: {e}"[:120]])
+    rep.table(f"6. Peak memory at N = {n:,}",
+              ["N", "level", "tracemalloc peak MiB", "RSS after import+compile MiB",
+               "peak RSS MiB", "target <= 1 GB"],
+              rows, ["tracemalloc sees allocations made from Python (numpy arrays created "
+                     "outside numba); arrays numba allocates inside its kernels are only in the "
+                     "RSS. Peak RSS (resource.getrusage ru_maxrss) includes the interpreter, "
+                     "numpy, scipy, numba and LLVM."])
+
+
+_COMPILE_CODE = r"""
+import json, time
+t0 = time.perf_counter()
+import foamlab
+from foamlab.bench.sim import foam_scene
+t1 = time.perf_counter()
+for level in ("draft", "balanced", "accurate"):
+    foamlab.Simulator(foam_scene(200, level), seed=0).advance(0.02)
+t2 = time.perf_counter()
+print(json.dumps({"import": t1 - t0, "first_runs": t2 - t1}))
+"""
+
+
+def section_compile(rep: Report):
+    """7: import + first small run of each level, with an empty numba cache and then cached."""
+    rows = []
+    with tempfile.TemporaryDirectory(prefix="foamlab-numba-cache-") as cache:
+        for label in ("cold (empty NUMBA_CACHE_DIR)", "cached (same folder)"):
+            try:
+                m, wall = _run_python(_COMPILE_CODE, env={"NUMBA_CACHE_DIR": cache})
+                rows.append([label, m["import"], m["first_runs"], wall])
+            except Exception as e:
+                rows.append([label, "-", "-", f"error: {e}"[:120]])
+    rep.table("7. Numba compile time (s)",
+              ["cache", "import foamlab", "Simulator(200).advance(0.02) x 3 levels",
+               "whole subprocess"], rows,
+              ["Each row is a fresh interpreter; both use the same temporary cache folder."])
+
+
+_LAMMPS_CODE = r"""
+import json, math, os, sys, tempfile, time
+import numpy as np
+from lammps import lammps
+from foamlab.bench.sim import foam_scene
+n, steps, threads = int(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3])
+st = foam_scene(n, "draft").initial_state()
+p, r = st.positions, st.radii
+# bin the radii into atom types; harmonic/cut: E = k (rc - d)^2, F = 2 k (rc - d) for d < rc;
+# foamlab's repulsion k_r (1 - d/R) = (k_r / R)(R - d): k = k_r / (2 R), rc = R = r_i + r_j.
+T = 16
+edges = np.linspace(r.min(), r.max() + 1e-9, T + 1)
+typ = np.clip(np.searchsorted(edges, r, side="right") - 1, 0, T - 1)
+centre = 0.5 * (edges[:-1] + edges[1:])
+lo, hi = p.min(0) - 3, p.max(0) + 3
+d = tempfile.mkdtemp()
+with open(os.path.join(d, "foam.data"), "w") as f:
+    f.write(f"foam\n\n{n} atoms\n{T} atom types\n\n")
+    for a in range(3):
+        f.write(f"{lo[a]} {hi[a]} {'xyz'[a]}lo {'xyz'[a]}hi\n")
+    f.write("\nMasses\n\n" + "".join(f"{t + 1} 1.0\n" for t in range(T)))
+    f.write("\nAtoms # atomic\n\n")
+    f.write("".join(f"{i + 1} {typ[i] + 1} {p[i, 0]} {p[i, 1]} {p[i, 2]}\n" for i in range(n)))
+args = ["-log", "none", "-screen", "none", "-nocite"]
+if threads > 1:
+    args += ["-sf", "omp", "-pk", "omp", str(threads)]
+lmp = lammps(cmdargs=args)
+cmds = ["units lj", "atom_style atomic", "boundary s s s", f"read_data {os.path.join(d, 'foam.data')}",
+        f"pair_style harmonic/cut"]
+for a in range(T):
+    for b in range(a, T):
+        R = centre[a] + centre[b]
+        cmds.append(f"pair_coeff {a + 1} {b + 1} {1.0 / (2 * R)} {R}")
+cmds += ["neighbor 0.3 bin", "neigh_modify delay 0 every 1 check yes",
+         "fix damp all viscous 0.1", "fix move all nve", "timestep 0.01", "thermo 0", "run 0"]
+for c in cmds:
+    lmp.command(c)
+t0 = time.perf_counter()
+lmp.command(f"run {steps}")
+wall = time.perf_counter() - t0
+print(json.dumps({"ms_step": wall * 1e3 / steps, "version": lmp.version()}))
+"""
+
+
+def _lammps_env():
+    lib = os.path.join(sys.prefix, "lib")
+    ld = os.environ.get("LD_LIBRARY_PATH", "")
+    return {"LD_LIBRARY_PATH": lib + (os.pathsep + ld if ld else ""), "OMP_NUM_THREADS": "2"}
+
+
+def section_lammps(rep: Report, sizes, repeats, enabled: bool):
+    """8: LAMMPS (harmonic/cut repulsion, viscous damping) vs foamlab at k_v = 0, k_a = 0."""
+    if not enabled:
+        rep.text("8. LAMMPS: skipped (pass --lammps).\n")
+        return
+    try:
+        _run_python("import json, lammps; print(json.dumps(1))", env=_lammps_env(), timeout=120)
+    except Exception:
+        rep.table("8. LAMMPS side by side", ["N", "LAMMPS"], [["-", "not installed"]],
+                  ["The 'lammps' Python module does not import (try pip install 'lammps[mpi]'; "
+                   "it is not a foamlab dependency)."])
+        return
+    rows = []
+    for n in [s for s in sizes if s >= 10_000] or [max(sizes)]:
+        steps = max(20, min(500, int(2_000_000 / n)))
+        lam = {}
+        for threads in (1, 2):
+            try:
+                walls = [_run_python(_LAMMPS_CODE, [n, steps, threads], env=_lammps_env())[0]
+                         for _ in range(max(1, min(repeats, 3)))]
+                lam[threads] = statistics.median(w["ms_step"] for w in walls)
+            except Exception as e:
+                lam[threads] = float("nan")
+                rep.text(f"LAMMPS N={n} threads={threads}: {e}"[:200])
+        fl = {}
+        for level in ("draft", "balanced"):
+            res = time_simulator(foam_scene(n, level, k_a=0.0, k_v=0.0, objects=False,
+                                            gravity=(0.0, 0.0, 0.0)), repeats, _steps_for(n))
+            fl[level] = res["ms_step"]
+        rows.append([n, lam[1], lam[2], fl["draft"], fl["balanced"],
+                     fl["draft"] / lam[2] if math.isfinite(lam[2]) else float("nan")])
+    rep.table("8. LAMMPS side by side (repulsion + drag only)",
+              ["N", "LAMMPS 1 thread ms/step", "LAMMPS 2 OpenMP ms/step", "foamlab draft ms/step",
+               "foamlab balanced ms/step", "foamlab draft / LAMMPS 2 threads"],
+              rows, ["LAMMPS: pair_style harmonic/cut (radii in 16 type bins), neighbour skin 0.3, "
+                     "fix viscous 0.1 + fix nve (mass 1), dt 0.01, shrink-wrapped box. foamlab: "
+                     "k_a = 0, k_v = 0, no objects, no gravity (repulsion and air drag). LAMMPS "
+                     "has no velocity solve; foamlab's draft here takes one Euler step."])
+
+
+# --------------------------------------------------------------------------------------- CLI
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):
+        raise UsageError(message)
+
+
+def _parse(argv):
+    ap = _Parser(prog="foamlab bench sim", description="Time the simulation (see module doc).")
+    ap.add_argument("--quick", action="store_true", help="N = 1,000 and 10,000 only, 3 repeats")
+    ap.add_argument("--sizes", help="comma-separated bubble counts (default 1000,...,100000)")
+    ap.add_argument("--repeats", type=int, help="timed repeats per figure (default 5; quick 3)")
+    ap.add_argument("--lammps", action="store_true", help="time LAMMPS side by side if installed")
+    ap.add_argument("--markdown", metavar="FILE", help="also write the tables to FILE (atomically)")
+    ap.add_argument("--presets", metavar="DIR", help="preset folder (default: the repository's)")
+    ap.add_argument("--skip", default="", help="comma-separated sections to skip (1-8)")
+    a = ap.parse_args(argv)
+    if a.sizes is not None:
+        try:
+            sizes = tuple(int(s) for s in a.sizes.split(",") if s.strip())
+        except ValueError:
+            raise UsageError(f"--sizes: expected comma-separated integers, got {a.sizes!r}") from None
+        if not sizes or any(s < 2 or s > 5_000_000 for s in sizes):
+            raise UsageError(f"--sizes: each size must be between 2 and 5,000,000, got {a.sizes!r}")
+    else:
+        sizes = QUICK_SIZES if a.quick else FULL_SIZES
+    a.sizes = tuple(sorted(set(sizes)))
+    if a.repeats is None:
+        a.repeats = 3 if a.quick else 5
+    if not 1 <= a.repeats <= 1000:
+        raise UsageError(f"--repeats: must be between 1 and 1000, got {a.repeats}")
+    if a.markdown:
+        folder = os.path.dirname(os.path.abspath(a.markdown))
+        if not os.path.isdir(folder):
+            raise UsageError(f"--markdown: folder {folder} does not exist")
+    if a.presets and not os.path.isdir(a.presets):
+        raise UsageError(f"--presets: {a.presets} is not a folder")
+    try:
+        a.skip = {int(s) for s in a.skip.split(",") if s.strip()}
+    except ValueError:
+        raise UsageError(f"--skip: expected section numbers 1-8, got {a.skip!r}") from None
+    if not a.skip <= set(range(1, 9)):
+        raise UsageError(f"--skip: expected section numbers 1-8, got {sorted(a.skip)}")
+    if {2, 3} - a.skip and 1 in a.skip:
+        raise UsageError("--skip: sections 2 and 3 need section 1")
+    return a
+
+
+def run(argv: list[str]) -> int:
+    """``foamlab bench sim [--quick] [--sizes ...] [--repeats R] [--lammps] [--markdown FILE]``."""
+    try:
+        a = _parse(list(argv))
+    except UsageError as e:
+        print(f"foamlab bench sim: {e}", file=sys.stderr)
+        return 2
+    except SystemExit as e:  # --help
+        return int(e.code or 0)
+
+    import numba
+    import numpy
+
+    import foamlab
+
+    rep = Report(a.markdown)
+    load = os.getloadavg()
+    rep.text(f"# foamlab bench sim ({time.strftime('%Y-%m-%d %H:%M')})\n")
+    rep.text(f"foamlab {foamlab.__version__}, numpy {numpy.__version__}, numba {numba.__version__}"
+             f" ({numba.get_num_threads()} threads), {os.cpu_count()} CPUs; load average at "
+             f"start {load[0]:.2f}. Sizes {', '.join(f'{s:,}' for s in a.sizes)}; "
+             f"{a.repeats} repeats.\n")
+    try:
+        # compile everything once before any timing
+        for level in LEVELS:
+            foamlab.Simulator(foam_scene(200, level)).advance(0.02)
+        foamlab.Simulator(foam_scene(200, MATCHED)).advance(0.02)
+        results = section_steps(rep, a.sizes, a.repeats) if 1 not in a.skip else {}
+        if 2 not in a.skip:
+            section_reference(rep, a.sizes, a.repeats, results)
+        if 3 not in a.skip:
+            section_scaling(rep, a.sizes, results)
+        if 4 not in a.skip:
+            section_effects(rep, a.repeats)
+        if 5 not in a.skip:
+            section_presets(rep, a.repeats, a.presets)
+        if 6 not in a.skip:
+            section_memory(rep, 100_000)
+        if 7 not in a.skip:
+            section_compile(rep)
+        if 8 not in a.skip:
+            section_lammps(rep, a.sizes, a.repeats, a.lammps)
+    except KeyboardInterrupt:
+        print("foamlab bench sim: interrupted", file=sys.stderr)
+        rep.save()
+        return 130
+    load = os.getloadavg()
+    rep.text(f"Load average at the end {load[0]:.2f} (other work on the machine skews the times).")
+    rep.save()
+    return 0

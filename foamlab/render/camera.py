@@ -1,0 +1,94 @@
+"""A pinhole camera: position, look-at point, up, vertical field of view; rays through pixels.
+
+Pixel ``(x, y)`` (x right, y down, the image's row-major order) at sub-pixel offset ``(u, v)`` in
+[0, 1) looks along ``normalise(f + a tan(fov/2) (2 (x + u)/W - 1) r + tan(fov/2) (1 - 2 (y + v)/H) u')``
+with ``f`` the unit forward direction, ``r = f x up`` normalised, ``u' = r x f``, ``a = W / H``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from ..scene import Box, Convex, Prism, Sphere
+
+
+def camera_array(cam: dict, width: int, height: int) -> np.ndarray:
+    """(14,) float64: position, forward, right, true up, tan(fov/2), aspect."""
+    pos = np.asarray(cam["position"], float)
+    f = np.asarray(cam["look_at"], float) - pos
+    f /= np.linalg.norm(f)
+    up = np.asarray(cam.get("up", (0.0, 0.0, 1.0)), float)
+    r = np.cross(f, up)
+    r /= np.linalg.norm(r)
+    u = np.cross(r, f)
+    return np.concatenate([pos, f, r, u, [math.tan(math.radians(cam["fov"]) / 2), width / height]])
+
+
+@njit(cache=True, _nrt=False)
+def camera_ray(cam, px, py, width, height):
+    """Unit direction of the ray through image point (px, py) in pixels (see module docstring)."""
+    th = cam[12]
+    a = (2.0 * px / width - 1.0) * th * cam[13]
+    b = (1.0 - 2.0 * py / height) * th
+    dx = cam[3] + a * cam[6] + b * cam[9]
+    dy = cam[4] + a * cam[7] + b * cam[10]
+    dz = cam[5] + a * cam[8] + b * cam[11]
+    n = math.sqrt(dx * dx + dy * dy + dz * dz)
+    return dx / n, dy / n, dz / n
+
+
+def scene_up(scene) -> np.ndarray:
+    """Up for framing: against gravity when the foam has gravity, else +z."""
+    g = np.asarray(scene.foam.gravity, float)
+    n = np.linalg.norm(g)
+    return -g / n if n > 0 else np.array([0.0, 0.0, 1.0])
+
+
+def auto_frame(scene, state, fov: float, aspect: float, up=None) -> dict:
+    """A camera that frames the foam (and the sphere obstacles and closed containers that are
+    drawn): it looks at the centre of their bounding box from the front, 30 degrees above the
+    horizontal and 25 degrees to the side, far enough that the bounding sphere fits the view."""
+    lo, hi = [], []
+    if state is not None and len(state.radii):
+        p, r = np.asarray(state.positions), np.asarray(state.radii)
+        lo.append(np.min(p - r[:, None], axis=0))
+        hi.append(np.max(p + r[:, None], axis=0))
+    for obj in scene.objects:
+        if obj.surface_appearance() == "hidden":
+            continue
+        if isinstance(obj, Sphere):
+            c = np.asarray(obj.center, float) + np.asarray(obj.velocity, float) * (state.time if state else 0)
+            lo.append(c - obj.radius)
+            hi.append(c + obj.radius)
+        elif isinstance(obj, Box):
+            lo.append(np.asarray(obj.min, float))
+            hi.append(np.asarray(obj.max, float))
+        elif isinstance(obj, Prism):
+            c = np.asarray(obj.center, float)
+            lo.append(c - [obj.radius, obj.radius, 0])
+            hi.append(c + [obj.radius, obj.radius, obj.height])
+        elif isinstance(obj, Convex) and not lo:
+            pass
+    if lo:
+        lo, hi = np.min(lo, axis=0), np.max(hi, axis=0)
+    else:
+        lo, hi = -np.ones(3), np.ones(3)
+    centre = (lo + hi) / 2
+    radius = max(float(np.linalg.norm(hi - lo)) / 2, 1e-6)
+    up_v = np.asarray(up, float) if up is not None else scene_up(scene)
+    up_v = up_v / np.linalg.norm(up_v)
+    side = np.cross(up_v, [1.0, 0.0, 0.0])
+    if np.linalg.norm(side) < 1e-3:
+        side = np.cross(up_v, [0.0, 1.0, 0.0])
+    side /= np.linalg.norm(side)  # for up = +z: +y
+    front = np.cross(side, up_v)  # for up = +z: +x
+    el, az = math.radians(30), math.radians(25)
+    back = -side * math.cos(el) * math.cos(az) + front * math.cos(el) * math.sin(az) + up_v * math.sin(el)
+    half = math.radians(fov) / 2
+    half_min = min(half, math.atan(math.tan(half) * aspect))
+    dist = radius / math.sin(half_min) * 1.02
+    return {"position": (centre + back * dist).tolist(), "look_at": centre.tolist(),
+            "up": up_v.tolist(), "fov": float(fov)}

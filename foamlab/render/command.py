@@ -1,0 +1,149 @@
+"""``python -m foamlab render PRESET [--state FILE.npz --frame K | --seconds S] --out IMAGE.png
+[--width W --height H --samples S --seed N]``: render one frame to a PNG with its metadata.
+
+The state is frame ``K`` (default 0) of a frames file written by ``foamlab simulate``, or the
+preset's foam after ``S`` simulated seconds, or (neither given) the preset's initial foam. Bad
+input prints one line, ``foamlab render: error: ...``, and returns 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import sys
+import time
+
+PROG = "foamlab render"
+
+
+class _Fail(Exception):
+    pass
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):
+        raise _Fail(message)
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = _Parser(prog=PROG, description="Render one frame of a preset with the §5 foam shader.")
+    p.add_argument("preset", help="preset JSON file")
+    src = p.add_mutually_exclusive_group()
+    src.add_argument("--state", metavar="FILE.npz", help="frames file written by 'foamlab simulate'")
+    src.add_argument("--seconds", type=float, metavar="S", help="simulate S seconds from the preset first")
+    p.add_argument("--frame", type=int, metavar="K", help="frame index in --state (default 0; -1 = last)")
+    p.add_argument("--out", required=True, metavar="IMAGE.png", help="PNG to write (atomically)")
+    p.add_argument("--width", type=int, metavar="W")
+    p.add_argument("--height", type=int, metavar="H")
+    p.add_argument("--samples", type=int, metavar="S", help="samples per pixel")
+    p.add_argument("--seed", type=int, metavar="N", help="sampling seed (default: the preset's, 0)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    return p
+
+
+def _load_state(args, scene):
+    from ..state import load_frames
+
+    if args.state is not None:
+        try:
+            frames, _ = load_frames(args.state)
+        except FileNotFoundError:
+            raise _Fail(f"--state: no such file: {args.state}") from None
+        except Exception as e:  # a damaged or foreign file
+            raise _Fail(f"--state: cannot read {args.state} as a frames file ({e})") from None
+        if not frames:
+            raise _Fail(f"--state: {args.state} holds no frames")
+        k = 0 if args.frame is None else args.frame
+        if not -len(frames) <= k < len(frames):
+            raise _Fail(f"--frame: must be from 0 to {len(frames) - 1} (or -1 for the last), got {k}")
+        return frames[k]
+    if args.frame is not None:
+        raise _Fail("--frame needs --state")
+    if args.seconds is not None:
+        if not (math.isfinite(args.seconds) and args.seconds >= 0):
+            raise _Fail(f"--seconds: must be a finite number >= 0, got {args.seconds}")
+        import foamlab
+
+        sim = foamlab.Simulator(scene)
+        if args.seconds > 0:
+            sim.advance(args.seconds)
+        return sim.state
+    return scene.initial_state()
+
+
+def run(argv: list[str]) -> int:
+    """Entry point (``argv`` without the word ``render``); returns the exit status."""
+    from ..errors import PresetError, SimulationError
+    from ..scene import Scene
+
+    try:
+        args = _parser().parse_args(argv)
+        for name in ("width", "height", "samples"):
+            v = getattr(args, name)
+            if v is not None and v < 1:
+                raise _Fail(f"--{name}: must be a positive integer, got {v}")
+        if args.seed is not None and args.seed < 0:
+            raise _Fail(f"--seed: must be an integer >= 0, got {args.seed}")
+        out_dir = os.path.dirname(os.path.abspath(args.out))
+        if not os.path.isdir(out_dir):
+            raise _Fail(f"--out: folder does not exist: {out_dir}")
+        if not args.out.lower().endswith(".png"):
+            raise _Fail(f"--out: must name a .png file, got {args.out}")
+        scene = Scene.load(args.preset)
+        state = _load_state(args, scene)
+
+        from . import renderer
+        from .image import save_png
+        from .params import resolve
+
+        over = {"seed": args.seed} if args.seed is not None else None
+        params = resolve(scene, state, width=args.width, height=args.height, samples=args.samples,
+                         overrides=over)
+        frame = renderer.prepare(scene, state, params)
+        bar = None
+        if not args.quiet:
+            from tqdm import tqdm
+
+            bar = tqdm(total=100, desc="render", unit="%", file=sys.stderr, leave=False,
+                       bar_format="{desc}: {percentage:3.0f}%|{bar}| {elapsed}<{remaining}")
+
+        def progress(f):
+            if bar is not None:
+                bar.n = round(100 * f)
+                bar.refresh()
+
+        t0 = time.perf_counter()
+        try:
+            img = renderer.render_frame(frame, progress=progress)
+        finally:
+            if bar is not None:
+                bar.close()
+        dt = time.perf_counter() - t0
+        meta = {"scene": scene.to_dict(), "render": params.to_dict(), "state_time": state.time,
+                "bubbles": int(state.count), "seconds": dt}
+        try:
+            save_png(args.out, img, meta, params.tonemap)
+        except OSError as e:
+            raise _Fail(f"--out: cannot write {args.out}: {e.strerror or e}") from None
+        if not args.quiet:
+            print(f"{args.out}: {params.width}x{params.height}, {params.samples} spp, "
+                  f"{state.count} bubbles, {dt:.2f} s", file=sys.stderr)
+        return 0
+    except _Fail as e:
+        print(f"{PROG}: error: {e}", file=sys.stderr)
+        return 2
+    except PresetError as e:
+        print(f"{PROG}: error: {e}", file=sys.stderr)
+        return 2
+    except SimulationError as e:
+        print(f"{PROG}: error: simulation failed: {e}", file=sys.stderr)
+        return 2
+
+
+def main() -> None:  # pragma: no cover
+    raise SystemExit(run(sys.argv[1:]))
+
+
+if __name__ == "__main__":  # pragma: no cover
+    main()

@@ -1,0 +1,246 @@
+"""The image loop: a prepared frame, numba-parallel rows, stratified jittered samples; and the
+single-ray inspection ``shading_points``. Both run :func:`foamlab.render.shading.walk_ray`.
+
+Sampling: ``samples = S`` per pixel on an ``a x b`` grid of strata (``a`` the largest divisor of
+``S`` not above ``sqrt(S)``), one uniformly jittered point per stratum. The jitter comes from a
+hash (SplitMix64) of the seed, the pixel index and the sample index, so a pixel's value does not
+depend on the thread, tile or band that computed it: the same seed gives the same image.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit, prange
+
+from ..errors import PresetError
+from .accel import FoamGeometry, Grid, build_grid, flatten_spheres
+from .camera import camera_array, camera_ray
+from .lights import pack_environment, pack_lights
+from .objects import pack_objects
+from .params import RenderParams, kernel_params, resolve
+from .shading import EVENT_CAP, GLASS_CAP, INSIDE_CAP, KIND_NAMES, make_record, make_work, walk_ray
+
+
+class RenderCancelled(Exception):
+    """Raised by :func:`render` when its ``cancel`` callback returned true."""
+
+
+@dataclass
+class Frame:
+    """Everything the kernel needs for one state of a scene."""
+
+    params: RenderParams
+    geometry: FoamGeometry
+    grid: Grid
+    objs: tuple
+    lights: tuple
+    env: tuple
+    prm: np.ndarray
+    cam: np.ndarray
+
+    def kernel_args(self):
+        g = self.geometry
+        return ((g.centers, g.radii, g.clip_start, g.clip_planes), self.grid.as_tuple(), self.objs,
+                self.lights, self.env, self.prm)
+
+
+def check_state(state) -> None:
+    p = np.asarray(state.positions)
+    r = np.asarray(state.radii)
+    if p.ndim != 2 or p.shape[1] != 3 or r.shape != (len(p),):
+        raise PresetError("state", f"positions must be (N, 3) and radii (N,), got {p.shape} and {r.shape}")
+    if not np.all(np.isfinite(p)):
+        raise PresetError("state.positions", "must be finite numbers")
+    if not (np.all(np.isfinite(r)) and np.all(r > 0)):
+        raise PresetError("state.radii", "must be finite numbers > 0")
+
+
+def prepare(scene, state, params: RenderParams) -> Frame:
+    """§4.6 geometry, the grid, objects, lights and camera for one frame."""
+    check_state(state)
+    t = float(state.time)
+    geo = flatten_spheres(scene, state.positions, state.radii, t)
+    grid = build_grid(geo)
+    objs = pack_objects(scene, t)
+    lights = pack_lights(params.lights)
+    env = pack_environment(params.environment)
+    ext = [np.ptp(state.positions, axis=0).max() + 2 * state.radii.max()] if len(state.radii) else [1.0]
+    scale = max(float(ext[0]), float(np.linalg.norm(params.camera["position"])), 1.0)
+    prm = kernel_params(params, scale)
+    cam = camera_array(params.camera, params.width, params.height)
+    return Frame(params, geo, grid, objs, lights, env, prm, cam)
+
+
+# ------------------------------------------------------------------------------------ sampling
+
+_M1 = np.uint64(0xBF58476D1CE4E5B9)
+_M2 = np.uint64(0x94D049BB133111EB)
+_GOLD = np.uint64(0x9E3779B97F4A7C15)
+
+
+@njit(cache=True, _nrt=False)
+def _mix64(z):
+    z = (z ^ (z >> np.uint64(30))) * _M1
+    z = (z ^ (z >> np.uint64(27))) * _M2
+    return z ^ (z >> np.uint64(31))
+
+
+@njit(cache=True, _nrt=False)
+def hash_uniform(seed, pixel, k):
+    """A uniform number in [0, 1) from (seed, pixel index, counter): SplitMix64 of their mix."""
+    z = _mix64(np.uint64(seed) * _GOLD + np.uint64(pixel))
+    z = _mix64(z + np.uint64(k) * _GOLD + np.uint64(1))
+    return float(z >> np.uint64(11)) * (1.0 / 9007199254740992.0)
+
+
+def strata(samples: int) -> tuple[int, int]:
+    a = int(math.isqrt(samples))
+    while samples % a:
+        a -= 1
+    return a, samples // a
+
+
+@njit(cache=True, parallel=True)
+def render_rows(row0, nrows, width, height, sa, sb, seed, cam, geo, grid, objs, lights, env, prm, out):
+    """Rows ``row0 .. row0 + nrows`` of the image into ``out`` (nrows, width, 3); rows in parallel."""
+    spp = sa * sb
+    inv = 1.0 / spp
+    ox, oy, oz = cam[0], cam[1], cam[2]
+    for k in prange(nrows):
+        y = row0 + k
+        work = make_work_nb()
+        rec = make_record_nb(1)
+        acc = work[11]
+        for x in range(width):
+            pix = y * width + x
+            r = 0.0
+            g = 0.0
+            b = 0.0
+            for s in range(spp):
+                u = (s % sa + hash_uniform(seed, pix, 2 * s)) / sa
+                v = (s // sa + hash_uniform(seed, pix, 2 * s + 1)) / sb
+                dx, dy, dz = camera_ray(cam, x + u, y + v, width, height)
+                walk_ray(ox, oy, oz, dx, dy, dz, 0.0, geo, grid, objs, lights, env, prm, work, rec, False)
+                r += acc[0]
+                g += acc[1]
+                b += acc[2]
+            out[k, x, 0] = r * inv
+            out[k, x, 1] = g * inv
+            out[k, x, 2] = b * inv
+
+
+@njit(cache=True)
+def make_work_nb():
+    """The same scratch arrays as :func:`foamlab.render.shading.make_work`, made inside numba."""
+    return (np.empty(EVENT_CAP), np.empty(EVENT_CAP, np.int64), np.empty(EVENT_CAP, np.int64),
+            np.empty((EVENT_CAP, 3)), np.empty(INSIDE_CAP, np.int64), np.empty(INSIDE_CAP),
+            np.empty((INSIDE_CAP, 3)), np.empty(GLASS_CAP), np.empty((GLASS_CAP, 3)),
+            np.empty(GLASS_CAP, np.int64), np.zeros(24), np.zeros(4), np.zeros((3, 3)))
+
+
+@njit(cache=True)
+def make_record_nb(cap):
+    return (np.empty(cap), np.empty(cap, np.int64), np.empty(cap, np.int64), np.empty((cap, 3)),
+            np.empty((cap, 3)), np.empty((cap, 3)), np.empty((cap, 3), np.int64), np.empty((cap, 4)))
+
+
+# ----------------------------------------------------------------------------------- the API
+
+def _cancelled(cancel) -> bool:
+    if cancel is None:
+        return False
+    if hasattr(cancel, "is_set"):
+        return bool(cancel.is_set())
+    return bool(cancel())
+
+
+def render(scene, state, *, width=None, height=None, samples=None, camera=None, progress=None,
+           cancel=None, params: dict | None = None) -> np.ndarray:
+    """Render ``state`` of ``scene`` with the §5 foam shader: linear RGB floats (H, W, 3), already
+    multiplied by ``2^exposure``. ``width``, ``height``, ``samples``, ``camera`` (a dict like the
+    preset's ``render.camera``) override the preset; ``params`` overrides other render keys.
+    ``progress(fraction)`` is called as rows finish; ``cancel`` (a callable, or an object with
+    ``is_set()``) is polled between bands of rows and stops the render with :class:`RenderCancelled`.
+    """
+    p = resolve(scene, state, width=width, height=height, samples=samples, camera=camera,
+                overrides=params)
+    frame = prepare(scene, state, p)
+    return render_frame(frame, progress=progress, cancel=cancel)
+
+
+def render_frame(frame: Frame, progress=None, cancel=None, band: int | None = None) -> np.ndarray:
+    p = frame.params
+    W, H = p.width, p.height
+    sa, sb = strata(p.samples)
+    img = np.zeros((H, W, 3))
+    args = frame.kernel_args()
+    if band is None:
+        band = max(8, min(64, (200_000 // max(1, W * p.samples)) or 8))
+    for row0 in range(0, H, band):
+        if _cancelled(cancel):
+            raise RenderCancelled("render cancelled")
+        n = min(band, H - row0)
+        render_rows(row0, n, W, H, sa, sb, p.seed, frame.cam, *args, img[row0:row0 + n])
+        if progress is not None:
+            progress((row0 + n) / H)
+    if p.exposure != 0.0:
+        img *= 2.0 ** p.exposure
+    return img
+
+
+@dataclass
+class ShadingPoint:
+    """One shading point on a ray (§5): ``kind`` is film, separating_film, plateau_border, object or
+    background; ``rule`` the rule that made it (1-5 as in docs/render.md; 6 glass pane, 7 opaque
+    object, 8 environment); ``direction`` a Plateau border's principal direction (§5.2);
+    ``spheres`` the state rows involved (objects: the object's index among the drawn objects);
+    ``color`` and ``alpha`` what it contributes before compositing."""
+
+    t: float
+    kind: str
+    position: np.ndarray
+    normal: np.ndarray
+    rule: int
+    direction: np.ndarray | None
+    spheres: tuple
+    color: np.ndarray
+    alpha: float
+
+
+def shading_points(scene, state, origin, direction, *, params: dict | None = None,
+                   max_points: int = 4096) -> list[ShadingPoint]:
+    """The shading points of one ray from ``origin`` along ``direction`` (normalised here), in the
+    order the shader composites them, with the same rules and parameters as :func:`render` (the
+    walk does not stop early on transmittance here unless ``params`` sets ``min_transmittance``)."""
+    o = np.asarray(origin, dtype=np.float64).reshape(-1)
+    d = np.asarray(direction, dtype=np.float64).reshape(-1)
+    if o.shape != (3,) or not np.all(np.isfinite(o)):
+        raise PresetError("origin", "must be 3 finite numbers")
+    if d.shape != (3,) or not np.all(np.isfinite(d)) or not np.linalg.norm(d) > 0:
+        raise PresetError("direction", "must be 3 finite numbers, not all zero")
+    d = d / np.linalg.norm(d)
+    over = {"min_transmittance": 0.0}
+    over.update(params or {})
+    cam = {"position": o.tolist(), "look_at": (o + d).tolist(), "fov": 40.0,
+           "up": [0.0, 0.0, 1.0] if abs(d[2]) < 0.99 else [1.0, 0.0, 0.0]}
+    p = resolve(scene, state, width=1, height=1, camera=cam, overrides=over)
+    frame = prepare(scene, state, p)
+    work = make_work()
+    rec = make_record(int(max_points))
+    n = walk_ray(o[0], o[1], o[2], d[0], d[1], d[2], 0.0, *frame.kernel_args(), work, rec, True)
+    rec_t, rec_kind, rec_rule, rec_pos, rec_n, rec_dir, rec_sph, rec_rgb = rec
+    index = frame.geometry.index
+    out = []
+    for i in range(n):
+        kind = KIND_NAMES[rec_kind[i]]
+        if kind == "object":
+            sph = (int(rec_sph[i, 0]),)
+        else:
+            sph = tuple(int(index[s]) for s in rec_sph[i] if s >= 0)
+        out.append(ShadingPoint(float(rec_t[i]), kind, rec_pos[i].copy(), rec_n[i].copy(),
+                                int(rec_rule[i]), rec_dir[i].copy() if kind == "plateau_border" else None,
+                                sph, rec_rgb[i, :3].copy(), float(rec_rgb[i, 3])))
+    return out

@@ -1,0 +1,643 @@
+"""§5: the foam shader. Shading points along a ray, liquid films (§5.1), Plateau borders (§5.2).
+
+One numba function, :func:`walk_ray`, walks a ray through the flattened spheres (accel.py) in
+order, keeps the spheres the ray is inside and the order it entered them, decides at every
+intersection whether it is a shading point, shades it and composites it. The image kernel
+(renderer.py) and :func:`foamlab.render.shading_points` both call it; the latter only switches the
+recording of the points on, so what the tests see is what the image uses.
+
+The rules (docs/render.md; ``w`` = ``plateau_width``):
+
+1. Plateau border, gap case: the ray enters a sphere from free space and the last intersection,
+   with another sphere, lies less than ``w`` behind.
+2. Plateau border, triple case: the ray is in exactly three spheres and leaves the one of the
+   three it entered first.
+3. Film, entering: a sphere is entered from free space and rule 1 does not hold.
+4. Film, leaving: the ray leaves a sphere into free space and rule 1 holds neither here nor at the
+   next intersection (a one-intersection look-ahead: the decision waits for the next event).
+5. Separating film: the ray is in exactly two spheres and leaves the one it entered first; its
+   position and normal average the entry into the second sphere and this exit, both normals
+   turned to face the incoming ray first.
+
+Every other intersection shades nothing. Compositing, front to back: each shading point adds
+``T c`` to the pixel and multiplies the transmittance ``T`` (1 at the camera) by ``1 - a``, with
+``a = R_film`` for films and glass, ``a = plateau_opacity`` for Plateau borders; an opaque object
+or the environment ends the ray (``a = 1``); the walk stops once ``T < min_transmittance``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from .accel import clipped_interval, ray_box
+from .lights import environment, light_travel
+from .objects import APP_OPAQUE, object_hits, occluded
+
+# kinds of shading points (``shading_points`` names them)
+FILM = 0
+SEPARATING_FILM = 1
+PLATEAU_BORDER = 2
+OBJECT = 3
+BACKGROUND = 4
+KIND_NAMES = ("film", "separating_film", "plateau_border", "object", "background")
+# which rule made a point: 1..5 as above, 6 glass pane, 7 opaque object, 8 environment
+RULE_GLASS = 6
+RULE_OPAQUE = 7
+RULE_BACKGROUND = 8
+
+# the render parameters as the kernel reads them (a float64 array, params.py fills it)
+P_WIDTH = 0
+P_DIFFUSION = 1
+P_COS_POWER = 2
+P_PB_OPACITY = 3
+P_IOR = 4
+P_GLASS_IOR = 5
+P_HIGHLIGHT = 6
+P_MIN_T = 7
+P_EPS = 8
+N_PARAMS = 9
+
+EVENT_CAP = 1024  # intersections known but not yet processed, per ray
+INSIDE_CAP = 64  # spheres the ray is inside at once
+GLASS_CAP = 32
+
+
+# ------------------------------------------------------------------------------ §5.1 films
+
+@njit(cache=True, _nrt=False)
+def film_R(cos_i, ior):
+    """Unpolarised reflectance of a free-standing film (§5.1), incoherent, two interfaces.
+
+    Per polarisation the single interface (air to index ``n``, Snell ``sin t = sin i / n``) has
+    ``r_s = (cos i - n cos t) / (cos i + n cos t)``, ``r_p = (n cos i - cos t) / (n cos i + cos t)``,
+    ``R = r^2``; the film's two interfaces with all inner reflections summed incoherently give
+    ``R + (1 - R)^2 R (1 + R^2 + R^4 + ...) = 2R / (1 + R)``; the result is the mean of s and p.
+    """
+    c = min(abs(cos_i), 1.0)
+    s2 = (1.0 - c * c) / (ior * ior)
+    if s2 >= 1.0:
+        return 1.0
+    ct = math.sqrt(1.0 - s2)
+    rs = (c - ior * ct) / (c + ior * ct)
+    rp = (ior * c - ct) / (ior * c + ct)
+    Rs = rs * rs
+    Rp = rp * rp
+    return 0.5 * (2.0 * Rs / (1.0 + Rs) + 2.0 * Rp / (1.0 + Rp))
+
+
+def film_reflectance(cos_theta, ior=1.33):
+    """§5.1 film reflectance ``0.5 (2R_s/(1+R_s) + 2R_p/(1+R_p))`` for ``cos_theta`` (scalar or
+    array; its absolute value is used) and index of refraction ``ior`` (> 0)."""
+    if not (isinstance(ior, (int, float, np.floating, np.integer)) and math.isfinite(ior) and ior > 0):
+        raise ValueError(f"ior: must be a finite number > 0, got {ior!r}")
+    c = np.asarray(cos_theta, dtype=np.float64)
+    if not np.all(np.isfinite(c)) or np.any(np.abs(c) > 1.0 + 1e-12):
+        raise ValueError("cos_theta: must be finite and in [-1, 1]")
+    out = np.empty(c.shape)
+    flat_c, flat_o = c.reshape(-1), out.reshape(-1)
+    for i in range(flat_c.size):
+        flat_o[i] = film_R(float(flat_c[i]), float(ior))
+    return float(out) if out.ndim == 0 else out
+
+
+# ----------------------------------------------------------------------- §5.2 Plateau borders
+
+@njit(cache=True, _nrt=False)
+def _normalise(x, y, z):
+    n = math.sqrt(x * x + y * y + z * z)
+    if n == 0.0:
+        return 0.0, 0.0, 0.0, 0.0
+    return x / n, y / n, z / n, n
+
+
+@njit(cache=True, _nrt=False)
+def _any_perpendicular(x, y, z):
+    if abs(x) < 0.6:
+        a, b, c = 0.0, -z, y  # (1,0,0) x n
+    else:
+        a, b, c = z, 0.0, -x  # (0,1,0) x n
+    a, b, c, _ = _normalise(a, b, c)
+    return a, b, c
+
+
+@njit(cache=True, _nrt=False)
+def principal_direction2(ax, ay, az, bx, by, bz, dx, dy, dz):
+    """§5.2, two adjacent surfaces: ``d = n_a x n_b / |n_a x n_b|``. When the normals are
+    (anti)parallel, ``d = n_a x ray / |...|`` (a direction in the border's plane), else any
+    perpendicular of ``n_a``."""
+    x = ay * bz - az * by
+    y = az * bx - ax * bz
+    z = ax * by - ay * bx
+    x, y, z, n = _normalise(x, y, z)
+    if n > 1e-6:
+        return x, y, z
+    x = ay * dz - az * dy
+    y = az * dx - ax * dz
+    z = ax * dy - ay * dx
+    x, y, z, n = _normalise(x, y, z)
+    if n > 1e-6:
+        return x, y, z
+    return _any_perpendicular(ax, ay, az)
+
+
+@njit(cache=True, _nrt=False)
+def smallest_eigenvector(m):
+    """Unit eigenvector of the smallest eigenvalue of a symmetric 3x3 ``m`` (closed form:
+    trigonometric eigenvalues, then the cross product of two rows of ``m - lambda I``)."""
+    a00, a11, a22 = float(m[0, 0]), float(m[1, 1]), float(m[2, 2])
+    a01, a02, a12 = float(m[0, 1]), float(m[0, 2]), float(m[1, 2])
+    p1 = a01 * a01 + a02 * a02 + a12 * a12
+    q = (a00 + a11 + a22) / 3.0
+    p2 = (a00 - q) ** 2 + (a11 - q) ** 2 + (a22 - q) ** 2 + 2.0 * p1
+    p = math.sqrt(p2 / 6.0)
+    if p < 1e-14 * max(abs(q), 1e-300):
+        return 1.0, 0.0, 0.0  # m = q I: every direction is an eigenvector
+    b00, b11, b22 = (a00 - q) / p, (a11 - q) / p, (a22 - q) / p
+    b01, b02, b12 = a01 / p, a02 / p, a12 / p
+    det = b00 * (b11 * b22 - b12 * b12) - b01 * (b01 * b22 - b12 * b02) + b02 * (b01 * b12 - b11 * b02)
+    r = min(max(det / 2.0, -1.0), 1.0)
+    phi = math.acos(r) / 3.0
+    lam = q + 2.0 * p * math.cos(phi + 2.0 * math.pi / 3.0)
+    # rows of m - lam I
+    u0, u1, u2 = a00 - lam, a01, a02
+    v0, v1, v2 = a01, a11 - lam, a12
+    w0, w1, w2 = a02, a12, a22 - lam
+    # the eigenvector is perpendicular to every row: the largest cross product of two rows
+    x1, y1, z1 = u1 * v2 - u2 * v1, u2 * v0 - u0 * v2, u0 * v1 - u1 * v0
+    x2, y2, z2 = u1 * w2 - u2 * w1, u2 * w0 - u0 * w2, u0 * w1 - u1 * w0
+    x3, y3, z3 = v1 * w2 - v2 * w1, v2 * w0 - v0 * w2, v0 * w1 - v1 * w0
+    n1 = x1 * x1 + y1 * y1 + z1 * z1
+    n2 = x2 * x2 + y2 * y2 + z2 * z2
+    n3 = x3 * x3 + y3 * y3 + z3 * z3
+    bx, by, bz, best = x1, y1, z1, n1
+    if n2 > best:
+        bx, by, bz, best = x2, y2, z2, n2
+    if n3 > best:
+        bx, by, bz, best = x3, y3, z3, n3
+    su = u0 * u0 + u1 * u1 + u2 * u2
+    sv = v0 * v0 + v1 * v1 + v2 * v2
+    sw = w0 * w0 + w1 * w1 + w2 * w2
+    scale = max(su, max(sv, sw))
+    if best <= 1e-20 * scale * scale:
+        # double smallest eigenvalue: any vector perpendicular to the largest row
+        if su == scale:
+            return _any_perpendicular(u0, u1, u2)
+        if sv == scale:
+            return _any_perpendicular(v0, v1, v2)
+        return _any_perpendicular(w0, w1, w2)
+    x, y, z, _ = _normalise(bx, by, bz)
+    return x, y, z
+
+
+@njit(cache=True)
+def principal_direction3(normals):
+    """§5.2, three (or more) adjacent surfaces: ``d`` minimises ``sum (n_k . d)^2``, the
+    eigenvector of the smallest eigenvalue of ``sum_k n_k n_k^T``."""
+    m = np.zeros((3, 3))
+    for k in range(normals.shape[0]):
+        for a in range(3):
+            for b in range(3):
+                m[a, b] += normals[k, a] * normals[k, b]
+    return smallest_eigenvector(m)
+
+
+@njit(cache=True, _nrt=False)
+def plateau_theta(vx, vy, vz, lx, ly, lz, px, py, pz):
+    """§5.2: light travelling along ``l`` keeps its component along the principal direction ``d``
+    and leaves on the cone around ``d`` of half-angle ``acos(l . d)``; the smallest angle between
+    that cone and the direction ``v`` to the camera is ``theta = |acos(v . d) - acos(l . d)|``
+    (the same for ``-d``)."""
+    cv = min(max(vx * px + vy * py + vz * pz, -1.0), 1.0)
+    cl = min(max(lx * px + ly * py + lz * pz, -1.0), 1.0)
+    return abs(math.acos(cv) - math.acos(cl))
+
+
+@njit(cache=True, _nrt=False)
+def cos_power(theta, n):
+    """``cos^n(theta)``, 0 where ``cos theta <= 0`` (theta beyond 90 degrees)."""
+    c = math.cos(theta)
+    if c <= 0.0:
+        return 0.0
+    return c ** n
+
+
+# --------------------------------------------------------------------------- local shading
+
+@njit(cache=True, _nrt=False)
+def _reflective(px, py, pz, nx, ny, nz, dx, dy, dz, ior, lights, env, prm, tmp):
+    """Film or glass pane: ``R (E(r) + sum_l I_l max(0, r . -l)^h)``, ``r`` the mirror direction."""
+    light_kind, light_vec, light_rgb = lights
+    env_kind, env_cols, env_up = env
+    dn = dx * nx + dy * ny + dz * nz
+    R = film_R(dn, ior)
+    rx = dx - 2.0 * dn * nx
+    ry = dy - 2.0 * dn * ny
+    rz = dz - 2.0 * dn * nz
+    environment(env_kind, env_cols, env_up, rx, ry, rz, tmp[8:11])
+    cr, cg, cb = tmp[8], tmp[9], tmp[10]
+    h = prm[P_HIGHLIGHT]
+    for k in range(len(light_kind)):
+        lx, ly, lz, dist = light_travel(light_kind, light_vec, k, px, py, pz)
+        c = -(rx * lx + ry * ly + rz * lz)
+        if c > 0.0:
+            s = c ** h
+            cr += s * light_rgb[k, 0]
+            cg += s * light_rgb[k, 1]
+            cb += s * light_rgb[k, 2]
+    return R * cr, R * cg, R * cb, R
+
+
+@njit(cache=True, _nrt=False)
+def _plateau(px, py, pz, ddx, ddy, ddz, dx, dy, dz, lights, prm):
+    """§5.2: ``diffusion * sum_l I_l + sum_l I_l cos^n(theta_l)``."""
+    light_kind, light_vec, light_rgb = lights
+    diff = prm[P_DIFFUSION]
+    n = prm[P_COS_POWER]
+    cr = 0.0
+    cg = 0.0
+    cb = 0.0
+    for k in range(len(light_kind)):
+        lx, ly, lz, dist = light_travel(light_kind, light_vec, k, px, py, pz)
+        w = diff + cos_power(plateau_theta(-dx, -dy, -dz, lx, ly, lz, ddx, ddy, ddz), n)
+        cr += w * light_rgb[k, 0]
+        cg += w * light_rgb[k, 1]
+        cb += w * light_rgb[k, 2]
+    return cr, cg, cb, prm[P_PB_OPACITY]
+
+
+@njit(cache=True, _nrt=False)
+def _diffuse(k_obj, px, py, pz, nx, ny, nz, objs, lights, env, prm, tmp):
+    """Opaque object: ``albedo (E(n) + sum_l I_l max(0, n . -l) V_l)``, V from shadow rays."""
+    light_kind, light_vec, light_rgb = lights
+    env_kind, env_cols, env_up = env
+    col = objs[2]
+    environment(env_kind, env_cols, env_up, nx, ny, nz, tmp[8:11])
+    cr, cg, cb = tmp[8], tmp[9], tmp[10]
+    eps = prm[P_EPS]
+    for k in range(len(light_kind)):
+        lx, ly, lz, dist = light_travel(light_kind, light_vec, k, px, py, pz)
+        c = -(nx * lx + ny * ly + nz * lz)
+        if c > 0.0 and not occluded(px + eps * nx, py + eps * ny, pz + eps * nz, -lx, -ly, -lz,
+                                    dist, eps, objs):
+            cr += c * light_rgb[k, 0]
+            cg += c * light_rgb[k, 1]
+            cb += c * light_rgb[k, 2]
+    return col[k_obj, 0] * cr, col[k_obj, 1] * cg, col[k_obj, 2] * cb, 1.0
+
+
+@njit(cache=True, _nrt=False)
+def _emit(kind, rule, t, ox, oy, oz, dx, dy, dz, nx, ny, nz, qx, qy, qz, s0, s1, s2, k_obj,
+          objs, lights, env, prm, tmp, acc, rec, rec_on, nrec):
+    """Shade one shading point, composite it front to back (``L += T c``, ``T *= 1 - a``) and
+    record it when asked. ``n`` is the surface normal, ``q`` a Plateau border's principal
+    direction. Returns the new record count."""
+    if t == np.inf:
+        px, py, pz = np.inf, np.inf, np.inf
+    else:
+        px, py, pz = ox + t * dx, oy + t * dy, oz + t * dz
+    if kind == FILM or kind == SEPARATING_FILM:
+        cr, cg, cb, a = _reflective(px, py, pz, nx, ny, nz, dx, dy, dz, prm[P_IOR], lights, env, prm, tmp)
+    elif kind == PLATEAU_BORDER:
+        cr, cg, cb, a = _plateau(px, py, pz, qx, qy, qz, dx, dy, dz, lights, prm)
+    elif kind == OBJECT and rule == RULE_GLASS:
+        cr, cg, cb, a = _reflective(px, py, pz, nx, ny, nz, dx, dy, dz, prm[P_GLASS_IOR], lights, env,
+                                    prm, tmp)
+    elif kind == OBJECT:
+        if nx * dx + ny * dy + nz * dz > 0.0:
+            nx, ny, nz = -nx, -ny, -nz
+        cr, cg, cb, a = _diffuse(k_obj, px, py, pz, nx, ny, nz, objs, lights, env, prm, tmp)
+    else:
+        env_kind, env_cols, env_up = env
+        environment(env_kind, env_cols, env_up, dx, dy, dz, tmp[8:11])
+        cr, cg, cb, a = tmp[8], tmp[9], tmp[10], 1.0
+    T = acc[3]
+    acc[0] += T * cr
+    acc[1] += T * cg
+    acc[2] += T * cb
+    acc[3] = T * (1.0 - a)
+    if rec_on and nrec < len(rec[0]):
+        rec_t, rec_kind, rec_rule, rec_pos, rec_n, rec_dir, rec_sph, rec_rgb = rec
+        rec_t[nrec] = t
+        rec_kind[nrec] = kind
+        rec_rule[nrec] = rule
+        rec_pos[nrec, 0], rec_pos[nrec, 1], rec_pos[nrec, 2] = px, py, pz
+        rec_n[nrec, 0], rec_n[nrec, 1], rec_n[nrec, 2] = nx, ny, nz
+        rec_dir[nrec, 0], rec_dir[nrec, 1], rec_dir[nrec, 2] = qx, qy, qz
+        rec_sph[nrec, 0], rec_sph[nrec, 1], rec_sph[nrec, 2] = s0, s1, s2
+        rec_rgb[nrec, 0], rec_rgb[nrec, 1], rec_rgb[nrec, 2], rec_rgb[nrec, 3] = cr, cg, cb, a
+        nrec += 1
+    return nrec
+
+
+@njit(cache=True, _nrt=False)
+def _flush_glass(t_limit, gh, ng, ox, oy, oz, dx, dy, dz, objs, lights, env, prm, work, rec, rec_on,
+                 nrec):
+    """Composite the glass panes in front of ``t_limit``; returns (next pane, record count)."""
+    g_t, g_n, g_obj, tmp, acc = work[7], work[8], work[9], work[10], work[11]
+    while gh < ng and g_t[gh] < t_limit and acc[3] >= prm[P_MIN_T]:
+        nrec = _emit(OBJECT, RULE_GLASS, g_t[gh], ox, oy, oz, dx, dy, dz, g_n[gh, 0], g_n[gh, 1],
+                     g_n[gh, 2], 0.0, 0.0, 0.0, g_obj[gh], -1, -1, g_obj[gh], objs, lights, env, prm,
+                     tmp, acc, rec, rec_on, nrec)
+        gh += 1
+    return gh, nrec
+
+
+@njit(cache=True, _nrt=False)
+def _facing(nx, ny, nz, dx, dy, dz):
+    """The normal turned to face the incoming ray (``n . d <= 0``)."""
+    if nx * dx + ny * dy + nz * dz > 0.0:
+        return -nx, -ny, -nz
+    return nx, ny, nz
+
+
+# --------------------------------------------------------------------------------- the walk
+
+@njit(cache=True, _nrt=False)
+def walk_ray(ox, oy, oz, dx, dy, dz, tmin, geo, grid, objs, lights, env, prm, work, rec, rec_on):
+    """Trace one unit ray from ``tmin``: the §5 rules over its sphere intersections in order, object
+    hits, compositing. Leaves the radiance in ``work[11][0:3]`` (``[3]`` is the transmittance
+    left) and returns the number of recorded shading points (when ``rec_on``)."""
+    centers, radii, clip_start, clip_planes = geo
+    g_lo, g_cell, g_dims, c_start, c_items = grid
+    ev_t, ev_s, ev_e, ev_n, in_s, in_t, in_n, g_t, g_n, g_obj, tmp, acc, _m = work
+    acc[0] = 0.0
+    acc[1] = 0.0
+    acc[2] = 0.0
+    acc[3] = 1.0
+    nrec = 0
+    w = prm[P_WIDTH]
+    min_t = prm[P_MIN_T]
+
+    t_op, k_op, ng = object_hits(ox, oy, oz, dx, dy, dz, tmin, np.inf, objs, g_t, g_n, g_obj,
+                                 tmp[11:14])
+    opx, opy, opz = tmp[11], tmp[12], tmp[13]
+    gh = 0
+    tmax = t_op
+
+    # ---- grid walk set-up (3D-DDA, Amanatides & Woo)
+    h = g_cell[0]
+    inv_h = g_cell[1]
+    cells_left = False
+    ix = iy = iz = 0
+    sx = sy = sz = 0
+    tmx = tmy = tmz = np.inf
+    tdx = tdy = tdz = np.inf
+    if len(radii) > 0:
+        te, tx = ray_box(ox, oy, oz, dx, dy, dz, g_lo, g_dims, h)
+        ts = max(te, tmin)
+        if ts <= tx and ts <= tmax:
+            cells_left = True
+            ix = min(max(int(math.floor((ox + ts * dx - g_lo[0]) * inv_h)), 0), g_dims[0] - 1)
+            iy = min(max(int(math.floor((oy + ts * dy - g_lo[1]) * inv_h)), 0), g_dims[1] - 1)
+            iz = min(max(int(math.floor((oz + ts * dz - g_lo[2]) * inv_h)), 0), g_dims[2] - 1)
+            if dx > 0.0:
+                sx, tmx, tdx = 1, (g_lo[0] + (ix + 1) * h - ox) / dx, h / dx
+            elif dx < 0.0:
+                sx, tmx, tdx = -1, (g_lo[0] + ix * h - ox) / dx, -h / dx
+            if dy > 0.0:
+                sy, tmy, tdy = 1, (g_lo[1] + (iy + 1) * h - oy) / dy, h / dy
+            elif dy < 0.0:
+                sy, tmy, tdy = -1, (g_lo[1] + iy * h - oy) / dy, -h / dy
+            if dz > 0.0:
+                sz, tmz, tdz = 1, (g_lo[2] + (iz + 1) * h - oz) / dz, h / dz
+            elif dz < 0.0:
+                sz, tmz, tdz = -1, (g_lo[2] + iz * h - oz) / dz, -h / dz
+    tc_enter = -np.inf
+    processed = False
+    head = 0
+    tail = 0
+    n_in = 0
+    iv = tmp[0:8]
+
+    have_prev = False
+    prev_t = 0.0
+    prev_s = -1
+    pnx = pny = pnz = 0.0
+    pend = False
+    pend_t = 0.0
+    pend_s = -1
+    qnx = qny = qnz = 0.0
+
+    while True:
+        # ---- make the front event final: claim spheres cell by cell until it lies in a done cell
+        while cells_left:
+            tc_exit = min(tmx, min(tmy, tmz))
+            if processed:
+                if head < tail and ev_t[head] < tc_exit:
+                    break
+                if tc_exit >= tmax:
+                    cells_left = False
+                    break
+                tc_enter = tc_exit
+                if tmx <= tmy and tmx <= tmz:
+                    ix += sx
+                    tmx += tdx
+                elif tmy <= tmz:
+                    iy += sy
+                    tmy += tdy
+                else:
+                    iz += sz
+                    tmz += tdz
+                if ix < 0 or iy < 0 or iz < 0 or ix >= g_dims[0] or iy >= g_dims[1] or iz >= g_dims[2]:
+                    cells_left = False
+                    break
+                processed = False
+                tc_exit = min(tmx, min(tmy, tmz))
+            # is this the last cell the ray visits before tmax or the grid's far side?
+            last = tc_exit >= tmax
+            if not last:
+                if tmx <= tmy and tmx <= tmz:
+                    nxt = ix + sx
+                    last = nxt < 0 or nxt >= g_dims[0]
+                elif tmy <= tmz:
+                    nxt = iy + sy
+                    last = nxt < 0 or nxt >= g_dims[1]
+                else:
+                    nxt = iz + sz
+                    last = nxt < 0 or nxt >= g_dims[2]
+            cid = ix + g_dims[0] * (iy + g_dims[1] * iz)
+            for j in range(c_start[cid], c_start[cid + 1]):
+                s = c_items[j]
+                if not clipped_interval(ox, oy, oz, dx, dy, dz, s, centers, radii, clip_start,
+                                        clip_planes, iv):
+                    continue
+                t0 = iv[0]
+                t1 = iv[1]
+                if t1 <= tmin:
+                    continue
+                tf = max(t0, tmin)
+                if tf > tmax or tf < tc_enter or (tf >= tc_exit and not last):
+                    continue
+                # claim: insert the entry and (if before tmax) the exit, keeping ev sorted
+                for e in range(2):
+                    te_ = t0 if e == 0 else t1
+                    if e == 1 and te_ > tmax:
+                        break
+                    if tail >= EVENT_CAP:  # compact, or drop when full
+                        if head > 0:
+                            for q in range(head, tail):
+                                ev_t[q - head] = ev_t[q]
+                                ev_s[q - head] = ev_s[q]
+                                ev_e[q - head] = ev_e[q]
+                                ev_n[q - head, 0] = ev_n[q, 0]
+                                ev_n[q - head, 1] = ev_n[q, 1]
+                                ev_n[q - head, 2] = ev_n[q, 2]
+                            tail -= head
+                            head = 0
+                        else:
+                            break
+                    q = tail
+                    while q > head and ev_t[q - 1] > te_:
+                        ev_t[q] = ev_t[q - 1]
+                        ev_s[q] = ev_s[q - 1]
+                        ev_e[q] = ev_e[q - 1]
+                        ev_n[q, 0] = ev_n[q - 1, 0]
+                        ev_n[q, 1] = ev_n[q - 1, 1]
+                        ev_n[q, 2] = ev_n[q - 1, 2]
+                        q -= 1
+                    ev_t[q] = te_
+                    ev_s[q] = s
+                    ev_e[q] = 1 - e
+                    ev_n[q, 0] = iv[2 + 3 * e]
+                    ev_n[q, 1] = iv[3 + 3 * e]
+                    ev_n[q, 2] = iv[4 + 3 * e]
+                    tail += 1
+            processed = True
+            if last:
+                cells_left = False
+
+        if head >= tail:
+            break
+        # ---- the next intersection along the ray
+        t = ev_t[head]
+        s = ev_s[head]
+        entry = ev_e[head] == 1
+        nx, ny, nz = ev_n[head, 0], ev_n[head, 1], ev_n[head, 2]
+        head += 1
+
+        if pend:  # rule 4's look-ahead: is this intersection a gap-case Plateau border?
+            pend = False
+            if not (entry and n_in == 0 and have_prev and prev_s != s and t - prev_t < w):
+                gh, nrec = _flush_glass(pend_t, gh, ng, ox, oy, oz, dx, dy, dz, objs, lights, env, prm,
+                                        work, rec, rec_on, nrec)
+                nrec = _emit(FILM, 4, pend_t, ox, oy, oz, dx, dy, dz, qnx, qny, qnz, 0.0, 0.0, 0.0,
+                             pend_s, -1, -1, -1, objs, lights, env, prm, tmp, acc, rec, rec_on, nrec)
+                if acc[3] < min_t:
+                    return nrec
+
+        if entry:
+            if n_in == 0 and t >= tmin:
+                gh, nrec = _flush_glass(t, gh, ng, ox, oy, oz, dx, dy, dz, objs, lights, env, prm,
+                                        work, rec, rec_on, nrec)
+                if have_prev and prev_s != s and t - prev_t < w:  # rule 1, gap case
+                    qx, qy, qz = principal_direction2(pnx, pny, pnz, nx, ny, nz, dx, dy, dz)
+                    nrec = _emit(PLATEAU_BORDER, 1, t, ox, oy, oz, dx, dy, dz, nx, ny, nz, qx, qy, qz,
+                                 prev_s, s, -1, -1, objs, lights, env, prm, tmp, acc, rec, rec_on, nrec)
+                else:  # rule 3, film entering
+                    nrec = _emit(FILM, 3, t, ox, oy, oz, dx, dy, dz, nx, ny, nz, 0.0, 0.0, 0.0,
+                                 s, -1, -1, -1, objs, lights, env, prm, tmp, acc, rec, rec_on, nrec)
+                if acc[3] < min_t:
+                    return nrec
+            if n_in < INSIDE_CAP:
+                in_s[n_in] = s
+                in_t[n_in] = t
+                in_n[n_in, 0], in_n[n_in, 1], in_n[n_in, 2] = nx, ny, nz
+                n_in += 1
+        else:
+            k = -1
+            for q in range(n_in):
+                if in_s[q] == s:
+                    k = q
+                    break
+            if k >= 0:
+                if n_in == 3 and k == 0:  # rule 2, triple case
+                    if t >= tmin:
+                        gh, nrec = _flush_glass(t, gh, ng, ox, oy, oz, dx, dy, dz, objs, lights, env,
+                                                prm, work, rec, rec_on, nrec)
+                        mat = work[12]
+                        mat[:, :] = 0.0
+                        for q in range(3):  # normals of the three films: unit c_i - c_j
+                            c0 = in_s[q]
+                            c1 = in_s[(q + 1) % 3]
+                            a0, a1, a2, _ = _normalise(centers[c0, 0] - centers[c1, 0],
+                                                       centers[c0, 1] - centers[c1, 1],
+                                                       centers[c0, 2] - centers[c1, 2])
+                            mat[0, 0] += a0 * a0
+                            mat[0, 1] += a0 * a1
+                            mat[0, 2] += a0 * a2
+                            mat[1, 1] += a1 * a1
+                            mat[1, 2] += a1 * a2
+                            mat[2, 2] += a2 * a2
+                        mat[1, 0] = mat[0, 1]
+                        mat[2, 0] = mat[0, 2]
+                        mat[2, 1] = mat[1, 2]
+                        qx, qy, qz = smallest_eigenvector(mat)
+                        nrec = _emit(PLATEAU_BORDER, 2, t, ox, oy, oz, dx, dy, dz, nx, ny, nz, qx, qy,
+                                     qz, in_s[0], in_s[1], in_s[2], -1, objs, lights, env, prm, tmp,
+                                     acc, rec, rec_on, nrec)
+                        if acc[3] < min_t:
+                            return nrec
+                elif n_in == 2 and k == 0:  # rule 5, separating film
+                    ta = 0.5 * (in_t[1] + t)
+                    if ta >= tmin:
+                        gh, nrec = _flush_glass(ta, gh, ng, ox, oy, oz, dx, dy, dz, objs, lights, env,
+                                                prm, work, rec, rec_on, nrec)
+                        ax, ay, az = _facing(in_n[1, 0], in_n[1, 1], in_n[1, 2], dx, dy, dz)
+                        bx, by, bz = _facing(nx, ny, nz, dx, dy, dz)
+                        mx, my, mz, mn = _normalise(ax + bx, ay + by, az + bz)
+                        if mn == 0.0:
+                            mx, my, mz = -dx, -dy, -dz
+                        nrec = _emit(SEPARATING_FILM, 5, ta, ox, oy, oz, dx, dy, dz, mx, my, mz, 0.0,
+                                     0.0, 0.0, in_s[0], in_s[1], -1, -1, objs, lights, env, prm, tmp,
+                                     acc, rec, rec_on, nrec)
+                        if acc[3] < min_t:
+                            return nrec
+                elif n_in == 1 and t >= tmin:  # rule 4 candidate: decide at the next intersection
+                    pend = True
+                    pend_t = t
+                    pend_s = s
+                    qnx, qny, qnz = nx, ny, nz
+                for q in range(k, n_in - 1):
+                    in_s[q] = in_s[q + 1]
+                    in_t[q] = in_t[q + 1]
+                    in_n[q, 0], in_n[q, 1], in_n[q, 2] = in_n[q + 1, 0], in_n[q + 1, 1], in_n[q + 1, 2]
+                n_in -= 1
+        have_prev = True
+        prev_t = t
+        prev_s = s
+        pnx, pny, pnz = nx, ny, nz
+
+    if pend:  # no next intersection: rule 4 holds
+        gh, nrec = _flush_glass(pend_t, gh, ng, ox, oy, oz, dx, dy, dz, objs, lights, env, prm, work,
+                                rec, rec_on, nrec)
+        nrec = _emit(FILM, 4, pend_t, ox, oy, oz, dx, dy, dz, qnx, qny, qnz, 0.0, 0.0, 0.0, pend_s, -1,
+                     -1, -1, objs, lights, env, prm, tmp, acc, rec, rec_on, nrec)
+        if acc[3] < min_t:
+            return nrec
+    gh, nrec = _flush_glass(tmax, gh, ng, ox, oy, oz, dx, dy, dz, objs, lights, env, prm, work, rec,
+                            rec_on, nrec)
+    if acc[3] < min_t:
+        return nrec
+    if k_op >= 0:
+        nrec = _emit(OBJECT, RULE_OPAQUE, t_op, ox, oy, oz, dx, dy, dz, opx, opy, opz, 0.0, 0.0, 0.0,
+                     k_op, -1, -1, k_op, objs, lights, env, prm, tmp, acc, rec, rec_on, nrec)
+    else:
+        nrec = _emit(BACKGROUND, RULE_BACKGROUND, np.inf, ox, oy, oz, dx, dy, dz, 0.0, 0.0, 0.0, 0.0,
+                     0.0, 0.0, -1, -1, -1, -1, objs, lights, env, prm, tmp, acc, rec, rec_on, nrec)
+    return nrec
+
+
+def make_work():
+    """Per-ray scratch arrays for :func:`walk_ray` (allocate once per row / thread)."""
+    return (np.empty(EVENT_CAP), np.empty(EVENT_CAP, np.int64), np.empty(EVENT_CAP, np.int64),
+            np.empty((EVENT_CAP, 3)), np.empty(INSIDE_CAP, np.int64), np.empty(INSIDE_CAP),
+            np.empty((INSIDE_CAP, 3)), np.empty(GLASS_CAP), np.empty((GLASS_CAP, 3)),
+            np.empty(GLASS_CAP, np.int64), np.zeros(24), np.zeros(4), np.zeros((3, 3)))
+
+
+def make_record(cap: int):
+    return (np.empty(cap), np.empty(cap, np.int64), np.empty(cap, np.int64), np.empty((cap, 3)),
+            np.empty((cap, 3)), np.empty((cap, 3)), np.empty((cap, 3), np.int64), np.empty((cap, 4)))

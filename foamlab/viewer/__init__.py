@@ -1,0 +1,5 @@
+"""The foam lab in the browser (viser): ``python app.py`` or :func:`serve`; see :class:`FoamLab`."""
+
+from .lab import FoamLab, serve
+
+__all__ = ["FoamLab", "serve"]

@@ -1,0 +1,788 @@
+"""FoamLab: wires a scene -> simulator -> foam state -> viser (and -> renderer) together.
+
+Three threads, each with one job:
+
+- the **simulation thread** (:mod:`.sim_thread`) steps the foam and leaves each frame in a slot;
+- the **UI thread** (here) is the only writer of viser handles after start-up: it streams the newest
+  frame (throttled to ``max_fps``), the statistics, render progress and results, and runs the GUI
+  changes other threads post to it with :meth:`FoamLab._post`;
+- the **render worker** (:mod:`.render_worker`) ray-traces a copy of a frame.
+
+GUI callbacks (viser's thread pool) validate input and talk to the simulator; whatever they need to
+show goes through ``_post``. No physics here.
+"""
+
+from __future__ import annotations
+
+import collections
+import datetime
+import os
+import re
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import viser
+from msgspec.structs import replace
+
+from ..errors import PresetError
+from ..scene import Plane, Scene
+from . import meshes
+from .panel import RENDER_LIMITS, Panel, gravity_direction
+from .render_worker import RenderJob, RenderWorker
+from .sim_thread import SimThread
+
+DEFAULT_RENDER = {"width": 800, "height": 630, "samples": 1}  # the renderer's defaults
+PRESET_NAME = re.compile(r"[^A-Za-z0-9_-]+")
+
+
+def default_simulator(scene, state, seed=0):
+    from ..sim.simulator import Simulator
+
+    return Simulator(scene, seed=seed, state=state)
+
+
+def default_render(*args, **kwargs):
+    from .. import render
+
+    return render.render(*args, **kwargs)
+
+
+def sanitize_preset_name(name: str) -> str:
+    """Letters, digits, '-' and '_' only (other runs become '-'), at most 64 characters;
+    '' when nothing usable is left."""
+    stem = str(name).strip()
+    if stem.lower().endswith(".json"):
+        stem = stem[:-5]
+    return PRESET_NAME.sub("-", stem).strip("-_")[:64]
+
+
+class FoamLab:
+    """The foam lab in the browser. ``FoamLab(preset, port=0)`` serves at once; ``.stop()`` ends it.
+
+    GUI handles are ``lab.panel.<name>`` (``k_r``, ``render_button``, ``preset`` ...). Every user
+    action is also a method (``set_param``, ``load_preset``, ``request_render``, ``export_preset``,
+    ``save_snapshot``) returning whether it was accepted; refusals go to ``lab.messages`` and to the
+    browser that asked.
+    """
+
+    def __init__(self, preset=None, *, host: str = "127.0.0.1", port: int = 8080,
+                 presets_dir=None, snapshots_dir=None, seed: int = 0, playing: bool = True,
+                 realtime: bool = True, sphere_detail: int = 1, max_fps: float = 30.0,
+                 simulator_factory=None, render_fn=None, verbose: bool = False, log=None):
+        self._t_start = time.perf_counter()
+        self.ready_seconds = None  # start to the first simulated frame (kernels compiled)
+        root = Path(__file__).resolve().parents[2]
+        self.presets_dir = Path(presets_dir) if presets_dir else root / "presets"
+        self.snapshots_dir = Path(snapshots_dir) if snapshots_dir else Path.cwd() / "snapshots"
+        self._log = log or (lambda text: print(f"foamlab: {text}", flush=True))
+        preset = Path(preset) if preset else self.presets_dir / "slide.json"
+        scene = Scene.load(preset)  # PresetError: the caller says what is wrong
+        self.preset_path = preset.resolve()
+        self._base_scene = scene  # the scene with the current live parameters
+        self.seed = seed
+        self.max_fps = max_fps
+        self._make_sim = simulator_factory or (lambda sc, st: default_simulator(sc, st, seed))
+        self.messages: list[tuple[str, str]] = []  # (title, body) of every notice, for tests too
+        self.render_result = None
+        self.rendered = 0  # pictures shown in the panel
+        self.frames_sent = 0
+        self._color_mode = "size"
+        self._speed_scale = None
+        self._sphere_detail = sphere_detail
+        self._posted: collections.deque = collections.deque()
+        self._wake = threading.Event()
+        self._stopping = threading.Event()
+        self._frame = None  # newest Frame from the simulation thread
+        self._frame_event = threading.Condition()
+        self._progress = None
+        self._lock = threading.RLock()  # user actions that change the scene, one at a time
+        self._ui_thread = None
+
+        self.server = viser.ViserServer(host=host, port=port, label="foamlab", verbose=verbose)
+        self.server.scene.set_up_direction("+z")
+        self.host, self.port = host, self.server.get_port()
+        self.panel = Panel(self, scene, self._preset_options(), self._preset_label(),
+                           self._render_defaults(scene))
+        self._bubbles = None
+        self._object_handles = []
+        self._show_objects(scene)
+        self._set_camera(scene, clients=False)
+        self.server.on_client_connect(self._client_connected)
+
+        self._ui_thread = threading.Thread(target=self._ui_loop, name="foamlab-ui", daemon=True)
+        self._ui_thread.start()
+        self._render = RenderWorker(render_fn or default_render, on_progress=self._render_progress,
+                                    on_done=self._render_done, on_error=self._render_error,
+                                    on_cancelled=self._render_cancelled)
+        self.sim = SimThread(self._make_sim, scene, on_frame=self._new_frame,
+                             on_fault=self._sim_fault, on_status=self._sim_status, playing=playing,
+                             realtime=realtime)
+
+    # ------------------------------------------------------------------------------ basics
+    @property
+    def url(self) -> str:
+        return f"http://{self.host}:{self.port}"
+
+    @property
+    def scene(self) -> Scene:
+        """The running scene with its current parameters."""
+        return self._base_scene
+
+    @property
+    def simulator(self):
+        return self.sim.sim
+
+    def is_ui_thread(self) -> bool:
+        return threading.current_thread() is self._ui_thread
+
+    def stop(self) -> None:
+        """Stop the simulation, the render worker, the UI thread and the server."""
+        if self._stopping.is_set():
+            return
+        self._stopping.set()
+        self._wake.set()
+        self.sim.stop()
+        self._render.stop()
+        if self._ui_thread is not None:
+            self._ui_thread.join(5)
+        self.server.stop()
+
+    def wait_for_frame(self, after_seq: int = 0, timeout: float = 60.0):
+        """Block until a frame newer than ``after_seq`` exists; return it (None on timeout)."""
+        deadline = time.monotonic() + timeout
+        with self._frame_event:
+            while self._frame is None or self._frame.seq <= after_seq:
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    return None
+                self._frame_event.wait(left)
+            return self._frame
+
+    def sync(self, timeout: float = 10.0) -> bool:
+        """Wait until the UI thread has run everything posted before this call."""
+        done = threading.Event()
+        self._post(done.set)
+        return done.wait(timeout)
+
+    # ------------------------------------------------------------------------ user actions
+    def play(self) -> None:
+        self.sim.play()
+
+    def pause(self) -> None:
+        self.sim.pause()
+
+    def step(self) -> None:
+        self.sim.step()
+
+    def reset(self, client=None) -> bool:
+        """Restart the scene's initial bubbles with the current parameters."""
+        with self._lock:
+            return self._restart(self._base_scene, client, what="reset")
+
+    def set_param(self, key: str, value, client=None) -> bool:
+        """Apply a slider or the accuracy to the running simulation; refuse bad values."""
+        field = {"accuracy": "accuracy", "source_rate": "foam.sources[].rate"}.get(key, "foam." + key)
+        with self._lock:
+            try:
+                if key == "gravity":
+                    value = float(value)
+                    if not np.isfinite(value) or value < 0:
+                        raise PresetError(field, f"the strength must be a finite number >= 0, "
+                                          f"got {value}")
+                    # along the preset's direction (-z when the preset has none)
+                    g = value * gravity_direction(self._base_scene.foam.gravity)
+                    value = tuple(float(x) for x in g)
+                elif key != "accuracy":
+                    value = float(value)
+                self.sim.set_params(**{key: value})
+                self._base_scene = _with_param(self._base_scene, key, value)
+            except (PresetError, ValueError, TypeError, RuntimeError) as e:
+                self._refuse(f"{key} refused", str(e) if isinstance(e, PresetError)
+                             else f"{field}: {e}", client)
+                self._post(lambda: self.panel.show_scene(self._base_scene))
+                return False
+        return True
+
+    def set_color_mode(self, mode: str) -> None:
+        self._color_mode = mode
+        self._speed_scale = None
+        self._force_colors = True
+        self._wake.set()
+
+    def load_preset(self, name: str, client=None) -> bool:
+        """Load ``presets/<name>.json`` and restart with it; a bad preset is refused, the running
+        scene stays."""
+        with self._lock:
+            path = self._preset_path_for(name)
+            try:
+                if path is None:
+                    raise PresetError("preset", f"no preset named {name!r} in {self.presets_dir}")
+                scene = Scene.load(path)
+            except PresetError as e:
+                self._refuse("Preset refused", f"{name}: {e}", client)
+                self._post(lambda: setattr(self.panel.preset, "value", self._preset_label()))
+                return False
+            if not self._restart(scene, client, what=f"preset {name}"):
+                self._post(lambda: setattr(self.panel.preset, "value", self._preset_label()))
+                return False
+            self.preset_path = path.resolve()
+            self._post(lambda: self._show_loaded(scene))
+            self._log(f"loaded {path}")
+            return True
+
+    def check_render_field(self, key: str, value, client=None) -> bool:
+        """Width, height and samples must be whole numbers in range; a bad value is refused and
+        the field goes back to its last good value."""
+        lo, hi = RENDER_LIMITS[key]
+        try:
+            ok = float(value) == int(value) and lo <= int(value) <= hi
+        except (TypeError, ValueError, OverflowError):
+            ok = False
+        if ok:
+            self._render_good[key] = int(value)
+            return True
+        self._refuse(f"Render {key} refused",
+                     f"render {key}: must be a whole number from {lo} to {hi}, got {value!r}", client)
+        good = self._render_good[key]
+        self._post(lambda: setattr(self.panel.render_fields[key], "value", good))
+        return False
+
+    def request_render(self, client=None) -> bool:
+        """Render a copy of the newest frame from ``client``'s camera in the worker thread."""
+        frame = self._frame
+        if frame is None:
+            self._refuse("Render refused", "the simulation has not produced a frame yet", client)
+            return False
+        size = {}
+        for key in ("width", "height", "samples"):
+            h = self.panel.render_fields[key]
+            if not self.check_render_field(key, h.value, client):
+                return False
+            size[key] = int(h.value)
+        camera = self._camera_for(client, size["width"], size["height"])
+        job = RenderJob(self._base_scene, frame.state, camera, size["width"], size["height"],
+                        size["samples"], client_id=getattr(client, "client_id", None))
+        if not self._render.submit(job):
+            self._refuse("Render refused", "a render is already running; Cancel it first", client)
+            return False
+
+        def show():
+            p = self.panel
+            p.render_button.disabled = True
+            p.cancel_button.disabled = False
+            p.progress.value = 0.0
+            p.progress.visible = True
+            p.render_info.content = (f"Rendering {size['width']}x{size['height']}, "
+                                     f"{size['samples']} samples ...")
+
+        self._post(show)
+        return True
+
+    def cancel_render(self) -> None:
+        self._render.cancel()
+
+    @property
+    def rendering(self) -> bool:
+        return self._render.busy
+
+    def save_snapshot(self, client=None) -> Path | None:
+        """Write the last render as a PNG with its parameters to ``snapshots/``."""
+        result = self.render_result
+        if result is None:
+            self._refuse("Nothing to save", "press Render first; Save snapshot writes the last "
+                         "rendered picture", client)
+            return None
+        from .. import render
+
+        job = result.job
+        stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
+        name = sanitize_preset_name(job.scene.name) or "foam"
+        self.snapshots_dir.mkdir(parents=True, exist_ok=True)
+        path = self.snapshots_dir / f"{name}-{stamp}.png"
+        k = 2
+        while path.exists():
+            path = self.snapshots_dir / f"{name}-{stamp}-{k}.png"
+            k += 1
+        metadata = {"scene": job.scene.to_dict(), "time": job.state.time,
+                    "bubbles": int(job.state.count), "camera": _jsonable(job.camera),
+                    "width": job.width, "height": job.height, "samples": job.samples,
+                    "render_seconds": round(result.seconds, 3)}
+        try:
+            render.save_png(path, result.image, metadata, _tonemap(job.scene))
+        except Exception as e:  # noqa: BLE001 -- a full disk must not end the lab
+            self._refuse("Snapshot failed", f"{path}: {e}", client)
+            return None
+        self._tell("Snapshot saved", str(path), client)
+        return path
+
+    def export_preset(self, name: str, client=None) -> Path | None:
+        """Write the current parameters, objects and camera as ``presets/<name>.json`` (sanitised
+        name, never outside ``presets/``, never over an existing file, atomic)."""
+        stem = sanitize_preset_name(name)
+        if not stem:
+            self._refuse("Export refused", f"export name: use letters, digits, '-' or '_'; "
+                         f"got {name!r}", client)
+            return None
+        path = (self.presets_dir / f"{stem}.json").resolve()
+        if path.parent != self.presets_dir.resolve():
+            self._refuse("Export refused", f"export name: {name!r} leaves {self.presets_dir}", client)
+            return None
+        with self._lock:
+            scene = self.export_scene(stem, client)
+        try:
+            scene = Scene.from_dict(scene.to_dict())  # what we write must load back
+            _write_new(path, (scene.to_json() + "\n").encode())
+        except FileExistsError:
+            self._refuse("Export refused", f"export name: {path.name} already exists in "
+                         f"{self.presets_dir}; choose another name", client)
+            return None
+        except (PresetError, OSError) as e:
+            self._refuse("Export failed", f"{path}: {e}", client)
+            return None
+        self._tell("Preset exported", str(path), client)
+        self._post(self._refresh_presets)
+        return path
+
+    def export_scene(self, name: str, client=None) -> Scene:
+        """The scene an export writes: current parameters and objects, this client's camera."""
+        base = self._base_scene
+        render = dict(base.render)
+        cam = self._camera_for(client, None, None, for_preset=True)
+        if cam is not None:
+            render["camera"] = cam
+        for key in ("width", "height", "samples"):
+            render[key] = int(self._render_good[key])
+        return base.replace(name=name, render=render)
+
+    # ------------------------------------------------------------------- feedback helpers
+    def _tell(self, title: str, body: str, client=None, color=None) -> None:
+        self.messages.append((title, body))
+        self._log(f"{title}: {body}")
+
+        def show():
+            self.panel.message.content = f"**{title}:** {_md(body)}"
+            targets = [client] if client is not None else list(self.server.get_clients().values())
+            for c in targets:
+                try:
+                    c.add_notification(title, body, auto_close_seconds=None if color == "red"
+                                       else 8.0, color=color)
+                except Exception:  # noqa: BLE001 -- the tab may have closed meanwhile
+                    pass
+
+        self._post(show)
+
+    def _refuse(self, title: str, body: str, client=None) -> None:
+        self._tell(title, body, client, color="red")
+
+    def _post(self, fn) -> None:
+        self._posted.append(fn)
+        self._wake.set()
+
+    # --------------------------------------------------------------- simulation callbacks
+    def _new_frame(self, frame) -> None:  # simulation thread: store, wake, return at once
+        with self._frame_event:
+            self._frame = frame
+            self._frame_event.notify_all()
+        self._wake.set()
+
+    def _sim_status(self, text: str) -> None:
+        self._status = text
+        if text.startswith("building"):
+            self._log(text)
+        elif self.ready_seconds is None and text in ("running", "paused"):
+            self.ready_seconds = time.perf_counter() - self._t_start
+            self._log(f"simulation {text}, ready {self.ready_seconds:.1f} s after start")
+        self._wake.set()
+
+    def _sim_fault(self, exc, text) -> None:
+        sys.stderr.write(text)
+        self._refuse("Simulation error, paused", f"{type(exc).__name__}: {exc}. Press Play to "
+                     "go on from the last good state, or Reset.")
+
+    def _restart(self, scene, client, what: str) -> bool:
+        """Build a simulator for ``scene`` (in the simulation thread) and switch to it."""
+        try:
+            self.sim.reset(scene).result(timeout=600)
+        except Exception as e:  # noqa: BLE001 -- refused, the old simulation runs on
+            self._refuse(f"{what} refused", str(e) if isinstance(e, PresetError)
+                         else f"{type(e).__name__}: {e}", client)
+            return False
+        self._base_scene = scene
+        return True
+
+    # ------------------------------------------------------------------- render callbacks
+    def _render_progress(self, fraction: float) -> None:
+        self._progress = fraction
+        self._wake.set()
+
+    def _render_done(self, result) -> None:
+        from .. import render
+
+        job = result.job
+        tonemap = _tonemap(job.scene)
+        image8 = render.to_srgb8(result.image, tonemap)
+        self.render_result = result
+        self._log(f"rendered {job.width}x{job.height} in {result.seconds:.1f} s")
+
+        def show():
+            p = self.panel
+            p.image.image = image8
+            p.image.visible = True
+            p.render_info.content = (f"{job.width}x{job.height}, {job.samples} samples, "
+                                     f"t = {job.state.time:.2f} s, {result.seconds:.1f} s")
+            p.snapshot.disabled = False
+            self._render_finished()
+            self.rendered += 1
+
+        self._post(show)
+
+    def _render_error(self, job, exc, text) -> None:
+        sys.stderr.write(text)
+        self._refuse("Render failed", f"{type(exc).__name__}: {exc}")
+        self._post(lambda: (self._render_finished(), setattr(self.panel.render_info, "content",
+                                                               "Render failed.")))
+
+    def _render_cancelled(self, job) -> None:
+        self._post(lambda: (self._render_finished(), setattr(self.panel.render_info, "content",
+                                                               "Render cancelled.")))
+
+    def _render_finished(self) -> None:  # UI thread
+        p = self.panel
+        p.progress.visible = False
+        p.render_button.disabled = False
+        p.cancel_button.disabled = True
+        self._progress = None
+
+    # ------------------------------------------------------------------------- UI thread
+    _status = "starting"
+    _force_colors = False
+
+    def _ui_loop(self) -> None:
+        sent_seq, last_send, last_stats = -1, 0.0, 0.0
+        status_shown = None
+        while not self._stopping.is_set():
+            self._wake.wait(0.25)
+            self._wake.clear()
+            while self._posted:
+                fn = self._posted.popleft()
+                try:
+                    fn()
+                except Exception as e:  # noqa: BLE001 -- keep serving
+                    self._log(f"UI update failed: {type(e).__name__}: {e}")
+            now = time.perf_counter()
+            frame = self._frame
+            if frame is not None and (frame.seq != sent_seq or self._force_colors):
+                wait = 1.0 / self.max_fps - (now - last_send)
+                if wait > 0:
+                    self._stopping.wait(wait)  # throttle: the newest frame goes out next
+                    frame = self._frame
+                    now = time.perf_counter()
+                try:
+                    self._push_frame(frame)
+                except Exception as e:  # noqa: BLE001
+                    self._log(f"scene update failed: {type(e).__name__}: {e}")
+                sent_seq, last_send = frame.seq, now
+                self.frames_sent += 1
+            if self._progress is not None:
+                self.panel.progress.value = float(np.clip(self._progress * 100, 0, 100))
+            if self._status != status_shown or (frame is not None and now - last_stats > 0.25):
+                status_shown = self._status
+                self._show_status(frame)
+                last_stats = now
+
+    def _push_frame(self, frame) -> None:
+        st = frame.state
+        n = st.count
+        if n == 0:
+            if self._bubbles is not None:
+                self._bubbles.visible = False
+            return
+        pos = st.positions.astype(np.float32)
+        colors = None
+        if self._color_mode == "speed":
+            speed = np.linalg.norm(st.velocities, axis=1)
+            top = float(np.percentile(speed, 95)) if n else 0.0
+            s = self._speed_scale
+            self._speed_scale = top if s is None else 0.9 * s + 0.1 * top
+            colors = meshes.colormap(speed / max(self._speed_scale, 1e-12))
+        new_ids = (self._bubbles is None or len(self._sent_ids) != n
+                   or not np.array_equal(self._sent_ids, st.ids))
+        if colors is None and (new_ids or self._force_colors):
+            r = st.radii
+            lo, hi = float(r.min()), float(r.max())
+            colors = meshes.colormap((r - lo) / (hi - lo) if hi - lo > 1e-9 * hi else np.full(n, 0.5))
+        self._force_colors = False
+        if self._bubbles is None:
+            v, f = meshes.sphere_template(self._sphere_detail)
+            self._bubbles = self.server.scene.add_batched_meshes_simple(
+                "/foam/bubbles", v, f, batched_wxyzs=_identity(n), batched_positions=pos,
+                batched_scales=st.radii.astype(np.float32), batched_colors=colors,
+                lod="off", cast_shadow=False, receive_shadow=False)
+        elif len(self._sent_ids) != n:
+            with self.server.atomic():
+                self._bubbles.batched_wxyzs = _identity(n)
+                self._bubbles.batched_positions = pos
+                self._bubbles.batched_scales = st.radii.astype(np.float32)
+                self._bubbles.batched_colors = colors
+                self._bubbles.visible = True
+        else:
+            with self.server.atomic():
+                self._bubbles.batched_positions = pos
+                if new_ids:
+                    self._bubbles.batched_scales = st.radii.astype(np.float32)
+                if colors is not None:
+                    self._bubbles.batched_colors = colors
+        self._sent_ids = st.ids
+        for h, w in self._object_handles:
+            h.position = tuple(float(x) * st.time for x in w)
+
+    def _show_status(self, frame) -> None:
+        p = self.panel
+        status = self._status
+        if status.startswith("building"):
+            p.status.content = f"**Compiling / starting:** {status} ..."
+        elif status.startswith("paused after"):
+            p.status.content = "**Paused after an error** (see the notification). Play or Reset."
+        else:
+            p.status.content = f"**{status.capitalize()}** — {self._base_scene.name}"
+        if frame is None:
+            return
+        s = frame.stats
+        effects = ", ".join(s.get("effects", []))
+        p.stats.content = (
+            f"bubbles **{frame.state.count}** · t = **{frame.state.time:.2f} s**  \n"
+            f"speed **{frame.ratio:.2f}x** real time (could run {frame.capacity:.2f}x)  \n"
+            f"steps/frame **{frame.steps}** · ms/frame **{frame.wall_ms:.1f}** · "
+            f"rejected {s.get('rejected_steps', 0)} · rebuilds {s.get('neighbour_rebuilds', 0)}  \n"
+            f"effects: {effects or '-'}")
+
+    # ----------------------------------------------------------------- scene and camera
+    def _show_objects(self, scene) -> None:  # start-up, then UI thread
+        for h, _ in self._object_handles:
+            h.remove()
+        self._object_handles = []
+        for h in getattr(self, "_static_handles", []):
+            h.remove()
+        self._static_handles = []
+        center, size = meshes.scene_extent(scene, scene.initial_state())
+        for i, obj in enumerate(scene.objects):
+            if obj.surface_appearance() == "hidden":
+                continue
+            mesh = meshes.object_mesh(obj, center, 6 * size if isinstance(obj, Plane) else size)
+            if mesh is None:
+                continue
+            color = tuple(int(255 * c) for c in obj.surface_color())
+            glass = obj.surface_appearance() == "glass"
+            h = self.server.scene.add_mesh_simple(
+                f"/objects/{i}-{type(obj).__name__.lower()}", np.asarray(mesh.vertices, np.float32),
+                np.asarray(mesh.faces, np.uint32), color=color, opacity=0.25 if glass else None,
+                side="double" if glass or isinstance(obj, Plane) else "front",
+                cast_shadow=False, receive_shadow=False)
+            if any(obj.velocity):
+                self._object_handles.append((h, obj.velocity))
+            else:
+                self._static_handles.append(h)
+
+    def _show_loaded(self, scene) -> None:  # UI thread
+        self._show_objects(scene)
+        self.panel.show_scene(scene)
+        self._refresh_presets()
+        self._set_camera(scene, clients=True)
+        self._sent_ids = np.zeros(0, np.int64)
+
+    def _set_camera(self, scene, clients: bool) -> None:
+        cam = preset_camera(scene)
+        ic = self.server.initial_camera
+        ic.position, ic.look_at = cam["position"], cam["look_at"]
+        ic.up, ic.fov = cam["up"], np.radians(cam["fov"])
+        if clients:
+            for c in self.server.get_clients().values():
+                c.camera.position, c.camera.look_at = cam["position"], cam["look_at"]
+                c.camera.up_direction, c.camera.fov = cam["up"], np.radians(cam["fov"])
+
+    def _camera_for(self, client, width, height, for_preset: bool = False):
+        """The camera of ``client`` (or of any open tab, else the preset's), for the renderer
+        (``for_preset=False``) or as a preset's ``render.camera`` entry."""
+        if client is None:
+            clients = list(self.server.get_clients().values())
+            client = clients[0] if clients else None
+        cam = preset_camera(self._base_scene)
+        if client is not None:
+            try:
+                c = client.camera
+                cam = {"position": [float(x) for x in c.position],
+                       "look_at": [float(x) for x in c.look_at],
+                       "up": [float(x) for x in c.up_direction],
+                       "fov": float(np.degrees(c.fov))}
+            except Exception:  # noqa: BLE001 -- no camera report yet: keep the preset's
+                pass
+        return camera_entry(self._base_scene, cam) if for_preset else \
+            render_camera(self._base_scene, cam, width, height)
+
+    def _client_connected(self, client) -> None:
+        self._post(self._refresh_presets)
+
+    # ------------------------------------------------------------------------- presets
+    def _preset_options(self) -> list[str]:
+        names = sorted(p.stem for p in self.presets_dir.glob("*.json")) if self.presets_dir.is_dir() else []
+        label = self._preset_label()
+        return names if label in names else [label, *names]
+
+    def _preset_label(self) -> str:
+        p = self.preset_path
+        return p.stem if p.parent == self.presets_dir.resolve() else str(p)
+
+    def _preset_path_for(self, name: str) -> Path | None:
+        if name == str(self.preset_path) or name == self._preset_label():
+            return self.preset_path
+        if name != sanitize_preset_name(name):
+            return None
+        p = self.presets_dir / f"{name}.json"
+        return p if p.is_file() else None
+
+    def _refresh_presets(self) -> None:  # UI thread
+        opts = tuple(self._preset_options())
+        if tuple(self.panel.preset.options) != opts:
+            self.panel.preset.options = opts
+        if self.panel.preset.value != self._preset_label():
+            self.panel.preset.value = self._preset_label()
+
+    def _render_defaults(self, scene) -> dict:
+        r = dict(DEFAULT_RENDER)
+        for k in r:
+            v = scene.render.get(k)
+            lo, hi = RENDER_LIMITS[k]
+            if isinstance(v, int) and lo <= v <= hi:
+                r[k] = v
+        self._render_good = dict(r)
+        return r
+
+
+# ------------------------------------------------------------------------------- helpers
+
+def _identity(n: int) -> np.ndarray:
+    q = np.zeros((n, 4), np.float32)
+    q[:, 0] = 1.0
+    return q
+
+
+def _with_param(scene: Scene, key: str, value) -> Scene:
+    """``scene`` with one live parameter changed (the simulator has validated it already)."""
+    foam = scene.foam
+    if key == "accuracy":
+        return scene.replace(accuracy=value)
+    if key == "source_rate":
+        return scene.replace(foam=replace(foam, sources=[replace(s, rate=float(value))
+                                                         for s in foam.sources]))
+    return scene.replace(foam=replace(foam, **{key: value}))
+
+
+def preset_camera(scene) -> dict:
+    """``{position, look_at, up, fov (degrees)}`` from the preset, or a view of the whole scene."""
+    cam = scene.render.get("camera") if isinstance(scene.render, dict) else None
+    if isinstance(cam, dict) and "position" in cam:
+        return {"position": [float(x) for x in cam["position"]],
+                "look_at": [float(x) for x in cam.get("look_at", (0, 0, 0))],
+                "up": [float(x) for x in cam.get("up", (0, 0, 1))],
+                "fov": float(cam.get("fov", 40.0))}
+    try:  # the renderer's own framing, so the view matches a render of the preset
+        from ..render.camera import auto_frame
+
+        cam = auto_frame(scene, scene.initial_state(), 40.0, DEFAULT_RENDER["width"]
+                         / DEFAULT_RENDER["height"], None)
+        return {"position": [float(x) for x in cam["position"]],
+                "look_at": [float(x) for x in cam["look_at"]],
+                "up": [float(x) for x in cam.get("up", (0, 0, 1))], "fov": float(cam["fov"])}
+    except Exception:  # noqa: BLE001 -- fall back to a view of the scene's extent
+        pass
+    center, size = meshes.scene_extent(scene, scene.initial_state())
+    return {"position": [float(x) for x in center + size * np.array([0.9, -1.5, 0.8])],
+            "look_at": [float(x) for x in center], "up": [0.0, 0.0, 1.0], "fov": 40.0}
+
+
+def camera_entry(scene, cam: dict) -> dict:
+    """A preset's ``render.camera`` for a viewer camera (keeps the preset's other camera keys)."""
+    old = scene.render.get("camera") if isinstance(scene.render, dict) else None
+    out = dict(old) if isinstance(old, dict) else {}
+    out.update(position=cam["position"], look_at=cam["look_at"], up=cam["up"], fov=cam["fov"])
+    return out
+
+
+def render_camera(scene, cam: dict, width, height):
+    """What ``foamlab.render.render`` takes as ``camera``."""
+    return camera_entry(scene, cam)
+
+
+def _tonemap(scene) -> str:
+    tm = scene.render.get("tonemap", "aces") if isinstance(scene.render, dict) else "aces"
+    return tm if isinstance(tm, str) else "aces"
+
+
+def _jsonable(x):
+    if isinstance(x, dict):
+        return {k: _jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple, np.ndarray)):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, (np.floating, np.integer)):
+        return x.item()
+    if hasattr(x, "__dataclass_fields__") or hasattr(x, "__struct_fields__"):
+        import msgspec
+
+        return msgspec.to_builtins(x)
+    return x
+
+
+def _md(text: str) -> str:
+    return text.replace("*", "\\*").replace("_", "\\_")
+
+
+def _write_new(path: Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` atomically, refusing (FileExistsError) to replace a file."""
+    fd_path = path.with_name(f".tmp-{os.getpid()}-{threading.get_ident()}-{path.name}")
+    try:
+        with open(fd_path, "xb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.link(fd_path, path)  # atomic, and fails if the name exists
+    finally:
+        if fd_path.exists():
+            fd_path.unlink()
+
+
+# ---------------------------------------------------------------------------------- serving
+
+LOCAL_HOSTS = ("127.0.0.1", "localhost", "::1")
+
+
+def serve(preset=None, *, host: str = "127.0.0.1", port: int = 8080, **options) -> int:
+    """Run the lab until Ctrl-C (or SIGTERM); the exit status: 0, or 2 for a bad preset."""
+    import signal
+
+    if host not in LOCAL_HOSTS:
+        print(f"foamlab: WARNING: listening on {host}: the lab is reachable from the network, "
+              "with no password. Use --host 127.0.0.1 to keep it on this computer.", flush=True)
+    print("foamlab: starting (the first start compiles the numba kernels, which takes a while; "
+          "later starts use the cache)", flush=True)
+    try:
+        lab = FoamLab(preset, host=host, port=port, **options)
+    except PresetError as e:
+        print(f"foamlab: error: {e}", file=sys.stderr)
+        return 2
+    except OSError as e:
+        print(f"foamlab: error: cannot serve on {host}:{port}: {e.strerror or e}", file=sys.stderr)
+        return 2
+    print(f"foamlab: open {lab.url} in a browser (Ctrl-C to stop)", flush=True)
+    stop = threading.Event()
+    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    try:
+        while not stop.wait(0.5):
+            pass
+    except KeyboardInterrupt:
+        pass
+    print("foamlab: stopping", flush=True)
+    lab.stop()
+    return 0

@@ -1,0 +1,234 @@
+"""The control panel: every control declared once, its callback right beside it.
+
+Callbacks only hand the user's intent to the :class:`~foamlab.viewer.lab.FoamLab` (``lab.set_param``,
+``lab.load_preset``, ``lab.request_render`` ...), which validates it and refuses bad input with a
+message. Callbacks ignore changes the lab's UI thread makes itself (when a preset load moves the
+sliders), so nothing is applied twice.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+ACCURACY_LEVELS = ("draft", "balanced", "accurate")
+COLOR_MODES = ("size", "speed")
+RENDER_LIMITS = {"width": (16, 4096), "height": (16, 4096), "samples": (1, 1024)}
+
+
+# ------------------------------------------------------------------------------ slider ranges
+
+def _nice_ceil(x: float) -> float:
+    """The smallest 1, 2 or 5 x 10^k that is >= x."""
+    if x <= 0:
+        return 1.0
+    e = math.floor(math.log10(x))
+    for m in (1, 2, 5, 10):
+        if m * 10**e >= x * (1 - 1e-12):
+            return float(m * 10**e)
+    return float(10 ** (e + 1))
+
+
+def _range(value: float, fallback: float, positive: bool) -> tuple[float, float, float]:
+    """(min, max, step) for a slider whose preset value is ``value``: 0 (or a small positive floor)
+    to about four times the value, 200 steps; ``fallback`` sets the scale where the value is 0."""
+    hi = _nice_ceil(4 * (value if value > 0 else fallback))
+    step = hi / 1000
+    lo = min(step, value) if positive else 0.0
+    return lo, hi, step
+
+
+def gravity_direction(g) -> np.ndarray:
+    g = np.asarray(g, float)
+    n = float(np.linalg.norm(g))
+    return g / n if n > 0 else np.array([0.0, 0.0, -1.0])
+
+
+def source_rate(scene) -> float:
+    return float(sum(s.rate for s in scene.foam.sources))
+
+
+def param_ranges(scene) -> dict[str, tuple[float, float, float, float]]:
+    """``{key: (min, max, step, value)}`` for the foam sliders, scaled to suit ``scene``."""
+    f = scene.foam
+    g = float(np.linalg.norm(f.gravity))
+    ranges = {
+        "k_r": (*_range(f.k_r, 1.0, True), f.k_r),
+        "k_a": (*_range(f.k_a, f.k_r / 4, False), f.k_a),
+        "k_v": (*_range(f.k_v, f.k_r, False), f.k_v),
+        "k_air": (*_range(f.k_air, 0.1 * f.k_r, True), f.k_air),
+        "gravity": (*_range(g, 0.25 * f.k_r, False), g),
+        "rupture_rate": (*_range(f.rupture_rate, 0.05, False), f.rupture_rate),
+    }
+    if f.sources:
+        r = source_rate(scene)
+        ranges["source_rate"] = (*_range(r, 10.0, False), r)
+    return ranges
+
+
+SLIDER_LABELS = {
+    "k_r": "k_r repulsion",
+    "k_a": "k_a attraction",
+    "k_v": "k_v viscosity",
+    "k_air": "k_air air drag",
+    "gravity": "gravity |g|",
+    "rupture_rate": "rupture /s",
+    "source_rate": "source /s",
+}
+SLIDER_HINTS = {
+    "k_r": "Repulsion between touching bubbles (§4.1)",
+    "k_a": "Attraction between touching bubbles (§4.1)",
+    "k_v": "Viscous coupling of neighbours' velocities (§4.4)",
+    "k_air": "Air resistance, must stay positive (§4.3)",
+    "gravity": "Strength of gravity along the preset's direction (§4.3)",
+    "rupture_rate": "Probability per second that a bubble bursts (§4.5)",
+    "source_rate": "New bubbles per second, over all sources (§4.5)",
+}
+
+
+def _digits(step: float) -> int:
+    return max(0, min(8, -math.floor(math.log10(step)) if step < 1 else 0))
+
+
+# ------------------------------------------------------------------------------------ the panel
+
+class Panel:
+    """All GUI handles, as attributes (``panel.k_r``, ``panel.render_button`` ...)."""
+
+    def __init__(self, lab, scene, preset_options: list[str], preset_value: str, render_defaults):
+        gui = lab.server.gui
+        own = lab.is_ui_thread  # True for changes the lab makes itself: callbacks skip those
+
+        self.status = gui.add_markdown("**Starting ...**")
+        self.stats = gui.add_markdown("")
+        self.message = gui.add_markdown("")
+
+        # ---------------------------------------------------------------------- simulation
+        with gui.add_folder("Simulation"):
+            self.play = gui.add_button("Play", icon=None)
+            self.pause = gui.add_button("Pause")
+            self.step = gui.add_button("Step one frame")
+            self.reset = gui.add_button("Reset")
+
+            @self.play.on_click
+            def _(event):
+                lab.play()
+
+            @self.pause.on_click
+            def _(event):
+                lab.pause()
+
+            @self.step.on_click
+            def _(event):
+                lab.step()
+
+            @self.reset.on_click
+            def _(event):
+                lab.reset(event.client)
+
+            level = scene.accuracy if isinstance(scene.accuracy, str) else scene.accuracy.level
+            self.accuracy = gui.add_dropdown("Accuracy", ACCURACY_LEVELS, initial_value=level,
+                                             hint="draft is fastest; accurate takes smaller steps")
+
+            @self.accuracy.on_update
+            def _(event):
+                if not own():
+                    lab.set_param("accuracy", event.target.value, event.client)
+
+            self.color_by = gui.add_dropdown("Colour by", COLOR_MODES, initial_value="size")
+
+            @self.color_by.on_update
+            def _(event):
+                if not own():
+                    lab.set_color_mode(event.target.value)
+
+        # ---------------------------------------------------------------------------- foam
+        self.sliders = {}
+        with gui.add_folder("Foam"):
+            ranges = param_ranges(scene)
+            for key in ("k_r", "k_a", "k_v", "k_air", "gravity", "rupture_rate", "source_rate"):
+                lo, hi, step, value = ranges.get(key, (0.0, 1.0, 0.001, 0.0))
+                h = gui.add_slider(SLIDER_LABELS[key], min=lo, max=hi, step=step,
+                                   initial_value=float(value), hint=SLIDER_HINTS[key],
+                                   visible=key in ranges)
+                self.sliders[key] = h
+                setattr(self, key, h)
+
+                def changed(event, key=key):
+                    if not own():
+                        lab.set_param(key, event.target.value, event.client)
+
+                h.on_update(changed)
+
+        # --------------------------------------------------------------------------- preset
+        with gui.add_folder("Preset"):
+            self.preset = gui.add_dropdown("Preset", preset_options, initial_value=preset_value,
+                                           hint="Scenes in presets/")
+
+            @self.preset.on_update
+            def _(event):
+                if not own():
+                    lab.load_preset(event.target.value, event.client)
+
+            self.export_name = gui.add_text("Export name", initial_value="my-foam")
+            self.export = gui.add_button("Export preset",
+                                         hint="Write parameters, objects and your camera to presets/")
+
+            @self.export.on_click
+            def _(event):
+                lab.export_preset(self.export_name.value, event.client)
+
+        # --------------------------------------------------------------------------- render
+        with gui.add_folder("Render"):
+            self.render_fields = {}
+            for key in ("width", "height", "samples"):
+                lo, hi = RENDER_LIMITS[key]
+                h = gui.add_number(key.capitalize(), initial_value=int(render_defaults[key]),
+                                   min=lo, max=hi, step=1)
+                self.render_fields[key] = h
+                setattr(self, "render_" + key, h)
+
+                def typed(event, key=key):
+                    if not own():
+                        lab.check_render_field(key, event.target.value, event.client)
+
+                h.on_update(typed)
+
+            self.render_button = gui.add_button("Render", hint="Ray-trace the current frame "
+                                                "from your camera")
+            self.cancel_button = gui.add_button("Cancel", disabled=True)
+            self.progress = gui.add_progress_bar(0.0, visible=False)
+            self.render_info = gui.add_markdown("")
+            self.image = gui.add_image(np.zeros((4, 4, 3), np.uint8), label="render",
+                                       format="png", visible=False)
+            self.snapshot = gui.add_button("Save snapshot", disabled=True)
+
+            @self.render_button.on_click
+            def _(event):
+                lab.request_render(event.client)
+
+            @self.cancel_button.on_click
+            def _(event):
+                lab.cancel_render()
+
+            @self.snapshot.on_click
+            def _(event):
+                lab.save_snapshot(event.client)
+
+    # ---------------------------------------------------------------- writes (UI thread only)
+    def show_scene(self, scene) -> None:
+        """Move the foam sliders and the accuracy to a newly loaded scene."""
+        ranges = param_ranges(scene)
+        for key, h in self.sliders.items():
+            if key not in ranges:
+                h.visible = False
+                continue
+            lo, hi, step, value = ranges[key]
+            h.min, h.max, h.step = min(lo, h.min), max(hi, h.max), step  # widen first, then narrow
+            h.value = float(value)
+            h.min, h.max = lo, hi
+            h.precision = _digits(step)
+            h.visible = True
+        level = scene.accuracy if isinstance(scene.accuracy, str) else scene.accuracy.level
+        self.accuracy.value = level

@@ -1,0 +1,70 @@
+"""Fixtures for the viewer tests: a small preset folder and a running lab on a free port."""
+
+import json
+import time
+
+import pytest
+
+SMALL = {
+    "name": "small",
+    "frame_rate": 25.0,
+    "foam": {"k_r": 1.0, "k_a": 0.1, "k_v": 0.5, "k_air": 0.2, "gravity": [0.0, 0.0, -0.3],
+             "initial": {"count": 50, "box": [[-1, -1, 0.2], [1, 1, 1.4]], "radius_mean": 0.15,
+                         "radius_std": 0.02, "seed": 1}},
+    "objects": [{"kind": "plane", "point": [0, 0, 0], "normal": [0, 0, 1]},
+                {"kind": "box", "min": [-1.3, -1.3, -0.1], "max": [1.3, 1.3, 2.0]}],
+    "accuracy": "draft",
+    "render": {"width": 48, "height": 32, "samples": 1},
+}
+
+
+def small_preset(**foam_changes) -> dict:
+    d = json.loads(json.dumps(SMALL))
+    d["foam"].update(foam_changes)
+    return d
+
+
+@pytest.fixture
+def presets(tmp_path):
+    """presets/ with small.json, other.json (sources, 30 bubbles) and bad.json (k_air = 0)."""
+    folder = tmp_path / "presets"
+    folder.mkdir()
+    (folder / "small.json").write_text(json.dumps(SMALL))
+    other = small_preset(k_r=3.0, sources=[{"rate": 5.0, "box": [[-0.5, -0.5, 1.5], [0.5, 0.5, 1.8]],
+                                            "radius_mean": 0.1}])
+    other["name"] = "other"
+    other["foam"]["initial"]["count"] = 30
+    (folder / "other.json").write_text(json.dumps(other))
+    bad = small_preset(k_air=0.0)
+    (folder / "bad.json").write_text(json.dumps(bad))
+    return folder
+
+
+def wait_until(predicate, timeout=30.0, what="condition"):
+    """Poll ``predicate`` until it is true or the deadline passes (then fail, saying what)."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        value = predicate()
+        if value:
+            return value
+        time.sleep(0.02)
+    raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+
+
+@pytest.fixture
+def make_lab(presets, tmp_path):
+    from foamlab.viewer import FoamLab
+
+    labs = []
+
+    def make(preset="small", **options):
+        options.setdefault("sphere_detail", 0)
+        lab = FoamLab(presets / f"{preset}.json", port=0, presets_dir=presets,
+                      snapshots_dir=tmp_path / "snapshots", log=lambda text: None, **options)
+        labs.append(lab)
+        assert lab.wait_for_frame(0, timeout=120) is not None
+        return lab
+
+    yield make
+    for lab in labs:
+        lab.stop()

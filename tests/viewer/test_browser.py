@@ -1,0 +1,72 @@
+"""End to end in a real browser: Debian's chromium driven by the PyPI playwright package.
+
+Never ``playwright install`` (it downloads its own browser): ``apt-get install chromium`` and
+``pip install playwright``. Skipped, with the reason, when either is missing. Software WebGL on two
+cores is slow, so the scene is small (50 bubbles, 20 faces each, no shadows, small viewport).
+"""
+
+import shutil
+import tempfile
+
+import pytest
+
+from conftest import wait_until
+
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+try:
+    from playwright.sync_api import sync_playwright
+except ImportError:  # pragma: no cover - depends on the machine
+    sync_playwright = None
+
+pytestmark = [
+    pytest.mark.browser,
+    pytest.mark.skipif(CHROMIUM is None, reason="chromium is not installed (apt-get install chromium)"),
+    pytest.mark.skipif(sync_playwright is None, reason="playwright is not installed (pip install playwright)"),
+]
+
+ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+        "--disable-background-networking", "--disable-component-update", "--disable-sync"]
+
+
+def slider_input(page, label):
+    uuid = page.evaluate("t => [...document.querySelectorAll('label')].find("
+                         "e => e.textContent.trim() === t)?.getAttribute('for')", label)
+    assert uuid, f"no control labelled {label!r} on the page"
+    return page.locator(f"[id='{uuid}']").locator("xpath=following-sibling::*//input").first
+
+
+def test_browser_slider_render_and_tabs(make_lab):
+    lab = make_lab()
+    with tempfile.TemporaryDirectory() as profile, sync_playwright() as p:
+        ctx = p.chromium.launch_persistent_context(profile, executable_path=CHROMIUM, headless=True,
+                                                   args=ARGS, viewport={"width": 800, "height": 600})
+        try:
+            page = ctx.new_page()
+            page.goto(lab.url)
+            render = page.get_by_role("button", name="Render")
+            render.wait_for(timeout=60_000)
+
+            # Move a slider by typing into the number box beside it.
+            box = slider_input(page, "k_r repulsion")
+            box.fill("2.5")
+            box.press("Enter")
+            wait_until(lambda: lab.scene.foam.k_r == 2.5, what="the slider to reach the lab")
+            wait_until(lambda: lab.simulator.scene.foam.k_r == 2.5, what="k_r in the simulator")
+
+            # A second tab sees the same simulation; closing it leaves the server running.
+            other = ctx.new_page()
+            other.goto(lab.url)
+            other.get_by_role("button", name="Render").wait_for(timeout=60_000)
+            wait_until(lambda: len(lab.server.get_clients()) == 2, what="two clients")
+            other.close()
+            wait_until(lambda: len(lab.server.get_clients()) == 1, what="the tab to close")
+
+            # Render from this browser's camera; the picture appears in the panel.
+            render.click()
+            page.locator("img[src^='blob:']").first.wait_for(timeout=90_000)
+            assert lab.render_result is not None
+            sent = lab.frames_sent
+            wait_until(lambda: lab.frames_sent > sent, what="frames after the render")
+        finally:
+            ctx.close()
+    assert lab.sim.alive and lab.wait_for_frame(lab.wait_for_frame().seq, timeout=30) is not None

@@ -1,0 +1,217 @@
+"""The lab driven from Python through its GUI handles, as a browser would (no browser needed)."""
+
+import json
+import urllib.request
+
+import numpy as np
+import pytest
+
+from foamlab import Scene
+from conftest import wait_until
+
+
+def has_renderer() -> bool:
+    try:
+        from foamlab import render
+
+        return callable(getattr(render, "render", None))
+    except ImportError:
+        return False
+
+
+def test_sliders_change_the_running_simulation(make_lab):
+    lab = make_lab()
+    lab.panel.k_r.value = 2.5
+    lab.panel.gravity.value = 0.6
+    lab.panel.accuracy.value = "balanced"
+    wait_until(lambda: lab.simulator.scene.foam.k_r == 2.5, what="k_r to reach the simulator")
+    sim_scene = wait_until(lambda: lab.simulator.scene.foam.gravity[2] == pytest.approx(-0.6)
+                           and lab.simulator.scene, what="gravity to reach the simulator")
+    assert sim_scene.accuracy == "balanced"
+    assert lab.scene.foam.k_r == 2.5  # what an export would write
+    frame = lab.wait_for_frame(lab.wait_for_frame().seq)
+    assert frame.state.time > 0 and frame.stats["count"] == 50
+    assert lab.frames_sent > 0
+
+
+def test_slider_ranges_suit_the_preset(make_lab):
+    lab = make_lab()
+    for key in ("k_r", "k_a", "k_v", "k_air", "gravity"):
+        h = lab.panel.sliders[key]
+        assert h.min <= h.value <= h.max and h.max >= 2 * h.value, key
+    assert lab.panel.k_air.min > 0
+    assert not lab.panel.source_rate.visible  # no sources in small.json
+
+
+def test_pause_step_and_reset(make_lab):
+    lab = make_lab()
+    lab.panel.pause.value = True
+    wait_until(lambda: not lab.sim.playing, what="pause")
+    # a frame that was being computed when Pause came may still land; then nothing more
+    wait_until(lambda: lab.wait_for_frame(lab.wait_for_frame().seq, timeout=0.3) is None,
+               what="the simulation to go quiet")
+    seq = lab.wait_for_frame().seq
+    lab.panel.step.value = True
+    frame = lab.wait_for_frame(seq, timeout=30)
+    assert frame is not None and not frame.playing and frame.seq == seq + 1
+    assert lab.wait_for_frame(frame.seq, timeout=0.5) is None  # paused: no more frames
+    lab.panel.reset.value = True
+    frame = wait_until(lambda: lab.wait_for_frame().generation == 1 and lab.wait_for_frame(),
+                       what="the reset frame")
+    assert frame.state.time == 0.0
+
+
+def test_bad_typed_value_is_refused(make_lab):
+    lab = make_lab()
+    lab.panel.render_width.value = 0
+    lab.panel.render_samples.value = -3
+    assert lab.sync()
+    assert lab.sync()  # the revert posted by the refusal has run
+    assert lab.panel.render_width.value == 48 and lab.panel.render_samples.value == 1
+    text = " ".join(body for _, body in lab.messages)
+    assert "render width: must be a whole number from 16 to 4096, got 0" in text
+    assert "render samples" in text
+    assert not lab.set_param("k_air", 0.0)  # the simulator's own check names the field
+    assert "foam.k_air" in lab.messages[-1][1]
+    assert lab.scene.foam.k_air == 0.2
+
+
+def test_preset_dropdown_loads_and_refuses(make_lab, presets):
+    lab = make_lab()
+    assert set(lab.panel.preset.options) == {"small", "other", "bad"}
+    before = lab.scene
+    lab.panel.preset.value = "bad"
+    assert "foam.k_air" in lab.messages[-1][1] and "bad" in lab.messages[-1][1]
+    assert lab.scene is before and lab.simulator.scene.foam.k_air == 0.2
+    assert lab.sync() and lab.sync()
+    assert lab.panel.preset.value == "small"  # the dropdown went back
+
+    lab.panel.preset.value = "other"
+    assert lab.scene.name == "other"
+    wait_until(lambda: lab.wait_for_frame().stats.get("count", 0) >= 30, what="the other preset")
+    assert lab.sync()
+    assert lab.panel.source_rate.visible and lab.panel.k_r.value == 3.0
+    lab.panel.source_rate.value = 9.0
+    wait_until(lambda: lab.simulator.scene.foam.sources[0].rate == 9.0, what="source rate")
+
+
+def test_export_writes_a_loadable_preset(make_lab, presets):
+    lab = make_lab()
+    lab.panel.k_v.value = 0.75
+    lab.panel.export_name.value = "../My foam!"
+    lab.panel.export.value = True
+    path = presets / "My-foam.json"
+    assert path.is_file(), lab.messages
+    loaded = Scene.load(path)
+    assert loaded.foam.k_v == 0.75 and loaded.name == "My-foam"
+    assert loaded.to_dict() == lab.export_scene("My-foam").to_dict()
+    assert loaded.render["camera"]["fov"] > 0 and loaded.render["width"] == 48
+    assert not list(presets.parent.glob("*.json"))  # nothing outside presets/
+
+    before = path.read_bytes()
+    lab.panel.k_v.value = 0.25
+    assert lab.export_preset("My foam") is None  # no silent overwrite
+    assert "already exists" in lab.messages[-1][1]
+    assert path.read_bytes() == before
+    assert lab.export_preset("///") is None and "export name" in lab.messages[-1][1]
+    assert not list(presets.glob(".tmp*"))
+    lab.sync()
+    assert "My-foam" in lab.panel.preset.options
+
+
+@pytest.mark.skipif(not has_renderer(), reason="foamlab.render.render is not there yet")
+def test_render_shows_an_image_and_saves_a_snapshot(make_lab, tmp_path):
+    lab = make_lab()
+    lab.panel.render_button.value = True
+    wait_until(lambda: lab.render_result is not None, timeout=120, what="the render")
+    wait_until(lambda: lab.panel.image.visible, what="the image in the panel")
+    assert lab.render_result.image.shape == (32, 48, 3)
+    assert lab.panel.image.image.shape == (32, 48, 3)
+    lab.panel.snapshot.value = True
+    pngs = list((tmp_path / "snapshots").glob("small-*.png"))
+    assert len(pngs) == 1
+    from PIL import Image
+
+    meta = json.loads(next(v for v in Image.open(pngs[0]).text.values() if v.startswith("{")))
+    assert "small" in json.dumps(meta)
+
+
+def slow_render(scene, state, *, width, height, samples, camera, progress, cancel):
+    for i in range(2000):
+        if cancel.is_set():
+            return None
+        progress(i / 2000)
+        cancel.wait(0.01)
+    return np.zeros((height, width, 3))
+
+
+def test_render_cancel_keeps_the_lab_responsive(make_lab):
+    lab = make_lab(render_fn=slow_render)
+    assert lab.request_render()
+    wait_until(lambda: lab.panel.progress.visible, what="the progress bar")
+    assert not lab.request_render()  # one at a time
+    seq = lab.wait_for_frame().seq
+    assert lab.wait_for_frame(seq, timeout=30) is not None  # the simulation goes on meanwhile
+    lab.panel.cancel_button.value = True
+    wait_until(lambda: not lab.rendering and "cancelled" in lab.panel.render_info.content,
+               what="the cancel")
+    assert lab.render_result is None
+
+
+def broken_render(*args, **kwargs):
+    raise RuntimeError("shader exploded")
+
+
+def test_render_fault_is_shown(make_lab):
+    lab = make_lab(render_fn=broken_render)
+    assert lab.request_render()
+    wait_until(lambda: any("shader exploded" in b for _, b in lab.messages), what="the message")
+    wait_until(lambda: not lab.rendering, what="the worker to be free")
+    assert lab.request_render()  # the worker lives on
+
+
+def test_simulation_fault_pauses_and_keeps_serving(make_lab):
+    from foamlab.viewer.lab import default_simulator
+
+    calls = {"n": 0}
+
+    def faulty(scene, state):
+        sim = default_simulator(scene, state)
+        real = sim.advance
+
+        def advance(seconds):
+            calls["n"] += 1
+            if calls["n"] == 3:
+                raise FloatingPointError("bubbles went to infinity")
+            return real(seconds)
+
+        sim.advance = advance
+        return sim
+
+    lab = make_lab(simulator_factory=faulty)
+    wait_until(lambda: any("went to infinity" in b for _, b in lab.messages), what="the fault")
+    assert not lab.sim.playing and lab.sim.alive
+    with urllib.request.urlopen(lab.url, timeout=10) as r:
+        assert r.status == 200
+    lab.play()  # goes on from the last good state
+    seq = lab.wait_for_frame().seq
+    assert lab.wait_for_frame(seq, timeout=30) is not None
+
+
+def test_meshes_of_containers():
+    from foamlab.viewer import meshes
+
+    s = Scene.from_dict({"objects": [
+        {"kind": "box", "min": [0, 0, 0], "max": [1, 2, 3]},
+        {"kind": "prism", "radius": 1, "height": 2, "sides": 6},
+        {"kind": "convex", "planes": [[0, 0, 1, 0], [1, 0, 0, 0], [0, 1, 0, 0], [-1, -1, -1, -1]]},
+        {"kind": "sphere", "center": [0, 0, 0], "radius": 2}]})
+    box, prism, tet, sphere = (meshes.object_mesh(o, np.zeros(3), 10) for o in s.objects)
+    assert box.volume == pytest.approx(6.0)
+    assert prism.volume == pytest.approx(2 * 3 * np.sqrt(3) / 2)
+    assert tet.volume == pytest.approx(1 / 6)
+    assert sphere.volume == pytest.approx(4 / 3 * np.pi * 8, rel=0.02)
+    quad = meshes.plane_mesh((0, 0, 1), (0, 0, 2), (5, 5, 5), 4.0)
+    assert np.allclose(quad.vertices[:, 2], 1) and quad.area == pytest.approx(16)
+    c = meshes.colormap(np.array([-1, 0, 1, 2, np.nan]))
+    assert c.dtype == np.uint8 and c.shape == (5, 3)
