@@ -73,43 +73,14 @@ def _unit(pos, ids, i, j, R):
 
 
 @kernel
-def count_contacts(pos, rad, nl_start, nl_index, n_nb):
-    """``n_nb[i] = |NB_i|``: the neighbours in the Verlet list that overlap (d < r_i + r_j)."""
-    for i in nb.prange(len(rad)):
-        c = 0
-        for k in range(nl_start[i], nl_start[i + 1]):
-            j = nl_index[k]
-            dx = pos[i, 0] - pos[j, 0]
-            dy = pos[i, 1] - pos[j, 1]
-            dz = pos[i, 2] - pos[j, 2]
-            R = rad[i] + rad[j]
-            if dx * dx + dy * dy + dz * dz < R * R:
-                c += 1
-        n_nb[i] = c
-
-
-@kernel
-def fill_contacts(pos, rad, nl_start, nl_index, c_start, c_index):
-    """The contact graph as CSR (``c_start`` from the cumulative ``n_nb``)."""
-    for i in nb.prange(len(rad)):
-        c = c_start[i]
-        for k in range(nl_start[i], nl_start[i + 1]):
-            j = nl_index[k]
-            dx = pos[i, 0] - pos[j, 0]
-            dy = pos[i, 1] - pos[j, 1]
-            dz = pos[i, 2] - pos[j, 2]
-            R = rad[i] + rad[j]
-            if dx * dx + dy * dy + dz * dz < R * R:
-                c_index[c] = j
-                c += 1
-
-
-@kernel
-def repulsion_forces(pos, rad, ids, nl_start, nl_index, k_r, gravity, F, lam):
-    """``F_i = F_g + sum_j F^r_ij`` over the Verlet list (only overlapping pairs act)."""
+def contact_pass(pos, rad, ids, nl_start, nl_index, k_r, gravity, F, lam, n_nb, c_index, c_geo):
+    """One pass over the Verlet list: the contacts (``n_nb[i] = |NB_i|``, stored in place in the
+    list's slots ``nl_start[i] .. nl_start[i] + n_nb[i]`` with their ``(d, u_ij)`` in ``c_geo``) and
+    ``F_i = F_g + sum_j F^r_ij``."""
     for i in nb.prange(len(rad)):
         fx, fy, fz = gravity[0], gravity[1], gravity[2]
         l = 0.0
+        c = nl_start[i]
         for k in range(nl_start[i], nl_start[i + 1]):
             j = nl_index[k]
             R = rad[i] + rad[j]
@@ -124,6 +95,13 @@ def repulsion_forces(pos, rad, ids, nl_start, nl_index, k_r, gravity, F, lam):
             fy += f * uy
             fz += f * uz
             l += 2.0 * k_r / R
+            c_index[c] = j
+            c_geo[c, 0] = d
+            c_geo[c, 1] = ux
+            c_geo[c, 2] = uy
+            c_geo[c, 3] = uz
+            c += 1
+        n_nb[i] = c - nl_start[i]
         F[i, 0] = fx
         F[i, 1] = fy
         F[i, 2] = fz
@@ -131,19 +109,17 @@ def repulsion_forces(pos, rad, ids, nl_start, nl_index, k_r, gravity, F, lam):
 
 
 @kernel
-def attraction_forces(pos, rad, ids, c_start, c_index, n_nb, k_a, F, lam):
-    """Adds ``sum_j F^a_ij`` over the contact graph."""
+def attraction_forces(pos, rad, c_start, n_nb, c_index, c_geo, k_a, F, lam):
+    """Adds ``sum_j F^a_ij`` over the contacts found by :func:`contact_pass`."""
     for i in nb.prange(len(rad)):
         fx, fy, fz = 0.0, 0.0, 0.0
         l = 0.0
-        for k in range(c_start[i], c_start[i + 1]):
+        for k in range(c_start[i], c_start[i] + n_nb[i]):
             j = c_index[k]
-            R = rad[i] + rad[j]
-            d, ux, uy, uz = _unit(pos, ids, i, j, R)
-            f = attraction(k_a, n_nb[i], n_nb[j], d, rad[i], rad[j])
-            fx -= f * ux
-            fy -= f * uy
-            fz -= f * uz
+            f = attraction(k_a, n_nb[i], n_nb[j], c_geo[k, 0], rad[i], rad[j])
+            fx -= f * c_geo[k, 1]
+            fy -= f * c_geo[k, 2]
+            fz -= f * c_geo[k, 3]
             l += k_a * (1.0 / n_nb[i] + 1.0 / n_nb[j]) / min(rad[i], rad[j])
         F[i, 0] += fx
         F[i, 1] += fy

@@ -26,7 +26,7 @@ from .integrators import StepControl, advance
 from .neighbours import NeighbourList
 from .objects import compile_surfaces
 
-PHASES = ("neighbours", "contacts", "forces", "objects", "velocity", "integrate", "events")
+PHASES = ("neighbours", "forces", "objects", "velocity", "integrate", "events")
 LIVE_PARAMS = ("k_r", "k_a", "k_v", "k_air", "gravity", "rupture_rate", "source_rate", "accuracy")
 
 
@@ -157,8 +157,6 @@ class Simulator:
         if any(s.rate > 0 for s in f.sources):
             eff.append("sources")
         self._effects = tuple(eff)
-        self._needs_counts = ("attraction" in eff or "viscosity" in eff
-                              or (self._surf.count and np.any(self._surf.coef[:, 1] > 0)))
         self.stats["effects"] = list(eff)
         self.stats["accuracy"] = acc.level
         self.version += 1
@@ -200,18 +198,14 @@ class Simulator:
         n_nb = np.zeros(n, np.int32)
         c_start = np.zeros(n + 1, np.int64)
         c_index = np.zeros(0, np.int32)
-        if n > 1 and self._needs_counts:
-            forces.count_contacts(y, rad, nl.start, nl.index, n_nb)
-            np.cumsum(n_nb, out=c_start[1:])
-            c_index = np.empty(int(c_start[-1]), np.int32)
-            forces.fill_contacts(y, rad, nl.start, nl.index, c_start, c_index)
-            t1 = time.perf_counter()
-            ph["contacts"] += t1 - t0
-            t0 = t1
         if n > 1:
-            forces.repulsion_forces(y, rad, self._ids, nl.start, nl.index, f.k_r, g, F, lam)
+            c_start = nl.start
+            c_index = np.empty(len(nl.index), np.int32)
+            c_geo = np.empty((len(nl.index), 4))
+            forces.contact_pass(y, rad, self._ids, nl.start, nl.index, f.k_r, g, F, lam,
+                                n_nb, c_index, c_geo)
             if "attraction" in self._effects:
-                forces.attraction_forces(y, rad, self._ids, c_start, c_index, n_nb, f.k_a, F, lam)
+                forces.attraction_forces(y, rad, c_start, n_nb, c_index, c_geo, f.k_a, F, lam)
         else:
             F[:] = g
         t1 = time.perf_counter()

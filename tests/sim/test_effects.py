@@ -29,7 +29,7 @@ def test_unused_phases_cost_nothing():
     sim = Simulator(scene({}), state=random_foam(300))
     sim.advance(0.2)
     ph = sim.stats["phase_seconds"]
-    assert ph["contacts"] == 0.0 and ph["objects"] == 0.0 and ph["events"] == 0.0
+    assert ph["objects"] == 0.0 and ph["events"] == 0.0 and ph["velocity"] > 0.0
     assert sim.stats["solver_iterations"] == 0
     assert ph["forces"] > 0.0
 
