@@ -80,7 +80,7 @@ def simulate(argv: list[str]) -> int:
 
 def bench(argv: list[str]) -> int:
     p = _Parser(prog="foamlab bench", description="Benchmarks that print tables.")
-    p.add_argument("what", choices=["sim", "render", "app", "accuracy"])
+    p.add_argument("what", choices=["sim", "render", "app", "accuracy", "soak"])
     a, rest = p.parse_known_args(argv)
     if a.what == "sim":
         from .bench import sim as mod
@@ -88,6 +88,8 @@ def bench(argv: list[str]) -> int:
         from .render import bench as mod
     elif a.what == "app":
         from .viewer import bench as mod
+    elif a.what == "soak":
+        from .bench import soak as mod
     else:
         from .bench import accuracy as mod
     return mod.run(rest)
@@ -108,7 +110,7 @@ def main(argv: list[str] | None = None) -> int:
         print("usage: python -m foamlab {simulate,render,bench} ...\n"
               "  simulate PRESET --seconds S [--accuracy LEVEL] [--out FILE.npz]\n"
               "  render PRESET [--state FILE.npz --frame K | --seconds S] --out IMAGE.png\n"
-              "  bench {sim,render,app,accuracy} [--quick]")
+              "  bench {sim,render,app,accuracy,soak} [--quick]")
         return 0 if argv else 2
     cmd = COMMANDS.get(argv[0])
     try:
