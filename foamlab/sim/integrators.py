@@ -23,9 +23,11 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numba as nb
 import numpy as np
 
 from ..errors import SimulationError
+from ._jit import kernel
 
 
 @dataclass(frozen=True)
@@ -70,33 +72,82 @@ class StepControl:
     max_rejects: int = 60
 
 
-def rk_step(f, t, y, h, k1, tab: Tableau):
-    """One step of tableau ``tab``: (y_new, error estimate or None, last stage or None)."""
-    ks = [k1]
-    for s in range(1, len(tab.c)):
-        ys = y.copy()
-        for j, a in enumerate(tab.a[s]):
-            if a != 0.0:
-                ys += (h * a) * ks[j]
-        ks.append(f(t + tab.c[s] * h, ys))
-    y_new = y.copy()
-    for bj, k in zip(tab.b, ks):
-        if bj != 0.0:
-            y_new += (h * bj) * k
-    err = None
-    if tab.b_err is not None:
-        err = np.zeros_like(y)
-        for ej, k in zip(tab.b_err, ks):
-            if ej != 0.0:
-                err += (h * ej) * k
-    return y_new, err, (ks[-1] if tab.fsal else None)
+@kernel
+def _combine(out, y, h, coef, ks, count):
+    """``out = y + h sum_j coef[j] ks[j]`` over the first ``count`` stages."""
+    for i in nb.prange(len(out)):
+        for a in range(3):
+            v = y[i, a]
+            for j in range(count):
+                if coef[j] != 0.0:
+                    v += h * coef[j] * ks[j, i, a]
+            out[i, a] = v
+
+
+@kernel
+def _ratio_kernel(v, r):
+    """(max_i |v_i| / r_i, all finite)."""
+    m = 0.0
+    bad = 0
+    for i in nb.prange(len(r)):
+        q = (v[i, 0] * v[i, 0] + v[i, 1] * v[i, 1] + v[i, 2] * v[i, 2]) / (r[i] * r[i])
+        if not np.isfinite(q):
+            bad += 1
+        else:
+            m = max(m, q)
+    return np.sqrt(m), bad == 0
 
 
 def _ratio(v, r):
-    """max_i |v_i| / r_i."""
+    """max_i |v_i| / r_i (inf when any value is not finite)."""
     if len(r) == 0:
         return 0.0
-    return float(np.sqrt(np.max(np.einsum("ij,ij->i", v, v) / (r * r))))
+    m, finite = _ratio_kernel(v, r)
+    return float(m) if finite else np.inf
+
+
+def rk_step(f, t, y, h, k1, tab: Tableau):
+    """One step of tableau ``tab``: (y_new, error estimate or None, last stage or None)."""
+    s = len(tab.c)
+    ks = np.empty((s,) + y.shape)
+    ks[0] = k1
+    ys = np.empty_like(y)
+    for st in range(1, s):
+        coef = np.zeros(s)
+        coef[:st] = tab.a[st]
+        _combine(ys, y, h, coef, ks, st)
+        ks[st] = f(t + tab.c[st] * h, ys)
+    y_new = np.empty_like(y)
+    _combine(y_new, y, h, np.asarray(tab.b, float), ks, s)
+    err = None
+    if tab.b_err is not None:
+        err = np.empty_like(y)
+        _combine(err, np.zeros_like(y), h, np.asarray(tab.b_err, float), ks, s)
+    return y_new, err, (ks[-1].copy() if tab.fsal else None)
+
+
+@kernel
+def _moved_kernel(y_new, y, r):
+    m = 0.0
+    bad = 0
+    for i in nb.prange(len(r)):
+        dx = y_new[i, 0] - y[i, 0]
+        dy = y_new[i, 1] - y[i, 1]
+        dz = y_new[i, 2] - y[i, 2]
+        q = (dx * dx + dy * dy + dz * dz) / (r[i] * r[i])
+        if not np.isfinite(q):
+            bad += 1
+        else:
+            m = max(m, q)
+    return np.sqrt(m), bad == 0
+
+
+def _moved(y_new, y, r):
+    """max_i |y_new_i - y_i| / r_i (inf when any value is not finite)."""
+    if len(r) == 0:
+        return 0.0
+    m, finite = _moved_kernel(y_new, y, r)
+    return float(m) if finite else np.inf
 
 
 def advance(system, duration: float, ctl: StepControl, stats: dict):
@@ -117,7 +168,7 @@ def advance(system, duration: float, ctl: StepControl, stats: dict):
         if k1 is None or k1_version != system.version:
             k1 = system.rhs(t, y)
             k1_version = system.version
-            if not np.all(np.isfinite(k1)):
+            if _ratio(k1, system.radii) == np.inf:
                 raise SimulationError(
                     f"non-finite velocities at t = {t:.6g} s from a finite state; parameters "
                     "or positions are outside what the model can handle")
@@ -137,10 +188,10 @@ def advance(system, duration: float, ctl: StepControl, stats: dict):
             stats["capped_steps"] += 1
         y_new, err, k_last = rk_step(system.rhs, t, y, h, k1, tab)
         reason = None
-        if not np.all(np.isfinite(y_new)) or (err is not None and not np.all(np.isfinite(err))):
+        moved = _moved(y_new, y, r)
+        if moved == np.inf or (err is not None and _ratio(err, r) == np.inf):
             reason, shrink = "non-finite", 0.25
         else:
-            moved = _ratio(y_new - y, r)
             if moved > ctl.max_move * 1.000001:
                 reason, shrink = "max_move", 0.9 * ctl.max_move / moved
             elif adaptive:

@@ -5,7 +5,8 @@ Verlet list: all pairs with ``d_ij < r_i + r_j + skin``, rebuilt only when some 
 than ``skin / 2`` since the last build, relative to the foam's mean motion (then no pair can have
 come into contact unseen).
 
-The list is built over a hashed cell grid that copes with unequal radii: every bubble is entered in
+The list is built over a cell grid (dense, so that entries lie in spatial order; hashed when a dense
+grid would be mostly empty) that copes with unequal radii: every bubble is entered in
 each cell its box ``[p - r - skin/2, p + r + skin/2]`` covers, and a pair is reported only from the
 one cell holding the lower corner of the two boxes' intersection, so each pair is found once. A large
 bubble covers many cells, but in a foam the cells covered add up to about the volume the bubbles fill,
@@ -23,8 +24,12 @@ _P1, _P2, _P3 = 73856093, 19349663, 83492791
 
 
 @nb.njit(cache=True, inline="always")
-def _bucket(cx, cy, cz, mask):
-    return ((cx * _P1) ^ (cy * _P2) ^ (cz * _P3)) & mask
+def _bucket(cx, cy, cz, grid):
+    """The table slot of a cell: its index in a dense grid (``grid = (nx, ny, 0)``), or a hash
+    (``grid = (0, 0, mask)``) when a dense grid would be mostly empty."""
+    if grid[0] > 0:
+        return cx + grid[0] * (cy + grid[1] * cz)
+    return ((cx * _P1) ^ (cy * _P2) ^ (cz * _P3)) & grid[2]
 
 
 @nb.njit(cache=True, inline="always")
@@ -50,19 +55,25 @@ def _cell_ranges(pos, rad, half_skin, origin, inv_h, lo, hi):
     return counts
 
 
+@nb.njit(cache=True, inline="always")
+def _corner_flags(cx, cy, cz, l0, l1, l2):
+    """Bit a is set when the cell is the box's lowest on axis a. Two boxes that both cover a cell
+    have their intersection's lower corner there exactly when, on every axis, one of them does."""
+    return (cx == l0) | ((cy == l1) << 1) | ((cz == l2) << 2)
+
+
 @nb.njit(cache=True)
-def _fill_table(pos, rad, lo, hi, mask, bucket_start, e_idx, e_key, e_lo, e_pos):
-    """Counting sort of (bubble, cell) entries by hash bucket; each entry carries what the query
-    reads (cell key, the bubble's lower cell corner, centre and radius) so that it reads memory in
-    order."""
+def _fill_table(pos, rad, lo, hi, grid, nbk, bucket_start, e_idx, e_key, e_flags, e_pos):
+    """Counting sort of (bubble, cell) entries by table slot; each entry carries what the query
+    reads (bubble, cell key, corner flags, centre and radius in float32) so that the query reads
+    little memory, in order."""
     n = len(lo)
-    nbk = mask + 1
     fill = np.zeros(nbk + 1, np.int64)
     for i in range(n):
         for cz in range(lo[i, 2], hi[i, 2] + 1):
             for cy in range(lo[i, 1], hi[i, 1] + 1):
                 for cx in range(lo[i, 0], hi[i, 0] + 1):
-                    fill[_bucket(cx, cy, cz, mask) + 1] += 1
+                    fill[_bucket(cx, cy, cz, grid) + 1] += 1
     for b in range(nbk):
         fill[b + 1] += fill[b]
     bucket_start[:] = fill
@@ -70,47 +81,50 @@ def _fill_table(pos, rad, lo, hi, mask, bucket_start, e_idx, e_key, e_lo, e_pos)
         for cz in range(lo[i, 2], hi[i, 2] + 1):
             for cy in range(lo[i, 1], hi[i, 1] + 1):
                 for cx in range(lo[i, 0], hi[i, 0] + 1):
-                    b = _bucket(cx, cy, cz, mask)
+                    b = _bucket(cx, cy, cz, grid)
                     e = fill[b]
                     e_idx[e] = i
                     e_key[e] = _key(cx, cy, cz)
-                    for a in range(3):
-                        e_lo[e, a] = lo[i, a]
-                        e_pos[e, a] = pos[i, a]
+                    e_flags[e] = _corner_flags(cx, cy, cz, lo[i, 0], lo[i, 1], lo[i, 2])
+                    e_pos[e, 0] = pos[i, 0]
+                    e_pos[e, 1] = pos[i, 1]
+                    e_pos[e, 2] = pos[i, 2]
                     e_pos[e, 3] = rad[i]
                     fill[b] = e + 1
 
 
 @kernel
-def _query(pos, rad, skin, lo, hi, mask, bucket_start, e_idx, e_key, e_lo, e_pos, out, count):
+def _query(pos, rad, skin, lo, hi, grid, bucket_start, e_idx, e_key, e_flags, e_pos, out, count):
     """For every bubble, the others within ``r_i + r_j + skin``, each pair found from one cell only
     (the lower corner of the two boxes' intersection). Writes up to ``out.shape[1]`` per bubble into
-    ``out[i]`` and the true number into ``count[i]`` (a larger number means: retry with more room)."""
+    ``out[i]`` and the true number into ``count[i]`` (a larger number means: retry with more room).
+    The distance test runs in float32 with a margin, so the list is a superset of the exact one."""
     n = len(rad)
     cap = out.shape[1]
+    hashed = grid[0] == 0
     for i in nb.prange(n):
         k = 0
-        xi, yi, zi, ri = pos[i, 0], pos[i, 1], pos[i, 2], rad[i]
-        l0, l1, l2 = lo[i, 0], lo[i, 1], lo[i, 2]
+        xi, yi, zi = np.float32(pos[i, 0]), np.float32(pos[i, 1]), np.float32(pos[i, 2])
+        ri = np.float32(rad[i] + skin) * np.float32(1.0 + 1e-5) + np.float32(1e-6 * skin)
         for cz in range(lo[i, 2], hi[i, 2] + 1):
             for cy in range(lo[i, 1], hi[i, 1] + 1):
                 for cx in range(lo[i, 0], hi[i, 0] + 1):
+                    fi = _corner_flags(cx, cy, cz, lo[i, 0], lo[i, 1], lo[i, 2])
                     key = _key(cx, cy, cz)
-                    b = _bucket(cx, cy, cz, mask)
+                    b = _bucket(cx, cy, cz, grid)
                     for e in range(bucket_start[b], bucket_start[b + 1]):
-                        if e_key[e] != key:
+                        if (fi | e_flags[e]) != 7:
                             continue
-                        if (cx != max(l0, e_lo[e, 0]) or cy != max(l1, e_lo[e, 1])
-                                or cz != max(l2, e_lo[e, 2])):
-                            continue
-                        j = e_idx[e]
-                        if j == i:
+                        if hashed and e_key[e] != key:
                             continue
                         dx = xi - e_pos[e, 0]
                         dy = yi - e_pos[e, 1]
                         dz = zi - e_pos[e, 2]
-                        cut = ri + e_pos[e, 3] + skin
+                        cut = ri + e_pos[e, 3] * np.float32(1.0 + 1e-5)
                         if dx * dx + dy * dy + dz * dz < cut * cut:
+                            j = e_idx[e]
+                            if j == i:
+                                continue
                             if k < cap:
                                 out[i, k] = j
                             k += 1
@@ -192,17 +206,24 @@ class NeighbourList:
         counts = _cell_ranges(pos, rad, 0.5 * self.skin, origin, 1.0 / h, lo, hi)
         total = int(counts.sum())
         self.cells_entered = total
-        mask = (1 << max(4, int(np.ceil(np.log2(2 * total))))) - 1
-        bucket_start = np.empty(mask + 2, np.int64)
+        dims = hi.max(axis=0) + 1
+        if np.prod(dims.astype(float)) <= max(4.0 * total, 4096.0):
+            grid = np.array([dims[0], dims[1], 0], np.int64)  # dense: entries in spatial order
+            nbk = int(np.prod(dims))
+        else:
+            nbk = 1 << max(4, int(np.ceil(np.log2(2 * total))))
+            grid = np.array([0, 0, nbk - 1], np.int64)
+        self.dense = grid[0] > 0
+        bucket_start = np.empty(nbk + 1, np.int64)
         e_idx = np.empty(total, np.int32)
         e_key = np.empty(total, np.int64)
-        e_lo = np.empty((total, 3), np.int64)
-        e_pos = np.empty((total, 4))
-        _fill_table(pos, rad, lo, hi, mask, bucket_start, e_idx, e_key, e_lo, e_pos)
+        e_flags = np.empty(total, np.int8)
+        e_pos = np.empty((total, 4), np.float32)
+        _fill_table(pos, rad, lo, hi, grid, nbk, bucket_start, e_idx, e_key, e_flags, e_pos)
         count = np.empty(n, np.int64)
         while True:
             out = np.empty((n, self._cap), np.int32)
-            _query(pos, rad, self.skin, lo, hi, mask, bucket_start, e_idx, e_key, e_lo, e_pos,
+            _query(pos, rad, self.skin, lo, hi, grid, bucket_start, e_idx, e_key, e_flags, e_pos,
                    out, count)
             most = int(count.max())
             if most <= self._cap:

@@ -13,6 +13,13 @@ def brute(pos, rad, skin):
     return {(i, j) for i, j in zip(*np.nonzero(m))}
 
 
+def exact(nl, pos, rad, skin):
+    """The list holds every pair within r_i + r_j + skin, and none beyond a float32 margin."""
+    got = listed(nl)
+    loose = brute(pos, rad, skin + 1e-4 * (skin + 2 * rad.max()))
+    return brute(pos, rad, skin) <= got <= loose
+
+
 def listed(nl):
     return {(i, int(j)) for i in range(len(nl.start) - 1) for j in nl.index[nl.start[i]:nl.start[i + 1]]}
 
@@ -25,7 +32,7 @@ def test_list_equals_brute_force(ratio):
     pos = rng.uniform(0, 12, (n, 3))
     nl = NeighbourList(skin=0.15)
     nl.build(pos, rad)
-    assert listed(nl) == brute(pos, rad, 0.15)
+    assert exact(nl, pos, rad, 0.15)
 
 
 def test_rebuild_only_when_moved_half_the_skin():
@@ -53,7 +60,7 @@ def test_unequal_radii_cost_scales_with_volume_not_quadratically():
         nl = NeighbourList(skin=0.1)
         nl.build(pos, rad)
         per.append(nl.cells_entered / n)
-        assert listed(nl) == brute(pos, rad, 0.1) if n == 2000 else True
+        assert exact(nl, pos, rad, 0.1) if n == 2000 else True
     assert per[1] < 1.5 * per[0]
 
 
@@ -76,4 +83,4 @@ def test_crowded_bubbles_grow_the_room_per_bubble():
     rad = np.full(400, 0.5)
     nl = NeighbourList(skin=0.1)
     nl.build(pos, rad)
-    assert listed(nl) == brute(pos, rad, 0.1)
+    assert exact(nl, pos, rad, 0.1)
