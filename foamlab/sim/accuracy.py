@@ -2,8 +2,8 @@
 
 | level    | integrator | step                    | velocity solver           | skin   | max move |
 |----------|------------|-------------------------|---------------------------|--------|----------|
-| draft    | euler      | dt 1/50 s, cfl 0.8      | 4 Jacobi sweeps, warm     | 1.0 r  | 0.25 r   |
-| balanced | heun       | dt 1/100 s, cfl 0.5     | CG to 1e-3                | 0.6 r  | 0.2 r    |
+| draft    | euler      | dt 1/25 s, cfl 0.9      | 4 Jacobi sweeps, warm     | 0.5 r  | 0.3 r    |
+| balanced | heun       | dt 1/50 s, cfl 0.8      | CG to 1e-3                | 0.5 r  | 0.25 r   |
 | accurate | rk23       | tol 1e-4 r (adaptive)   | CG to 1e-8                | 0.4 r  | 0.05 r   |
 
 ``r`` is the mean bubble radius at the start (skin) or each bubble's own radius (max move, tol).
@@ -37,8 +37,8 @@ class Accuracy:
 
 
 LEVELS = {
-    "draft": Accuracy("draft", "euler", 0.02, 1e-2, "jacobi", 1e-2, 4, 200, 1.0, 0.25, 0.8),
-    "balanced": Accuracy("balanced", "heun", 0.01, 1e-3, "cg", 1e-3, 8, 500, 0.6, 0.2, 0.5),
+    "draft": Accuracy("draft", "euler", 0.04, 1e-2, "jacobi", 1e-2, 4, 200, 0.5, 0.3, 0.9),
+    "balanced": Accuracy("balanced", "heun", 0.02, 1e-3, "cg", 1e-3, 8, 500, 0.5, 0.25, 0.8),
     "accurate": Accuracy("accurate", "rk23", 0.002, 1e-4, "cg", 1e-8, 20, 2000, 0.4, 0.05, 0.5),
 }
 
