@@ -1,0 +1,102 @@
+"""The stepping rules every integrator shares: exact intervals, step caps, rejection of non-finite
+steps, and a clear error that keeps the last good state."""
+
+import numpy as np
+import pytest
+
+from foamlab import FoamState, SimulationError, Simulator
+from foamlab.sim.integrators import RK23, RK45, TABLEAUS, rk_step
+
+from .helpers import random_foam, scene
+
+
+@pytest.mark.parametrize("tab", [RK23, RK45])
+def test_embedded_pairs_are_consistent(tab):
+    """Row sums of a equal c; b and b_hat each sum to 1 (so b_err sums to 0)."""
+    for s in range(1, len(tab.c)):
+        assert sum(tab.a[s]) == pytest.approx(tab.c[s])
+    assert sum(tab.b) == pytest.approx(1.0)
+    assert sum(tab.b_err) == pytest.approx(0.0, abs=1e-15)
+
+
+@pytest.mark.parametrize("name", ["euler", "heun"])
+def test_fixed_step_order_on_a_smooth_problem(name):
+    """A bubble held against a plane by attraction, never leaving contact, relaxes linearly:
+    s' = (k_r (1 - s) - k_a (2 s - 1)) / k_air (r = 1). Fixed steps converge at the textbook order."""
+    errs = []
+    for dt in (0.02, 0.01):
+        sc = scene({"k_r": 1.0, "k_a": 0.5, "k_air": 1.0},
+                   [{"kind": "plane", "normal": [0, 0, 1], "k_of": 0.0}],
+                   accuracy={"level": "balanced", "integrator": name, "dt": dt, "cfl": 0.0,
+                             "max_move": 1.0})
+        sim = Simulator(sc, state=FoamState(np.array([[0.0, 0.0, 0.9]]), np.array([1.0])))
+        sim.advance(0.4)
+        lam, s_eq = 2.0, 0.75
+        errs.append(abs(sim.state.positions[0, 2] - (s_eq + (0.9 - s_eq) * np.exp(-lam * 0.4))))
+    assert np.log2(errs[0] / errs[1]) == pytest.approx({"euler": 1, "heun": 2}[name], abs=0.2)
+
+
+@pytest.mark.parametrize("name", sorted(TABLEAUS))
+def test_tableau_order_on_a_linear_system(name):
+    """y' = A y with a rotating, decaying A: each tableau's global error falls at its order."""
+    tab = TABLEAUS[name]
+    A = np.array([[-0.5, 2.0, 0.0], [-2.0, -0.5, 0.0], [0.0, 0.0, -1.0]])
+    w, V = np.linalg.eig(A)
+    y0 = np.array([[1.0, 0.5, -0.3]])
+    exact = (V @ np.diag(np.exp(w)) @ np.linalg.inv(V)).real @ y0[0]
+    f = lambda t, y: y @ A.T
+    errs = []
+    for n in (20, 40):
+        y, h = y0.copy(), 1.0 / n
+        for _ in range(n):
+            y, err, _ = rk_step(f, 0.0, y, h, f(0.0, y), tab)
+        errs.append(np.abs(y[0] - exact).max())
+    assert np.log2(errs[0] / errs[1]) == pytest.approx(tab.order, abs=0.3)
+
+
+class Faulty(Simulator):
+    """Returns NaN from every stage after the third accepted step."""
+
+    def rhs(self, t, y):
+        v = super().rhs(t, y)
+        if self.stats["steps"] >= 3 and t > self.t:
+            return np.full_like(v, np.nan)
+        return v
+
+
+def test_non_finite_steps_are_rejected_then_reported_and_the_state_kept():
+    sim = Faulty(scene({"k_v": 1.0}, accuracy={"level": "balanced", "integrator": "heun"}),
+                 state=random_foam(50, seed=1))
+    sim.advance(0.02 * 3)
+    good = sim.state
+    with pytest.raises(SimulationError, match="rejected"):
+        sim.advance(1.0)
+    assert sim.stats["rejected_steps"] > 10
+    np.testing.assert_array_equal(sim.state.positions, good.positions)
+    assert sim.time == good.time
+
+
+def test_no_step_moves_a_bubble_further_than_the_cap():
+    """A bubble deep inside an obstacle is pushed out hard; every step stays within max_move r."""
+    sc = scene({"k_r": 50.0, "k_air": 0.01}, [{"kind": "sphere", "center": [0, 0, 0], "radius": 3.0}],
+               accuracy={"level": "balanced", "max_move": 0.1})
+    st = FoamState(np.array([[0.5, 0.2, 0.1], [0.0, 1.0, -0.5]]), np.array([0.3, 0.6]))
+    sim = Simulator(sc, state=st)
+    moves = []
+    orig = sim.accept
+
+    def accept(t, y, h):
+        moves.append(np.max(np.linalg.norm(y - sim._pos, axis=1) / sim._rad))
+        orig(t, y, h)
+
+    sim.accept = accept
+    sim.advance(2.0)
+    assert max(moves) <= 0.1 * (1 + 1e-6)
+    assert np.all(np.linalg.norm(sim.state.positions, axis=1) > 3.0)  # pushed out of the obstacle
+
+
+@pytest.mark.parametrize("bad", [-1.0, float("nan"), float("inf"), "1", None])
+def test_advance_rejects_bad_durations(bad):
+    sim = Simulator(scene({}), state=random_foam(5))
+    with pytest.raises(ValueError, match="seconds"):
+        sim.advance(bad)
