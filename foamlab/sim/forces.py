@@ -175,6 +175,31 @@ def object_forces(pos, rad, n_nb, kind, geom, coef, svel, F, kof, g, n_obj, lam)
 
 
 @kernel
+def keep_free(pos, kind, geom):
+    """Puts a centre that has crossed an object surface (``s < 0``) back on it, for every surface,
+    three sweeps (a corner needs more than one). The springs of §4.2 are soft: an over-filled
+    container would otherwise let bubbles through. Returns how many centres were moved."""
+    moved = 0
+    for i in nb.prange(len(pos)):
+        hit = False
+        for sweep in range(3):
+            clean = True
+            for k in range(len(kind)):
+                s, nx, ny, nz = surface_distance(kind[k], geom[k], pos[i, 0], pos[i, 1], pos[i, 2])
+                if s < 0.0:
+                    pos[i, 0] -= s * nx
+                    pos[i, 1] -= s * ny
+                    pos[i, 2] -= s * nz
+                    clean = False
+                    hit = True
+            if clean:
+                break
+        if hit:
+            moved += 1
+    return moved
+
+
+@kernel
 def pair_energy(pos, rad, nl_start, nl_index, k_r):
     """``sum over overlapping pairs k_r R/2 (1 - d/R)^2`` (each pair once)."""
     e = 0.0

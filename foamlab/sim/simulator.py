@@ -53,7 +53,8 @@ class Simulator:
         self.h_next = None
         self.stats = {"steps": 0, "rejected_steps": 0, "capped_steps": 0, "neighbour_rebuilds": 0,
                       "phase_seconds": {p: 0.0 for p in PHASES}, "solver_iterations": 0,
-                      "residual": 0.0, "stable_dt": math.inf, "ruptured": 0, "born": 0}
+                      "residual": 0.0, "stable_dt": math.inf, "ruptured": 0, "born": 0,
+                      "kept_inside": 0}
         mean_r = float(self._rad.mean()) if len(self._rad) else _source_mean_radius(scene)
         self._length = mean_r
         self._configure(scene)
@@ -251,7 +252,13 @@ class Simulator:
         return v.copy() if v is not None and len(v) == n else np.zeros((n, 3))
 
     def accept(self, t: float, y: np.ndarray, h: float) -> None:
-        """Commit a step: new positions, their mean velocity over the step, then events."""
+        """Commit a step: centres that crossed an object surface are put back on it (docs/model.md),
+        then new positions, their mean velocity over the step, then events."""
+        if self._surf.count:
+            kept = forces.keep_free(y, self._surf.kind, self._surf.at(t))
+            if kept:
+                self.stats["kept_inside"] += int(kept)
+                self.version += 1  # the last stage was evaluated before the correction
         self._vel = (y - self._pos) / h
         self._pos = y
         self.t = t

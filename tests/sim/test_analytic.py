@@ -86,3 +86,15 @@ def test_container_holds_bubbles_and_obstacle_keeps_them_out():
     p, r = sim.state.positions, sim.state.radii
     assert np.all(p > 0) and np.all(p < 4)
     assert np.all(np.linalg.norm(p - [2, 2, 0.5], axis=1) > 1.0)
+
+
+def test_overfilled_container_keeps_every_centre_inside():
+    """Three times more bubbles than the box holds: soft walls alone would yield; none escapes."""
+    sc = scene({"k_r": 5.0, "k_v": 1.0, "gravity": [0, 0, -2.0],
+                "initial": {"count": 800, "box": [[0, 0, 0], [4, 4, 4]], "radius_mean": 0.5}},
+               [{"kind": "box", "min": [0, 0, 0], "max": [4, 4, 4]}])
+    sim = Simulator(sc)
+    sim.advance(1.0)
+    p = sim.state.positions
+    assert np.all(np.isfinite(p)) and np.all(p >= 0) and np.all(p <= 4)
+    assert sim.stats["kept_inside"] > 0  # the correction did act
