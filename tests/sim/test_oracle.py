@@ -67,4 +67,9 @@ def test_euler_step_matches_reference_step():
     sim.advance(0.004)
     expect = reference.step(sc, foam.positions, foam.radii, foam.ids, time=0.0, dt=0.004,
                             solver="direct")
-    np.testing.assert_allclose(sim.state.positions, expect, atol=1e-9)
+    # centres that the step takes across a surface are put back on it (docs/model.md,
+    # containment); the reference has no such rule, so compare the others
+    n = np.array([0.1, 0.2, 1.0]) / np.linalg.norm([0.1, 0.2, 1.0])
+    free = ((expect - [0, 0, 0.5]) @ n > 0) & (np.linalg.norm(expect - [3, 3, 3], axis=1) > 1.5)
+    assert free.sum() > 150 and sim.stats["kept_inside"] == (~free).sum()
+    np.testing.assert_allclose(sim.state.positions[free], expect[free], atol=1e-9)
