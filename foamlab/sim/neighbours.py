@@ -18,7 +18,7 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
-from ._jit import kernel
+from ._jit import PARALLEL_MIN, kernel
 
 _P1, _P2, _P3 = 73856093, 19349663, 83492791
 
@@ -62,35 +62,44 @@ def _corner_flags(cx, cy, cz, l0, l1, l2):
     return (cx == l0) | ((cy == l1) << 1) | ((cz == l2) << 2)
 
 
-@nb.njit(cache=True)
-def _fill_table(pos, rad, lo, hi, grid, nbk, bucket_start, e_idx, e_key, e_flags, e_pos):
-    """Counting sort of (bubble, cell) entries by table slot; each entry carries what the query
-    reads (bubble, cell key, corner flags, centre and radius in float32) so that the query reads
-    little memory, in order."""
+@kernel
+def _fill_table(pos, rad, lo, hi, grid, nbk, chunks, bucket_start, e_idx, e_key, e_flags, e_pos):
+    """Counting sort of (bubble, cell) entries by table slot, in ``chunks`` runs of bubbles at once
+    (each with its own histogram, so that the order within a slot stays the bubble order). Each
+    entry carries what the query reads (bubble, cell key, corner flags, centre and radius in
+    float32) so that the query reads little memory, in order."""
     n = len(lo)
-    fill = np.zeros(nbk + 1, np.int64)
-    for i in range(n):
-        for cz in range(lo[i, 2], hi[i, 2] + 1):
-            for cy in range(lo[i, 1], hi[i, 1] + 1):
-                for cx in range(lo[i, 0], hi[i, 0] + 1):
-                    fill[_bucket(cx, cy, cz, grid) + 1] += 1
+    hist = np.zeros((chunks, nbk), np.int64)
+    size = (n + chunks - 1) // chunks
+    for c in nb.prange(chunks):
+        for i in range(c * size, min(n, (c + 1) * size)):
+            for cz in range(lo[i, 2], hi[i, 2] + 1):
+                for cy in range(lo[i, 1], hi[i, 1] + 1):
+                    for cx in range(lo[i, 0], hi[i, 0] + 1):
+                        hist[c, _bucket(cx, cy, cz, grid)] += 1
+    total = 0
     for b in range(nbk):
-        fill[b + 1] += fill[b]
-    bucket_start[:] = fill
-    for i in range(n):
-        for cz in range(lo[i, 2], hi[i, 2] + 1):
-            for cy in range(lo[i, 1], hi[i, 1] + 1):
-                for cx in range(lo[i, 0], hi[i, 0] + 1):
-                    b = _bucket(cx, cy, cz, grid)
-                    e = fill[b]
-                    e_idx[e] = i
-                    e_key[e] = _key(cx, cy, cz)
-                    e_flags[e] = _corner_flags(cx, cy, cz, lo[i, 0], lo[i, 1], lo[i, 2])
-                    e_pos[e, 0] = pos[i, 0]
-                    e_pos[e, 1] = pos[i, 1]
-                    e_pos[e, 2] = pos[i, 2]
-                    e_pos[e, 3] = rad[i]
-                    fill[b] = e + 1
+        bucket_start[b] = total
+        for c in range(chunks):
+            k = hist[c, b]
+            hist[c, b] = total
+            total += k
+    bucket_start[nbk] = total
+    for c in nb.prange(chunks):
+        for i in range(c * size, min(n, (c + 1) * size)):
+            for cz in range(lo[i, 2], hi[i, 2] + 1):
+                for cy in range(lo[i, 1], hi[i, 1] + 1):
+                    for cx in range(lo[i, 0], hi[i, 0] + 1):
+                        b = _bucket(cx, cy, cz, grid)
+                        e = hist[c, b]
+                        e_idx[e] = i
+                        e_key[e] = _key(cx, cy, cz)
+                        e_flags[e] = _corner_flags(cx, cy, cz, lo[i, 0], lo[i, 1], lo[i, 2])
+                        e_pos[e, 0] = pos[i, 0]
+                        e_pos[e, 1] = pos[i, 1]
+                        e_pos[e, 2] = pos[i, 2]
+                        e_pos[e, 3] = rad[i]
+                        hist[c, b] = e + 1
 
 
 @kernel
@@ -219,7 +228,9 @@ class NeighbourList:
         e_key = np.empty(total, np.int64)
         e_flags = np.empty(total, np.int8)
         e_pos = np.empty((total, 4), np.float32)
-        _fill_table(pos, rad, lo, hi, grid, nbk, bucket_start, e_idx, e_key, e_flags, e_pos)
+        chunks = nb.get_num_threads() if n >= PARALLEL_MIN else 1
+        _fill_table(pos, rad, lo, hi, grid, nbk, chunks, bucket_start, e_idx, e_key, e_flags,
+                    e_pos)
         count = np.empty(n, np.int64)
         while True:
             out = np.empty((n, self._cap), np.int32)
