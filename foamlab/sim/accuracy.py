@@ -2,9 +2,13 @@
 
 | level    | integrator | step                    | velocity solver           | skin   | max move |
 |----------|------------|-------------------------|---------------------------|--------|----------|
-| draft    | euler      | dt 1/25 s, cfl 0.9      | 4 Jacobi sweeps, warm     | 0.5 r  | 0.3 r    |
+| draft    | euler      | dt 1/25 s, cfl 0.9      | CG to 1e-2, warm          | 0.5 r  | 0.3 r    |
 | balanced | heun       | dt 1/50 s, cfl 0.8      | CG to 1e-3                | 0.5 r  | 0.25 r   |
 | accurate | rk23       | tol 1e-4 r (adaptive)   | CG to 1e-8                | 0.4 r  | 0.05 r   |
+
+Warm-started Jacobi sweeps (``"solver": "jacobi"``) are cheaper per solve but converge slowly on
+a viscous foam (``k_v >> k_air``): ``bench accuracy`` measured 4 sweeps at 40x the error of CG to
+1e-3 for the same time, so no level uses them by default.
 
 ``r`` is the mean bubble radius at the start (skin) or each bubble's own radius (max move, tol).
 A preset's ``accuracy`` can also be an object: ``{"level": "balanced", "dt": 0.002, ...}`` overrides
@@ -37,7 +41,7 @@ class Accuracy:
 
 
 LEVELS = {
-    "draft": Accuracy("draft", "euler", 0.04, 1e-2, "jacobi", 1e-2, 4, 200, 0.5, 0.3, 0.9),
+    "draft": Accuracy("draft", "euler", 0.04, 1e-2, "cg", 1e-2, 4, 200, 0.5, 0.3, 0.9),
     "balanced": Accuracy("balanced", "heun", 0.02, 1e-3, "cg", 1e-3, 8, 500, 0.5, 0.25, 0.8),
     "accurate": Accuracy("accurate", "rk23", 0.002, 1e-4, "cg", 1e-8, 20, 2000, 0.4, 0.05, 0.5),
 }

@@ -12,7 +12,7 @@ import numpy as np
 
 from ._jit import kernel
 
-from .objects import surface_distance
+from .objects import SPHERE, surface_distance
 
 # ---------------------------------------------------------------------------------- the terms
 
@@ -177,14 +177,20 @@ def object_forces(pos, rad, n_nb, kind, geom, coef, svel, F, kof, g, n_obj, lam)
 @kernel
 def keep_free(pos, kind, geom):
     """Puts a centre that has crossed an object surface (``s < 0``) back on it, for every surface,
-    three sweeps (a corner needs more than one). The springs of §4.2 are soft: an over-filled
-    container would otherwise let bubbles through. Returns how many centres were moved."""
+    three sweeps (a corner needs more than one); sphere obstacles first and half-spaces (planes,
+    container faces) last, so that where they conflict (an obstacle pressing into a wall) the
+    container wins. The springs of §4.2 are soft: an over-filled container would otherwise let
+    bubbles through. Returns how many centres were moved."""
     moved = 0
+    m = len(kind)
     for i in nb.prange(len(pos)):
         hit = False
         for sweep in range(3):
             clean = True
-            for k in range(len(kind)):
+            for kk in range(2 * m):
+                k = kk % m
+                if (kk < m) != (kind[k] == SPHERE):
+                    continue
                 s, nx, ny, nz = surface_distance(kind[k], geom[k], pos[i, 0], pos[i, 1], pos[i, 2])
                 if s < 0.0:
                     pos[i, 0] -= s * nx
