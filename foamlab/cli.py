@@ -79,7 +79,7 @@ def simulate(argv: list[str]) -> int:
 
 
 def bench(argv: list[str]) -> int:
-    p = _Parser(prog="foamlab bench", description="Benchmarks that print tables.")
+    p = _Parser(prog="foamlab bench", description="Benchmarks that print tables.", add_help=False)
     p.add_argument("what", choices=["sim", "render", "app", "accuracy", "soak"])
     a, rest = p.parse_known_args(argv)
     if a.what == "sim":
