@@ -5,6 +5,9 @@
   the figure is the viewer's and the network's limit, not the physics'; with ``--real`` the real
   simulator on ``slide-3000`` runs too.
 - **render**: from pressing Render to the picture in the panel, 800x630, on ``slide-3000``.
+- **contention**: the same while the simulation plays, with the core-sharing policy of
+  :class:`~foamlab.viewer.sim_thread.CpuShare` on and off in turn (medians of interleaved runs), and
+  how fast the simulation went meanwhile.
 - **start**: ``python app.py`` until its first simulated frame, cold (an empty numba cache) and
   cached (the same cache again).
 """
@@ -95,13 +98,17 @@ def bench_updates(n: int, seconds: float, real: bool = False, max_fps: float = 3
         lab.stop()
 
 
-def bench_render(width=800, height=630, repeats=2) -> list[float]:
+def bench_render(width=800, height=630, repeats=2, playing=False) -> list[float]:
+    """Seconds from pressing Render to the picture in the panel, ``repeats`` times; with
+    ``playing`` the simulation runs meanwhile (in real time), as it does in the app."""
     from .lab import FoamLab
 
-    lab = FoamLab(ROOT / "presets" / "slide-3000.json", port=0, playing=False, log=lambda t: None)
+    lab = FoamLab(ROOT / "presets" / "slide-3000.json", port=0, playing=playing, log=lambda t: None)
     times = []
     try:
         lab.wait_for_frame(0, 600)
+        if playing:  # past the first steps (kernels compiled), as a user would be
+            lab.wait_for_frame(lab.wait_for_frame(0, 600).seq + 5, 600)
         lab.panel.render_width.value, lab.panel.render_height.value = width, height
         for _ in range(repeats):
             shown = lab.rendered
@@ -116,6 +123,38 @@ def bench_render(width=800, height=630, repeats=2) -> list[float]:
     finally:
         lab.stop()
     return times
+
+
+def bench_contention(rounds=6, width=800, height=630) -> dict:
+    """``{"on"|"off": (median render seconds, median simulated seconds per wall second)}`` with
+    the simulation playing on ``slide-3000``; the two policies alternate render by render."""
+    import statistics
+
+    from .lab import FoamLab
+
+    lab = FoamLab(ROOT / "presets" / "slide-3000.json", port=0, playing=True, log=lambda t: None)
+    out = {"on": [], "off": []}
+    try:
+        lab.wait_for_frame(0, 600)
+        lab.panel.render_width.value, lab.panel.render_height.value = width, height
+        lab.wait_for_frame(lab.wait_for_frame().seq + 5, 600)
+        for k in range(2 * rounds + 1):
+            policy = ("on", "off")[k % 2]
+            lab.cpu.enabled = policy == "on"
+            time.sleep(0.3)
+            shown, f0, t0 = lab.rendered, lab.wait_for_frame(), time.perf_counter()
+            lab.panel.render_button.value = True
+            while lab.rendered == shown:
+                if time.perf_counter() - t0 > 300:
+                    raise RuntimeError(f"render failed: {lab.messages[-1:]}")
+                time.sleep(0.005)
+            t = time.perf_counter() - t0
+            if k:  # the first one warms up
+                out[policy].append((t, (lab.wait_for_frame().state.time - f0.state.time) / t))
+    finally:
+        lab.stop()
+    return {p: (statistics.median(x[0] for x in v), statistics.median(x[1] for x in v))
+            for p, v in out.items()}
 
 
 def bench_start(cache_dir: str, preset: str) -> float:
@@ -135,14 +174,15 @@ def bench_start(cache_dir: str, preset: str) -> float:
 
 def run(argv) -> int:
     ap = argparse.ArgumentParser(prog="python -m foamlab bench app", description=__doc__.split("\n")[0])
-    ap.add_argument("--only", choices=("updates", "render", "start"), action="append",
+    ap.add_argument("--only", choices=("updates", "render", "contention", "start"),
+                    action="append",
                     help="run only these parts (repeatable)")
     ap.add_argument("--seconds", type=float, default=5.0, help="seconds per update count")
     ap.add_argument("--max-fps", type=float, default=30.0,
                     help="the lab's update throttle (default 30, as in the app)")
     ap.add_argument("--real", action="store_true", help="also count updates with the real simulator")
     args = ap.parse_args(argv)
-    parts = args.only or ["updates", "render", "start"]
+    parts = args.only or ["updates", "render", "contention", "start"]
     print(f"foamlab bench app ({os.cpu_count()} cores)")
     if "updates" in parts:
         for n in (3000, 30000):
@@ -155,6 +195,11 @@ def run(argv) -> int:
         t = bench_render()
         print(f"  Render to picture, 800x630, slide-3000: first {t[0]:.2f} s, then "
               f"{min(t[1:] or t):.2f} s", flush=True)
+    if "contention" in parts:
+        r = bench_contention()
+        for policy, (t, speed) in r.items():
+            print(f"  Render to picture while playing, slide-3000, core sharing {policy:>3}: "
+                  f"{t:.2f} s (simulation meanwhile {speed:.2f}x real time)", flush=True)
     if "start" in parts:
         preset = str(ROOT / "presets" / "slide.json")
         with tempfile.TemporaryDirectory() as cache:

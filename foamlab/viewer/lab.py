@@ -6,7 +6,12 @@ Three threads, each with one job:
 - the **UI thread** (here) is the only writer of viser handles after start-up: it streams the newest
   frame (throttled to ``max_fps``), the statistics, render progress and results, and runs the GUI
   changes other threads post to it with :meth:`FoamLab._post`;
-- the **render worker** (:mod:`.render_worker`) ray-traces a copy of a frame.
+- the **render worker** (:mod:`.render_worker`) ray-traces a copy of a frame;
+- an **error estimate** thread (:mod:`.estimate`, one at a time, on request) runs two short side
+  simulations from a copy of the state.
+
+Renders and error estimates are *foreground* jobs: while one runs, the simulation thread steps with
+one numba thread (see :class:`~.sim_thread.CpuShare`), so parallel kernels never fight for the cores.
 
 GUI callbacks (viser's thread pool) validate input and talk to the simulator; whatever they need to
 show goes through ``_post``. No physics here.
@@ -29,10 +34,10 @@ from msgspec.structs import replace
 
 from ..errors import PresetError
 from ..scene import Plane, Scene
-from . import meshes
+from . import estimate, meshes
 from .panel import RENDER_LIMITS, Panel, gravity_direction
 from .render_worker import RenderJob, RenderWorker
-from .sim_thread import SimThread
+from .sim_thread import CpuShare, SimThread
 
 DEFAULT_RENDER = {"width": 800, "height": 630, "samples": 1}  # the renderer's defaults
 PRESET_NAME = re.compile(r"[^A-Za-z0-9_-]+")
@@ -87,7 +92,10 @@ class FoamLab:
         self._make_sim = simulator_factory or (lambda sc, st: default_simulator(sc, st, seed))
         self.messages: list[tuple[str, str]] = []  # (title, body) of every notice, for tests too
         self.render_result = None
+        self.error_estimate = None  # the last ErrorEstimate (see estimate_error)
+        self._estimating = threading.Lock()  # held while an error estimate runs
         self.rendered = 0  # pictures shown in the panel
+        self.estimates_shown = 0  # error estimates shown in the panel
         self.frames_sent = 0
         self._color_mode = "size"
         self._speed_scale = None
@@ -102,7 +110,6 @@ class FoamLab:
         self._ui_thread = None
 
         self.server = viser.ViserServer(host=host, port=port, label="foamlab", verbose=verbose)
-        self.server.scene.set_up_direction("+z")
         self.host, self.port = host, self.server.get_port()
         self.panel = Panel(self, scene, self._preset_options(), self._preset_label(),
                            self._render_defaults(scene))
@@ -114,12 +121,13 @@ class FoamLab:
 
         self._ui_thread = threading.Thread(target=self._ui_loop, name="foamlab-ui", daemon=True)
         self._ui_thread.start()
+        self.cpu = CpuShare()  # renders and error estimates first, the simulation steps aside
         self._render = RenderWorker(render_fn or default_render, on_progress=self._render_progress,
                                     on_done=self._render_done, on_error=self._render_error,
-                                    on_cancelled=self._render_cancelled)
+                                    on_cancelled=self._render_cancelled, cpu=self.cpu)
         self.sim = SimThread(self._make_sim, scene, on_frame=self._new_frame,
                              on_fault=self._sim_fault, on_status=self._sim_status, playing=playing,
-                             realtime=realtime)
+                             realtime=realtime, cpu=self.cpu)
 
     # ------------------------------------------------------------------------------ basics
     @property
@@ -287,6 +295,71 @@ class FoamLab:
     @property
     def rendering(self) -> bool:
         return self._render.busy
+
+    @property
+    def estimating(self) -> bool:
+        return self._estimating.locked()
+
+    def estimate_error(self, client=None, *, duration: float = 0.25,
+                       wall_budget: float = 20.0) -> bool:
+        """Estimate the current accuracy's error from a short side run (see :mod:`.estimate`) in
+        a worker thread; the result goes to ``lab.error_estimate`` and the Accuracy folder. The
+        running simulation is not disturbed: new simulators start from ``sim.scene`` and a copy
+        of ``sim.state``."""
+        sim = self.simulator
+        if sim is None:
+            self._refuse("Estimate refused", "the simulation has not started yet", client)
+            return False
+        if not self._estimating.acquire(blocking=False):
+            self._refuse("Estimate refused", "an error estimate is already running", client)
+            return False
+        try:
+            scene, state = sim.scene, sim.state  # the pending changes too; state is a copy
+            ref = estimate.accuracy_label(estimate.reference_accuracy(scene.accuracy))
+        except Exception as e:  # noqa: BLE001
+            self._estimating.release()
+            self._refuse("Estimate refused", f"{type(e).__name__}: {e}", client)
+            return False
+        level = estimate.accuracy_label(scene.accuracy)
+
+        def show():
+            self.panel.estimate.disabled = True
+            self.panel.estimate_info.content = (f"Estimating: {state.count} bubbles, "
+                                                f"{duration:g} s at {_md(level)} and at "
+                                                f"{_md(ref)} ...")
+
+        self._post(show)
+        threading.Thread(target=self._run_estimate, args=(scene, state, duration, wall_budget,
+                                                          client), name="foamlab-estimate",
+                         daemon=True).start()
+        return True
+
+    def _run_estimate(self, scene, state, duration, wall_budget, client) -> None:
+        try:
+            with self.cpu.foreground():
+                result = estimate.estimate_error(scene, state, seed=self.seed, duration=duration,
+                                                 wall_budget=wall_budget, cancel=self._stopping)
+        except Exception as e:  # noqa: BLE001 -- shown, the lab lives on
+            if not self._stopping.is_set():
+                self._refuse("Estimate failed", f"{type(e).__name__}: {e}", client)
+            text = "Estimate failed."
+            result = None
+        else:
+            self.error_estimate = result
+            text = result.text()
+            self._log(f"error estimate: {result.level}: {result.error:.3g} mean radii vs "
+                      f"{result.reference}, {result.wall_level:.2f} s / "
+                      f"{result.wall_reference:.2f} s")
+        finally:
+            self._estimating.release()
+
+        def show():
+            self.panel.estimate_info.content = text
+            self.panel.estimate.disabled = False
+            if result is not None:
+                self.estimates_shown += 1
+
+        self._post(show)
 
     def save_snapshot(self, client=None) -> Path | None:
         """Write the last render as a PNG with its parameters to ``snapshots/``."""
@@ -555,9 +628,8 @@ class FoamLab:
         p.stats.content = (
             f"bubbles **{frame.state.count}** · t = **{frame.state.time:.2f} s**  \n"
             f"speed **{frame.ratio:.2f}x** real time (could run {frame.capacity:.2f}x)  \n"
-            f"steps/frame **{frame.steps}** · ms/frame **{frame.wall_ms:.1f}** · "
-            f"rejected {s.get('rejected_steps', 0)} · rebuilds {s.get('neighbour_rebuilds', 0)}  \n"
             f"effects: {effects or '-'}")
+        p.cost.content = cost_text(frame, self._base_scene)
 
     # ----------------------------------------------------------------- scene and camera
     def _show_objects(self, scene) -> None:  # start-up, then UI thread
@@ -594,7 +666,12 @@ class FoamLab:
         self._sent_ids = np.zeros(0, np.int64)
 
     def _set_camera(self, scene, clients: bool) -> None:
+        """Point new tabs (and, after a preset load, open ones) at the preset's camera. The
+        scene's up direction follows the camera's up (against gravity unless the preset says
+        otherwise), so orbiting keeps a tilted-gravity floor looking like a slope and the
+        browser's default lights come from "above"."""
         cam = preset_camera(scene)
+        self.server.scene.set_up_direction(tuple(cam["up"]))
         ic = self.server.initial_camera
         ic.position, ic.look_at = cam["position"], cam["look_at"]
         ic.up, ic.fov = cam["up"], np.radians(cam["fov"])
@@ -680,27 +757,81 @@ def _with_param(scene: Scene, key: str, value) -> Scene:
     return scene.replace(foam=replace(foam, **{key: value}))
 
 
+def cost_text(frame, scene) -> str:
+    """The live cost of the accuracy (markdown): the newest frame's ms, steps, rejected and capped
+    steps, the velocity solve's iterations and residual, and the totals."""
+    from ..sim.accuracy import resolve
+
+    s = frame.stats
+    try:
+        acc = resolve(scene.accuracy)
+    except Exception:  # noqa: BLE001
+        acc = None
+    head = (f"**{acc.level}**: {acc.integrator}, "
+            + (f"dt {acc.dt:g} s" if acc.integrator in ("euler", "heun") else f"tol {acc.tol:g} r")
+            if acc else "")
+    lines = [head,
+             f"ms/frame **{frame.wall_ms:.1f}** · steps/frame **{frame.steps}** · "
+             f"rejected **{frame.rejected}** · capped **{frame.capped}**"]
+    if "viscosity" in s.get("effects", ()) and acc is not None:
+        if acc.solver == "cg":
+            lines.append(f"CG **{s.get('solver_iterations', 0)}** iterations, residual "
+                         f"**{s.get('residual', 0.0):.2g}** (last solve, tol {acc.solver_tol:g})")
+        else:
+            lines.append(f"Jacobi {s.get('solver_iterations', 0)} sweeps, residual "
+                         f"**{s.get('residual', 0.0):.2g}** (last solve)")
+    else:
+        lines.append("no velocity solve (k_v = 0)")
+    lines.append(f"totals: {s.get('steps', 0)} steps, {s.get('rejected_steps', 0)} rejected, "
+                 f"{s.get('capped_steps', 0)} capped, {s.get('neighbour_rebuilds', 0)} rebuilds"
+                 + (f" · {frame.threads} numba thread{'s' if frame.threads != 1 else ''}"
+                    if frame.threads else ""))
+    return "  \n".join(x for x in lines if x)
+
+
+def scene_up(scene) -> list[float]:
+    """The viewer's up direction when a preset's camera gives none: the unit vector opposite
+    gravity when gravity is non-zero (a tilted gravity makes the floor look like a slope), else +z."""
+    g = np.asarray(scene.foam.gravity, float)
+    n = float(np.linalg.norm(g))
+    return [float(x) for x in -g / n] if n > 0 and np.isfinite(n) else [0.0, 0.0, 1.0]
+
+
+def _unit_up(up, scene) -> list[float]:
+    try:
+        u = np.asarray(up, float).reshape(3)
+        n = float(np.linalg.norm(u))
+        if n > 0 and np.isfinite(n):
+            return [float(x) for x in u / n]
+    except (TypeError, ValueError):
+        pass
+    return scene_up(scene)
+
+
 def preset_camera(scene) -> dict:
-    """``{position, look_at, up, fov (degrees)}`` from the preset, or a view of the whole scene."""
+    """``{position, look_at, up, fov (degrees)}`` from the preset's ``render.camera``, or a view of
+    the whole scene. ``up`` is the camera's ``up`` (made unit length) when it gives one, else
+    :func:`scene_up` (against gravity)."""
     cam = scene.render.get("camera") if isinstance(scene.render, dict) else None
     if isinstance(cam, dict) and "position" in cam:
         return {"position": [float(x) for x in cam["position"]],
                 "look_at": [float(x) for x in cam.get("look_at", (0, 0, 0))],
-                "up": [float(x) for x in cam.get("up", (0, 0, 1))],
+                "up": _unit_up(cam["up"], scene) if cam.get("up") is not None else scene_up(scene),
                 "fov": float(cam.get("fov", 40.0))}
     try:  # the renderer's own framing, so the view matches a render of the preset
         from ..render.camera import auto_frame
 
+        up = cam.get("up") if isinstance(cam, dict) else None
+        up = _unit_up(up, scene) if up is not None else scene_up(scene)
         cam = auto_frame(scene, scene.initial_state(), 40.0, DEFAULT_RENDER["width"]
-                         / DEFAULT_RENDER["height"], None)
+                         / DEFAULT_RENDER["height"], up)
         return {"position": [float(x) for x in cam["position"]],
-                "look_at": [float(x) for x in cam["look_at"]],
-                "up": [float(x) for x in cam.get("up", (0, 0, 1))], "fov": float(cam["fov"])}
+                "look_at": [float(x) for x in cam["look_at"]], "up": up, "fov": float(cam["fov"])}
     except Exception:  # noqa: BLE001 -- fall back to a view of the scene's extent
         pass
     center, size = meshes.scene_extent(scene, scene.initial_state())
     return {"position": [float(x) for x in center + size * np.array([0.9, -1.5, 0.8])],
-            "look_at": [float(x) for x in center], "up": [0.0, 0.0, 1.0], "fov": 40.0}
+            "look_at": [float(x) for x in center], "up": scene_up(scene), "fov": 40.0}
 
 
 def camera_entry(scene, cam: dict) -> dict:

@@ -127,6 +127,15 @@ class Panel:
             def _(event):
                 lab.reset(event.client)
 
+            self.color_by = gui.add_dropdown("Colour by", COLOR_MODES, initial_value="size")
+
+            @self.color_by.on_update
+            def _(event):
+                if not own():
+                    lab.set_color_mode(event.target.value)
+
+        # ------------------------------------------------------------------------ accuracy
+        with gui.add_folder("Accuracy"):
             level = scene.accuracy if isinstance(scene.accuracy, str) else scene.accuracy.level
             self.accuracy = gui.add_dropdown("Accuracy", ACCURACY_LEVELS, initial_value=level,
                                              hint="draft is fastest; accurate takes smaller steps")
@@ -136,12 +145,15 @@ class Panel:
                 if not own():
                     lab.set_param("accuracy", event.target.value, event.client)
 
-            self.color_by = gui.add_dropdown("Colour by", COLOR_MODES, initial_value="size")
+            self.cost = gui.add_markdown("")  # live: ms, steps, rejected and capped per frame
+            self.estimate = gui.add_button(
+                "Estimate error", hint="Run a short side run from the current state at this "
+                "level and at a tighter one, and compare (the simulation keeps running)")
+            self.estimate_info = gui.add_markdown("")
 
-            @self.color_by.on_update
+            @self.estimate.on_click
             def _(event):
-                if not own():
-                    lab.set_color_mode(event.target.value)
+                lab.estimate_error(event.client)
 
         # ---------------------------------------------------------------------------- foam
         self.sliders = {}

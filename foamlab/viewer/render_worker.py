@@ -2,6 +2,10 @@
 
 The simulation and the panel never wait for it. Progress and the result go to callbacks (called in
 this thread); ``cancel()`` asks the running render to stop at its next check.
+
+A render is a *foreground* job for :class:`~foamlab.viewer.sim_thread.CpuShare`: while it runs the
+simulation thread steps with one numba thread and the render keeps numba's full thread count, so the
+two never run parallel regions against each other (see :mod:`.sim_thread`).
 """
 
 from __future__ import annotations
@@ -50,8 +54,9 @@ class RenderWorker:
     def __init__(self, render_fn: Callable, *, on_progress: Callable[[float], None],
                  on_done: Callable[[RenderResult], None],
                  on_error: Callable[[RenderJob, BaseException, str], None],
-                 on_cancelled: Callable[[RenderJob], None]):
+                 on_cancelled: Callable[[RenderJob], None], cpu=None):
         self._render = render_fn
+        self._cpu = cpu
         self._on_progress, self._on_done = on_progress, on_done
         self._on_error, self._on_cancelled = on_error, on_cancelled
         self._jobs: queue.Queue = queue.Queue()
@@ -86,7 +91,11 @@ class RenderWorker:
             if job is None:
                 return
             try:
-                self._one(job)
+                if self._cpu is None:
+                    self._one(job)
+                else:
+                    with self._cpu.foreground():
+                        self._one(job)
             finally:
                 self._busy.release()
 

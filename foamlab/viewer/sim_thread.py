@@ -4,17 +4,80 @@ It is the only thread that calls ``Simulator.advance``. After each frame it hand
 (a copy of the state plus timing) to ``on_frame``, which must only store it: sending to browsers
 happens elsewhere, so a slow network never slows the simulation. ``set_params`` goes straight to the
 simulator, which accepts it from any thread.
+
+**Sharing the cores.** numba's parallel regions collapse when two threads run ``parallel=True``
+kernels at once on a machine with few cores (measured on 2 cores: 5 to 30 times slower than one
+at a time), and the simulation, the render worker and the error estimate all use them. The policy,
+kept in :class:`CpuShare`: while a *foreground* job (a render or an error estimate, which the user
+waits for) runs, this thread calls ``numba.set_num_threads(1)`` before its next frame, so its
+kernels run serially on one core; when no foreground job is left it restores the full count.
+``numba.set_num_threads`` is thread-local, so the foreground thread keeps every thread. The
+environment variable ``FOAMLAB_CPU_SHARE=off`` turns the policy off (everyone keeps every thread),
+for comparison: ``python -m foamlab bench app --only contention`` measures Render-to-picture while
+the simulation plays with the policy on and off, interleaved. (The reverse policy, a one-thread
+render beside a full-speed simulation, measured no better for the render.)
 """
 
 from __future__ import annotations
 
 import collections
+import contextlib
+import os
 import threading
 import time
 import traceback
 from concurrent.futures import Future
 from dataclasses import dataclass, field
 from typing import Callable
+
+
+class CpuShare:
+    """Counts the foreground jobs (renders, error estimates) running now; see the module docstring.
+
+    ``with share.foreground(): ...`` around such a job; the simulation thread asks ``threads()``
+    how many numba threads to use for its next frame."""
+
+    def __init__(self, full: int | None = None, enabled: bool | None = None):
+        if full is None:
+            import numba
+
+            full = numba.config.NUMBA_NUM_THREADS
+        self.full = max(1, int(full))
+        if enabled is None:
+            enabled = os.environ.get("FOAMLAB_CPU_SHARE", "on").lower() not in ("off", "0", "no")
+        self.enabled = enabled
+        self._lock = threading.Lock()
+        self._count = 0
+
+    @property
+    def busy(self) -> int:
+        return self._count
+
+    @contextlib.contextmanager
+    def foreground(self):
+        """Mark a foreground job, and give the calling thread numba's full thread count."""
+        with self._lock:
+            self._count += 1
+        try:
+            _set_numba_threads(self.full)
+            yield
+        finally:
+            with self._lock:
+                self._count -= 1
+
+    def threads(self) -> int:
+        """numba threads for the simulation's next frame: 1 while a foreground job runs."""
+        return 1 if self._count and self.enabled else self.full
+
+
+def _set_numba_threads(n: int) -> None:
+    try:
+        import numba
+
+        if numba.get_num_threads() != n:
+            numba.set_num_threads(n)
+    except Exception:  # noqa: BLE001 -- a numba without threading: nothing to share
+        pass
 
 
 @dataclass
@@ -27,6 +90,9 @@ class Frame:
     generation: int  # increases on every reset / preset load
     wall_ms: float = 0.0  # wall time advance() took for this frame
     steps: int = 0  # integrator steps in this frame
+    rejected: int = 0  # steps rejected (and redone smaller) by the adaptive control in this frame
+    capped: int = 0  # steps shortened by the max-move / CFL caps in this frame
+    threads: int = 0  # numba threads this frame ran with (1 while a render runs)
     ratio: float = 0.0  # simulated / wall seconds over the last second (with real-time pacing)
     capacity: float = 0.0  # simulated / compute seconds: how fast it could run unpaced
     playing: bool = False
@@ -48,8 +114,9 @@ class SimThread:
     """
 
     def __init__(self, make_simulator: Callable, scene, *, on_frame, on_fault, on_status,
-                 playing: bool = True, realtime: bool = True):
+                 playing: bool = True, realtime: bool = True, cpu: CpuShare | None = None):
         self._make = make_simulator
+        self.cpu = cpu or CpuShare()
         self._on_frame, self._on_fault, self._on_status = on_frame, on_fault, on_status
         self._realtime = realtime
         self._lock = threading.Lock()
@@ -152,14 +219,20 @@ class SimThread:
             self._publish(frame, dt)
 
     def _advance(self, sim, dt):
-        steps0 = int(sim.stats.get("steps", 0))
+        threads = self.cpu.threads()
+        _set_numba_threads(threads)  # thread-local: only this thread's kernels
+        s = sim.stats
+        before = [int(s.get(k, 0)) for k in ("steps", "rejected_steps", "capped_steps")]
         t0 = time.perf_counter()
         sim.advance(dt)
         wall = time.perf_counter() - t0
-        return sim.state.copy(), dict(sim.stats), wall, int(sim.stats.get("steps", 0)) - steps0
+        stats = dict(sim.stats)
+        deltas = [int(stats.get(k, 0)) - b
+                  for k, b in zip(("steps", "rejected_steps", "capped_steps"), before)]
+        return sim.state.copy(), stats, wall, deltas, threads
 
     def _publish(self, result, dt):
-        state, stats, wall, steps = result
+        state, stats, wall, (steps, rejected, capped), threads = result
         now = time.perf_counter()
         w = self._window
         w.append((now, dt, wall))
@@ -176,6 +249,7 @@ class SimThread:
             self._on_status("running" if self._playing else "paused")
         self._seq += 1
         self._on_frame(Frame(state, stats, self._seq, self._generation, wall * 1e3, steps,
+                             rejected=rejected, capped=capped, threads=threads,
                              ratio=sim_s / max(span, 1e-9),
                              capacity=capacity,
                              playing=self._playing))
