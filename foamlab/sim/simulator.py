@@ -181,71 +181,95 @@ class Simulator:
         return self._rad
 
     def rhs(self, t: float, y: np.ndarray) -> np.ndarray:
-        """``v(t, p)``: the massless velocities (§4.4) of positions ``y`` at time ``t``."""
-        ph = self.stats["phase_seconds"]
+        """``v(t, p)``: the massless velocities (§4.4) of positions ``y`` at time ``t``.
+
+        Phases, each timed in ``stats["phase_seconds"]`` and each run only when its effect is on:
+        neighbours (Verlet list, rebuilt when stale), forces (contacts, repulsion, gravity,
+        attraction), objects (surface forces and friction), velocity (the §4.4 system)."""
+        n = len(self._rad)
+        F = np.empty((n, 3))          # becomes b_i = F^ra_i + g_i + F_g
+        lam = np.zeros(n)             # stiffness bound per bubble (stable step)
+        D = np.full(n, self._scene.foam.k_air)  # kof_i + k_air
+        contacts = self._bubble_forces(y, F, lam)
+        n_obj = self._object_forces(t, y, contacts[0], F, D, lam)
+        v, drag = self._solve_velocities(F, D, contacts)
+        self._last_eval = (F, D, contacts[0], n_obj)
+        lmax = float(np.max(lam / drag)) if n else 0.0
+        self.stable_dt = 2.0 / lmax if lmax > 0 else math.inf
+        self.stats["stable_dt"] = self.stable_dt
+        return v
+
+    def _phase(self, name: str, t0: float) -> float:
+        t1 = time.perf_counter()
+        self.stats["phase_seconds"][name] += t1 - t0
+        return t1
+
+    def _bubble_forces(self, y, F, lam):
+        """§4.1, §4.3: contacts from the Verlet list, repulsion, gravity, attraction.
+        Returns the contact graph ``(n_nb, c_start, c_index)``."""
         rad, n = self._rad, len(self._rad)
         f = self._scene.foam
-        F = np.empty((n, 3))
-        lam = np.zeros(n)
-        t0 = time.perf_counter()
         g = self._gravity if "gravity" in self._effects else np.zeros(3)
-        if n > 1:
-            if self._nl.update(y, rad):
-                self.stats["neighbour_rebuilds"] += 1
-            t1 = time.perf_counter()
-            ph["neighbours"] += t1 - t0
-            t0 = t1
-            nl = self._nl
         n_nb = np.zeros(n, np.int32)
-        c_start = np.zeros(n + 1, np.int64)
-        c_index = np.zeros(0, np.int32)
-        if n > 1:
-            c_start = nl.start
-            c_index = np.empty(len(nl.index), np.int32)
-            c_geo = np.empty((len(nl.index), 4))
-            forces.contact_pass(y, rad, self._ids, nl.start, nl.index, f.k_r, g, F, lam,
-                                n_nb, c_index, c_geo)
-            if "attraction" in self._effects:
-                forces.attraction_forces(y, rad, c_start, n_nb, c_index, c_geo, f.k_a, F, lam)
-        else:
+        if n < 2:
             F[:] = g
-        t1 = time.perf_counter()
-        ph["forces"] += t1 - t0
-        t0 = t1
-        D = np.full(n, f.k_air)
-        if self._surf.count:
-            s = self._surf
-            kof = np.empty(n)
-            gf = np.empty((n, 3))
-            n_obj = np.empty(n, np.int32)
-            forces.object_forces(y, rad, n_nb, s.kind, s.at(t), s.coef, s.velocity,
-                                 F, kof, gf, n_obj, lam)
-            F += gf
-            D += kof
-            t1 = time.perf_counter()
-            ph["objects"] += t1 - t0
-            t0 = t1
+            return n_nb, np.zeros(n + 1, np.int64), np.zeros(0, np.int32)
+        t0 = time.perf_counter()
+        if self._nl.update(y, rad):
+            self.stats["neighbour_rebuilds"] += 1
+        t0 = self._phase("neighbours", t0)
+        nl = self._nl
+        c_index = np.empty(len(nl.index), np.int32)
+        c_geo = np.empty((len(nl.index), 4))
+        forces.contact_pass(y, rad, self._ids, nl.start, nl.index, f.k_r, g, F, lam,
+                            n_nb, c_index, c_geo)
+        if "attraction" in self._effects:
+            forces.attraction_forces(y, rad, nl.start, n_nb, c_index, c_geo, f.k_a, F, lam)
+        self._phase("forces", t0)
+        return n_nb, nl.start, c_index
+
+    def _object_forces(self, t, y, n_nb, F, D, lam):
+        """§4.2: object repulsion and attraction into ``F``, friction into ``F`` and ``D``.
+        Returns ``|NO_i|``."""
+        n = len(self._rad)
+        if not self._surf.count:
+            return np.zeros(n, np.int32)
+        t0 = time.perf_counter()
+        s = self._surf
+        kof = np.empty(n)
+        gf = np.empty((n, 3))
+        n_obj = np.empty(n, np.int32)
+        forces.object_forces(y, self._rad, n_nb, s.kind, s.at(t), s.coef, s.velocity,
+                             F, kof, gf, n_obj, lam)
+        F += gf
+        D += kof
+        self._phase("objects", t0)
+        return n_obj
+
+    def _solve_velocities(self, b, D, contacts):
+        """§4.4: explicit when ``k_v = 0``, else Jacobi or CG warm-started from the last solution.
+        Returns the velocities and the drag each bubble feels (for the stable step)."""
+        t0 = time.perf_counter()
+        n_nb, c_start, c_index = contacts
+        n = len(D)
+        k_v = self._scene.foam.k_v
         v = self._vel_guess(n)
         if "viscosity" in self._effects and n > 1:
             acc = self.accuracy
             if acc.solver == "jacobi":
-                it, res = velocity.jacobi(F, D, n_nb, c_start, c_index, f.k_v, v, acc.jacobi_sweeps)
+                it, res = velocity.jacobi(b, D, n_nb, c_start, c_index, k_v, v, acc.jacobi_sweeps)
             else:
-                it, res = velocity.cg(F, D, n_nb, c_start, c_index, f.k_v, v, acc.solver_tol,
+                it, res = velocity.cg(b, D, n_nb, c_start, c_index, k_v, v, acc.solver_tol,
                                       acc.cg_max_iter)
             self.stats["solver_iterations"] = it
             self.stats["residual"] = res
-            drag = D + f.k_v * (n_nb > 0)
+            drag = D + k_v * (n_nb > 0)
         else:
-            velocity.explicit_velocities(F, D, v)
+            velocity.explicit_velocities(b, D, v)
             drag = D
         self._v_last = v
-        self._last_eval = (F, D, n_nb, n_obj if self._surf.count else np.zeros(n, np.int32))
-        lmax = float(np.max(lam / drag)) if n else 0.0
-        self.stable_dt = 2.0 / lmax if lmax > 0 else math.inf
-        self.stats["stable_dt"] = self.stable_dt
-        ph["velocity"] += time.perf_counter() - t0
-        return v
+        self._phase("velocity", t0)
+        return v, drag
 
     def _vel_guess(self, n):
         v = getattr(self, "_v_last", None)
