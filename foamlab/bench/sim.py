@@ -230,13 +230,13 @@ def section_steps(rep: Report, sizes, repeats):
             ph = res["phases"]
             rows.append([n, level, res["ms_step"], res["ms_step_min"], ns, res["steps"],
                          res["rejected"],
-                         res["rebuilds"], ph.get("neighbours", 0.0) + ph.get("contacts", 0.0),
+                         res["rebuilds"], ph.get("neighbours", 0.0),
                          ph.get("forces", 0.0) + ph.get("objects", 0.0), ph.get("velocity", 0.0)])
             res.pop("sim")
     rep.table("1. Per-step cost (foamlab)",
               ["N", "level", "ms/step", "min ms/step", "ns/bubble-step", "steps/repeat",
                "rejected/repeat",
-               "rebuilds/step", "neighbours+contacts ms", "forces+objects ms", "velocity ms"],
+               "rebuilds/step", "neighbours ms", "forces+objects ms", "velocity ms"],
               rows, [f"Median over {repeats} repeats after a 0.05 s warm-up; per step = wall / "
                      "accepted steps (rejected steps' cost included). Phases from "
                      "sim.stats['phase_seconds'], ms a step. min = the least disturbed repeat "
@@ -320,12 +320,11 @@ def section_effects(rep: Report, repeats, n=EFFECTS_N, level="balanced"):
         extra = [e for e in res["effects"] if e not in ("repulsion", "air")]
         rows.append([label, " ".join(extra), res["ms_step"],
                      res["ms_step"] / base] +
-                    [ph.get(p, 0.0) for p in ("neighbours", "contacts", "forces", "objects",
+                    [ph.get(p, 0.0) for p in ("neighbours", "forces", "objects",
                                                "velocity", "events", "other")])
     rep.table(f"4. Effects at N = {n:,}, {level}",
               ["variant", "effects besides repulsion, air", "ms/step", "vs all", "neighbours",
-               "contacts",
-               "forces", "objects", "velocity", "events", "other"],
+               "forces (incl. contacts)", "objects", "velocity", "events", "other"],
               rows, ["Phase columns: ms a step from sim.stats['phase_seconds']; other = wall - "
                      "phases (integrator, Python)."])
 
