@@ -517,19 +517,23 @@ def section_lammps(rep: Report, sizes, repeats, enabled: bool):
                 lam[threads] = float("nan")
                 rep.text(f"LAMMPS N={n} threads={threads}: {e}"[:200])
         fl = {}
-        for level in ("draft", "balanced"):
-            res = time_simulator(foam_scene(n, level, k_a=0.0, k_v=0.0, objects=False,
+        same = {"level": "draft", "integrator": "euler", "dt": DT, "skin": 0.3 / RADIUS_MEAN,
+                "cfl": 0.0}
+        for name, acc in (("same", same), ("draft", "draft"), ("balanced", "balanced")):
+            res = time_simulator(foam_scene(n, acc, k_a=0.0, k_v=0.0, objects=False,
                                             gravity=(0.0, 0.0, 0.0)), repeats, _steps_for(n))
-            fl[level] = res["ms_step"]
-        rows.append([n, lam[1], lam[2], fl["draft"], fl["balanced"],
-                     fl["draft"] / lam[2] if math.isfinite(lam[2]) else float("nan")])
+            fl[name] = res["ms_step"]
+        rows.append([n, lam[1], lam[2], fl["same"], fl["draft"], fl["balanced"],
+                     fl["same"] / lam[2] if math.isfinite(lam[2]) else float("nan")])
     rep.table("8. LAMMPS side by side (repulsion + drag only)",
-              ["N", "LAMMPS 1 thread ms/step", "LAMMPS 2 OpenMP ms/step", "foamlab draft ms/step",
-               "foamlab balanced ms/step", "foamlab draft / LAMMPS 2 threads"],
+              ["N", "LAMMPS 1 thread ms/step", "LAMMPS 2 OpenMP ms/step",
+               "foamlab same step ms/step", "foamlab draft ms/step",
+               "foamlab balanced ms/step", "foamlab same step / LAMMPS 2 threads"],
               rows, ["LAMMPS: pair_style harmonic/cut (radii in 16 type bins), neighbour skin 0.3, "
                      "fix viscous 0.1 + fix nve (mass 1), dt 0.01, shrink-wrapped box. foamlab: "
                      "k_a = 0, k_v = 0, no objects, no gravity (repulsion and air drag). LAMMPS "
-                     "has no velocity solve; foamlab's draft here takes one Euler step."])
+                     "has no velocity solve. foamlab 'same step': explicit Euler, dt 0.01, skin 0.3 "
+                     "(LAMMPS's settings); draft and balanced as their levels are."])
 
 
 # --------------------------------------------------------------------------------------- CLI
