@@ -5,7 +5,7 @@ import pytest
 
 from foamlab.errors import PresetError
 from foamlab.render import shading_points
-from conftest import make_scene, make_state
+from .conftest import make_scene, make_state
 
 W = 0.3  # plateau_width used below
 P = {"plateau_width": W}

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from foamlab import Scene
-from conftest import SMALL, small_preset, wait_until
+from .conftest import SMALL, small_preset, wait_until
 
 
 def test_live_cost_shows_per_frame_figures(make_lab):

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from conftest import wait_until
+from .conftest import wait_until
 
 ROOT = Path(__file__).resolve().parents[2]
 

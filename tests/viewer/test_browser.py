@@ -10,7 +10,7 @@ import tempfile
 
 import pytest
 
-from conftest import wait_until
+from .conftest import wait_until
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 try:

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from foamlab import Scene
-from conftest import wait_until
+from .conftest import wait_until
 
 
 def has_renderer() -> bool:
