@@ -58,7 +58,12 @@ def test_slide_frame_is_finite_in_range_and_deterministic(slide, slide_image):
     assert np.array_equal(img, again)
     other = render(scene, state, width=W, height=H, samples=2, params={"seed": 5})
     assert not np.array_equal(img, other)
-    assert np.abs(img - other).mean() < 0.05  # the seed only moves the jitter
+    # the seed only moves the jitter: the difference between seeds is sampling noise, which
+    # falls as the samples per pixel grow
+    diff2 = np.abs(img - other).mean()
+    a8 = render(scene, state, width=W, height=H, samples=8)
+    b8 = render(scene, state, width=W, height=H, samples=8, params={"seed": 5})
+    assert np.abs(a8 - b8).mean() < 0.75 * diff2
     s8 = to_srgb8(img)
     assert s8.dtype == np.uint8 and s8.shape == (H, W, 3) and 0 < s8.mean() < 255
 
