@@ -76,8 +76,12 @@ class FoamLab:
     def __init__(self, preset=None, *, host: str = "127.0.0.1", port: int = 8080,
                  presets_dir=None, snapshots_dir=None, seed: int = 0, playing: bool = True,
                  realtime: bool = True, sphere_detail: int = 1, max_fps: float = 30.0,
-                 simulator_factory=None, render_fn=None, verbose: bool = False, log=None):
+                 simulator_factory=None, render_fn=None, verbose: bool = False, log=None,
+                 restart_for_first_client: bool = False):
         self._t_start = time.perf_counter()
+        # serve(): the simulation starts (and compiles) at once, and starts over from t = 0 when the
+        # first browser connects, so that the first thing a user sees is the scene's beginning
+        self._restart_for_first_client = restart_for_first_client
         self.ready_seconds = None  # start to the first simulated frame (kernels compiled)
         root = Path(__file__).resolve().parents[2]
         self.presets_dir = Path(presets_dir) if presets_dir else root / "presets"
@@ -701,6 +705,9 @@ class FoamLab:
 
     def _client_connected(self, client) -> None:
         self._post(self._refresh_presets)
+        if self._restart_for_first_client:
+            self._restart_for_first_client = False
+            self.reset()
 
     # ------------------------------------------------------------------------- presets
     def _preset_options(self) -> list[str]:
@@ -899,7 +906,7 @@ def serve(preset=None, *, host: str = "127.0.0.1", port: int = 8080, **options) 
     print("foamlab: starting (the first start compiles the numba kernels, which takes a while; "
           "later starts use the cache)", flush=True)
     try:
-        lab = FoamLab(preset, host=host, port=port, **options)
+        lab = FoamLab(preset, host=host, port=port, **{"restart_for_first_client": True, **options})
     except PresetError as e:
         print(f"foamlab: error: {e}", file=sys.stderr)
         return 2

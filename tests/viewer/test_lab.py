@@ -215,3 +215,17 @@ def test_meshes_of_containers():
     assert np.allclose(quad.vertices[:, 2], 1) and quad.area == pytest.approx(16)
     c = meshes.colormap(np.array([-1, 0, 1, 2, np.nan]))
     assert c.dtype == np.uint8 and c.shape == (5, 3)
+
+
+def test_first_browser_sees_the_scene_from_its_start(make_lab):
+    """serve() runs the lab with restart_for_first_client: the kernels compile and the foam steps
+    before anyone looks, and the first browser to connect gets the scene from t = 0 (once)."""
+    lab = make_lab(restart_for_first_client=True)
+    wait_until(lambda: lab.wait_for_frame().state.time > 0.2, what="the foam to run a while")
+    lab._client_connected(None)  # what viser calls when a browser connects
+    frame = wait_until(lambda: lab.wait_for_frame().generation == 1 and lab.wait_for_frame(),
+                       what="the restarted frame")
+    assert frame.state.time < 0.2
+    lab._client_connected(None)  # a second tab does not restart the scene
+    wait_until(lambda: lab.wait_for_frame().state.time > 0.3, what="the foam to run on")
+    assert lab.wait_for_frame().generation == 1
