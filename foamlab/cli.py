@@ -9,16 +9,8 @@ import argparse
 import math
 import sys
 
+from .cliutil import Parser, UsageError
 from .errors import PresetError, SimulationError
-
-
-class UsageError(Exception):
-    pass
-
-
-class _Parser(argparse.ArgumentParser):
-    def error(self, message):  # one line, exit status 2
-        raise UsageError(f"{self.prog}: {message}")
 
 
 def _positive(name):
@@ -35,7 +27,7 @@ def _positive(name):
 
 def simulate(argv: list[str]) -> int:
     """``simulate PRESET --seconds S [--accuracy LEVEL] [--out FILE.npz] [--seed K]``."""
-    p = _Parser(prog="foamlab simulate", description="Advance a preset and store its frames.")
+    p = Parser(prog="foamlab simulate", description="Advance a preset and store its frames.")
     p.add_argument("preset")
     p.add_argument("--seconds", type=_positive("--seconds"), required=True)
     p.add_argument("--accuracy", choices=["draft", "balanced", "accurate"])
@@ -79,7 +71,7 @@ def simulate(argv: list[str]) -> int:
 
 
 def bench(argv: list[str]) -> int:
-    p = _Parser(prog="foamlab bench", description="Benchmarks that print tables.", add_help=False)
+    p = Parser(prog="foamlab bench", description="Benchmarks that print tables.", add_help=False)
     p.add_argument("what", choices=["sim", "render", "app", "accuracy", "soak"])
     a, rest = p.parse_known_args(argv)
     if a.what == "sim":
@@ -119,7 +111,7 @@ def main(argv: list[str] | None = None) -> int:
                              f"{', '.join(COMMANDS)}")
         return cmd(argv[1:])
     except (UsageError, PresetError, SimulationError) as e:
-        print(f"error: {e}" if not isinstance(e, UsageError) else str(e), file=sys.stderr)
+        print(e.line() if isinstance(e, UsageError) else f"error: {e}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)

@@ -35,7 +35,6 @@ imports (``pip install foamlab[chart]``), ``img/accuracy.png`` and ``img/accurac
 
 from __future__ import annotations
 
-import argparse
 import csv
 import io
 import math
@@ -47,6 +46,7 @@ import time
 
 import numpy as np
 
+from ..cliutil import Parser, UsageError
 from ..scene import Scene
 
 REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
@@ -77,10 +77,6 @@ QUICK = dict(
     render_ref_spp=64,
 )
 SOLVER_STEP = {"integrator": "heun", "dt": 0.0025}  # the integrator under the solver/skin sweeps
-
-
-class UsageError(Exception):
-    """Bad command-line input: reported as one line, exit status 2."""
 
 
 # ------------------------------------------------------------------------------------- scenes
@@ -514,20 +510,15 @@ def write_charts(out, results, refs, render_rows) -> bool:
 
 # ------------------------------------------------------------------------------------ command
 
-class _Parser(argparse.ArgumentParser):
-    def error(self, message):
-        raise UsageError(f"foamlab bench accuracy: {message}")
-
-
 def _parse(argv):
-    ap = _Parser(prog="foamlab bench accuracy", description=__doc__.split("\n\n")[0])
+    ap = Parser(prog="foamlab bench accuracy", description=__doc__.split("\n\n")[0])
     ap.add_argument("--quick", action="store_true", help="a reduced study (about a minute)")
     ap.add_argument("--out", default=os.path.join(REPO, "docs"),
                     help="folder for accuracy.csv, accuracy.md and img/ (default docs/)")
     ap.add_argument("--no-render", action="store_true", help="skip the render study")
     a = ap.parse_args(argv)
     if not os.path.isdir(a.out):
-        raise UsageError(f"--out: folder {a.out} does not exist")
+        raise UsageError(f"--out: folder {a.out} does not exist", "foamlab bench accuracy")
     return a
 
 
@@ -536,7 +527,7 @@ def run(argv: list[str]) -> int:
     try:
         a = _parse(argv)
     except UsageError as e:
-        print(e, file=sys.stderr)
+        print(e.line(), file=sys.stderr)
         return 2
     cfg = QUICK if a.quick else FULL
     load0 = os.getloadavg()

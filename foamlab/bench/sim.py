@@ -21,7 +21,6 @@ step ``dt = 0.01``.
 
 from __future__ import annotations
 
-import argparse
 import glob
 import json
 import math
@@ -32,6 +31,7 @@ import sys
 import tempfile
 import time
 
+from ..cliutil import Parser, UsageError
 from ..scene import Scene
 
 LEVELS = ("draft", "balanced", "accurate")
@@ -45,10 +45,6 @@ RADIUS_MEAN, RADIUS_STD = 1.0, 0.12
 MATCHED = {"level": "draft", "integrator": "euler", "solver": "cg", "solver_tol": 1e-6,
            "cg_max_iter": 10_000}
 REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-
-
-class UsageError(Exception):
-    """Bad command-line input: reported as one line, exit status 2."""
 
 
 # ------------------------------------------------------------------------------------- scenes
@@ -538,13 +534,8 @@ def section_lammps(rep: Report, sizes, repeats, enabled: bool):
 
 # --------------------------------------------------------------------------------------- CLI
 
-class _Parser(argparse.ArgumentParser):
-    def error(self, message):
-        raise UsageError(message)
-
-
 def _parse(argv):
-    ap = _Parser(prog="foamlab bench sim", description="Time the simulation (see module doc).")
+    ap = Parser(prog="foamlab bench sim", description="Time the simulation (see module doc).")
     ap.add_argument("--quick", action="store_true", help="N = 1,000 and 10,000 only, 3 repeats")
     ap.add_argument("--sizes", help="comma-separated bubble counts (default 1000,...,100000)")
     ap.add_argument("--repeats", type=int, help="timed repeats per figure (default 5; quick 3)")

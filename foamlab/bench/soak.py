@@ -17,20 +17,16 @@ warm-up window that includes numba compilation). Not part of CI.
 
 from __future__ import annotations
 
-import argparse
 import math
 import os
 import statistics
 import sys
 import time
 
+from ..cliutil import Parser, UsageError
 from ..scene import Scene
 
 REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-
-
-class UsageError(Exception):
-    pass
 
 
 def rss_mb() -> float:
@@ -64,13 +60,8 @@ def soak_scene(rupture: float, source: float, accuracy: str) -> Scene:
     return Scene.from_dict(d)
 
 
-class _Parser(argparse.ArgumentParser):
-    def error(self, message):
-        raise UsageError(f"foamlab bench soak: {message}")
-
-
 def _parse(argv):
-    ap = _Parser(prog="foamlab bench soak", description=__doc__.split("\n\n")[0])
+    ap = Parser(prog="foamlab bench soak", description=__doc__.split("\n\n")[0])
     ap.add_argument("--steps", type=int, default=100_000, help="accepted steps (default 100000)")
     ap.add_argument("--quick", action="store_true", help="2,000 steps (a smoke run)")
     ap.add_argument("--rupture", type=float, default=0.01, help="rupture rate /s (default 0.01)")
@@ -91,7 +82,7 @@ def run(argv: list[str]) -> int:
     try:
         a = _parse(argv)
     except UsageError as e:
-        print(e, file=sys.stderr)
+        print(e.line(), file=sys.stderr)
         return 2
     from .. import Simulator
 

@@ -9,7 +9,6 @@ process's peak resident memory. The foam is the preset's after ``--seconds`` of 
 
 from __future__ import annotations
 
-import argparse
 import datetime
 import os
 import platform
@@ -17,16 +16,9 @@ import resource
 import sys
 import time
 
+from ..cliutil import Parser, UsageError
+
 PROG = "foamlab bench render"
-
-
-class _Fail(Exception):
-    pass
-
-
-class _Parser(argparse.ArgumentParser):
-    def error(self, message):
-        raise _Fail(message)
 
 
 def _presets_dir() -> str:
@@ -40,7 +32,7 @@ def _peak_rss_mib() -> float:
 
 
 def run(argv: list[str]) -> int:
-    p = _Parser(prog=PROG, description="Benchmark the §5 renderer.")
+    p = Parser(prog=PROG, description="Benchmark the §5 renderer.")
     p.add_argument("--quick", action="store_true", help="initial foam, one repeat")
     p.add_argument("--seconds", type=float, default=None, help="simulated seconds before rendering")
     p.add_argument("--repeat", type=int, default=None)
@@ -52,8 +44,8 @@ def run(argv: list[str]) -> int:
         a = p.parse_args(argv)
         spps = [int(s) for s in a.spp.split(",")]
         if any(s < 1 for s in spps) or a.width < 1 or a.height < 1:
-            raise _Fail("--spp, --width and --height must be positive integers")
-    except (_Fail, ValueError) as e:
+            raise UsageError("--spp, --width and --height must be positive integers")
+    except (UsageError, ValueError) as e:
         print(f"{PROG}: error: {e}", file=sys.stderr)
         return 2
     seconds = a.seconds if a.seconds is not None else (0.0 if a.quick else 2.0)

@@ -8,26 +8,18 @@ input prints one line, ``foamlab render: error: ...``, and returns 2.
 
 from __future__ import annotations
 
-import argparse
 import math
 import os
 import sys
 import time
 
+from ..cliutil import Parser, UsageError
+
 PROG = "foamlab render"
 
 
-class _Fail(Exception):
-    pass
-
-
-class _Parser(argparse.ArgumentParser):
-    def error(self, message):
-        raise _Fail(message)
-
-
-def _parser() -> argparse.ArgumentParser:
-    p = _Parser(prog=PROG, description="Render one frame of a preset with the §5 foam shader.")
+def _parser() -> Parser:
+    p = Parser(prog=PROG, description="Render one frame of a preset with the §5 foam shader.")
     p.add_argument("preset", help="preset JSON file")
     src = p.add_mutually_exclusive_group()
     src.add_argument("--state", metavar="FILE.npz", help="frames file written by 'foamlab simulate'")
@@ -49,20 +41,20 @@ def _load_state(args, scene):
         try:
             frames, _ = load_frames(args.state)
         except FileNotFoundError:
-            raise _Fail(f"--state: no such file: {args.state}") from None
+            raise UsageError(f"--state: no such file: {args.state}") from None
         except Exception as e:  # a damaged or foreign file
-            raise _Fail(f"--state: cannot read {args.state} as a frames file ({e})") from None
+            raise UsageError(f"--state: cannot read {args.state} as a frames file ({e})") from None
         if not frames:
-            raise _Fail(f"--state: {args.state} holds no frames")
+            raise UsageError(f"--state: {args.state} holds no frames")
         k = 0 if args.frame is None else args.frame
         if not -len(frames) <= k < len(frames):
-            raise _Fail(f"--frame: must be from 0 to {len(frames) - 1} (or -1 for the last), got {k}")
+            raise UsageError(f"--frame: must be from 0 to {len(frames) - 1} (or -1 for the last), got {k}")
         return frames[k]
     if args.frame is not None:
-        raise _Fail("--frame needs --state")
+        raise UsageError("--frame needs --state")
     if args.seconds is not None:
         if not (math.isfinite(args.seconds) and args.seconds >= 0):
-            raise _Fail(f"--seconds: must be a finite number >= 0, got {args.seconds}")
+            raise UsageError(f"--seconds: must be a finite number >= 0, got {args.seconds}")
         import foamlab
 
         sim = foamlab.Simulator(scene)
@@ -82,14 +74,14 @@ def run(argv: list[str]) -> int:
         for name in ("width", "height", "samples"):
             v = getattr(args, name)
             if v is not None and v < 1:
-                raise _Fail(f"--{name}: must be a positive integer, got {v}")
+                raise UsageError(f"--{name}: must be a positive integer, got {v}")
         if args.seed is not None and args.seed < 0:
-            raise _Fail(f"--seed: must be an integer >= 0, got {args.seed}")
+            raise UsageError(f"--seed: must be an integer >= 0, got {args.seed}")
         out_dir = os.path.dirname(os.path.abspath(args.out))
         if not os.path.isdir(out_dir):
-            raise _Fail(f"--out: folder does not exist: {out_dir}")
+            raise UsageError(f"--out: folder does not exist: {out_dir}")
         if not args.out.lower().endswith(".png"):
-            raise _Fail(f"--out: must name a .png file, got {args.out}")
+            raise UsageError(f"--out: must name a .png file, got {args.out}")
         scene = Scene.load(args.preset)
         state = _load_state(args, scene)
 
@@ -125,12 +117,12 @@ def run(argv: list[str]) -> int:
         try:
             save_png(args.out, img, meta, params.tonemap)
         except OSError as e:
-            raise _Fail(f"--out: cannot write {args.out}: {e.strerror or e}") from None
+            raise UsageError(f"--out: cannot write {args.out}: {e.strerror or e}") from None
         if not args.quiet:
             print(f"{args.out}: {params.width}x{params.height}, {params.samples} spp, "
                   f"{state.count} bubbles, {dt:.2f} s", file=sys.stderr)
         return 0
-    except _Fail as e:
+    except UsageError as e:
         print(f"{PROG}: error: {e}", file=sys.stderr)
         return 2
     except PresetError as e:

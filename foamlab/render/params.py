@@ -8,8 +8,8 @@ docs/render.md and in :data:`SCHEMA_DOC`.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
-from typing import Any, Optional
+from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 

@@ -34,7 +34,7 @@ from numba import njit
 
 from .accel import clipped_interval, ray_box
 from .lights import environment, light_travel
-from .objects import APP_OPAQUE, object_hits, occluded
+from .objects import object_hits, occluded
 
 # kinds of shading points (``shading_points`` names them)
 FILM = 0

@@ -83,7 +83,7 @@ def test_container_holds_bubbles_and_obstacle_keeps_them_out():
     st = FoamState(rng.uniform(0.6, 3.4, (60, 3)), rng.uniform(0.3, 0.5, 60))
     sim = Simulator(sc, state=st)
     sim.advance(10.0)
-    p, r = sim.state.positions, sim.state.radii
+    p = sim.state.positions
     assert np.all(p > 0) and np.all(p < 4)
     assert np.all(np.linalg.norm(p - [2, 2, 0.5], axis=1) > 1.0)
 

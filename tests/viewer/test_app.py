@@ -1,10 +1,8 @@
 """``python app.py``: flags, the default host, a bad preset, Ctrl-C."""
 
-import os
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
