@@ -28,6 +28,7 @@ import numpy as np
 from numba import njit
 
 from ..scene import Box, Convex, Plane, Prism, Sphere
+from ..sim.objects import compile_surfaces
 
 #: a sphere's clip planes are kept when they cut it (s < r); this pads the test a little.
 _REGISTER_PAD = 1e-7
@@ -53,16 +54,14 @@ class FoamGeometry:
 
 
 def object_halfspaces(obj, time: float) -> np.ndarray:
-    """(K, 4) free-side half-spaces of a plane or container at ``time`` (moved by velocity * t)."""
-    h = np.array(obj.halfspaces(), dtype=np.float64).reshape(-1, 4).copy()
-    shift = np.asarray(obj.velocity, dtype=np.float64) * time
-    h[:, 3] += h[:, :3] @ shift
-    return h
+    """(K, 4) free-side half-spaces of a plane or container at ``time`` (moved by velocity * t; the
+    one rule for moving objects lives in :meth:`foamlab.sim.objects.Surfaces.at`)."""
+    return compile_surfaces([obj], 1.0, 0.0).at(time)
 
 
 def sphere_obstacle_at(obj: Sphere, time: float) -> tuple[np.ndarray, float]:
-    c = np.asarray(obj.center, dtype=np.float64) + np.asarray(obj.velocity, dtype=np.float64) * time
-    return c, float(obj.radius)
+    g = compile_surfaces([obj], 1.0, 0.0).at(time)[0]
+    return g[:3].copy(), float(g[3])
 
 
 def flatten_spheres(scene, positions: np.ndarray, radii: np.ndarray, time: float) -> FoamGeometry:
