@@ -309,7 +309,28 @@ def _translate(e: msgspec.ValidationError, cls) -> PresetError:
         choices = _CHOICES.get(re.sub(r"\[\d+\]", "", path).split(".")[-1])
         if choices:
             what = f"{what}; allowed: {', '.join(choices)}"
-    return PresetError(path, what.replace("`", "'"))
+    return PresetError(path, _plain_words(what))
+
+
+_KINDS = {"float": "a number", "int": "a whole number", "str": "a string", "array": "a list",
+          "object": "an object", "bool": "true or false", "null": "null"}
+
+
+def _plain_words(what: str) -> str:
+    """msgspec's ``Expected `float` > 0.0`` -> ``must be a number > 0.0``, and the like."""
+    m = re.fullmatch(r"Expected `(\w+)` ([<>]=?) (\S+)", what)
+    if m:
+        return f"must be {_KINDS.get(m.group(1), m.group(1))} {m.group(2)} {m.group(3)}"
+    m = re.fullmatch(r"Expected `(\w+)`, got `(\w+)`", what)
+    if m:
+        return f"must be {_KINDS.get(m.group(1), m.group(1))}, got {_KINDS.get(m.group(2), m.group(2))}"
+    m = re.fullmatch(r"Expected `array` of length (\d+), got (\d+)", what)
+    if m:
+        return f"must be a list of {m.group(1)} numbers, got {m.group(2)}"
+    m = re.fullmatch(r"Expected `array` of length (>=|<=) (\d+)", what)
+    if m:
+        return f"must be a list of {m.group(1)} {m.group(2)} items"
+    return what.replace("`", "'")
 
 
 _CHOICES = {

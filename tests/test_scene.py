@@ -41,9 +41,9 @@ def test_glass_and_clusters_are_what_they_say():
 BAD = [
     ({"foam": {"k_air": 0}}, "foam.k_air", "> 0"),
     ({"foam": {"k_air": -1.0}}, "foam.k_air", "> 0"),
-    ({"foam": {"k_r": "stiff"}}, "foam.k_r", "float"),
+    ({"foam": {"k_r": "stiff"}}, "foam.k_r", "must be a number, got a string"),
     ({"foam": {"k_r": float("inf")}}, "foam.k_r", "finite"),
-    ({"foam": {"gravity": [0, 0]}}, "foam.gravity", "length 3"),
+    ({"foam": {"gravity": [0, 0]}}, "foam.gravity", "a list of 3 numbers"),
     ({"foam": {"gravity": [0, 0, float("nan")]}}, "foam.gravity[2]", "finite"),
     ({"foam": {"k_v": -0.5}}, "foam.k_v", ">= 0"),
     ({"foam": {"rupture_rate": -1}}, "foam.rupture_rate", ">= 0"),
