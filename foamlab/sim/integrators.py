@@ -199,7 +199,9 @@ def advance(system, duration: float, ctl: StepControl, stats: dict):
                 if en > 1.0:
                     reason, shrink = "error", max(0.2, 0.9 * en ** (-1.0 / tab.order))
                 else:
-                    h_next = h * min(5.0, 0.9 * en ** (-1.0 / tab.order)) if en > 0 else 5.0 * h
+                    grow = 0.9 * en ** (-1.0 / tab.order) if en > 0 else 5.0
+                    # right after a rejection, do not grow again (Hairer, Norsett, Wanner II.4)
+                    h_next = h * min(1.0 if rejects else 5.0, grow)
         if reason is not None:
             stats["rejected_steps"] += 1
             rejects += 1
