@@ -516,20 +516,25 @@ def section_lammps(rep: Report, sizes, repeats, enabled: bool):
         same = {"level": "draft", "integrator": "euler", "dt": DT, "skin": 0.3 / RADIUS_MEAN,
                 "cfl": 0.0}
         for name, acc in (("same", same), ("draft", "draft"), ("balanced", "balanced")):
+            # the same simulated time as LAMMPS's run, so that neighbour rebuilds are amortised alike
             res = time_simulator(foam_scene(n, acc, k_a=0.0, k_v=0.0, objects=False,
-                                            gravity=(0.0, 0.0, 0.0)), repeats, _steps_for(n))
+                                            gravity=(0.0, 0.0, 0.0)), repeats, steps)
             fl[name] = res["ms_step"]
+        ok = math.isfinite(lam[2])
         rows.append([n, lam[1], lam[2], fl["same"], fl["draft"], fl["balanced"],
-                     fl["same"] / lam[2] if math.isfinite(lam[2]) else float("nan")])
+                     fl["draft"] / lam[2] if ok else float("nan"),
+                     fl["same"] / lam[2] if ok else float("nan")])
     rep.table("8. LAMMPS side by side (repulsion + drag only)",
               ["N", "LAMMPS 1 thread ms/step", "LAMMPS 2 OpenMP ms/step",
                "foamlab same step ms/step", "foamlab draft ms/step",
-               "foamlab balanced ms/step", "foamlab same step / LAMMPS 2 threads"],
+               "foamlab balanced ms/step", "draft / LAMMPS 2 threads (target <= 1.5)",
+               "same step / LAMMPS 2 threads"],
               rows, ["LAMMPS: pair_style harmonic/cut (radii in 16 type bins), neighbour skin 0.3, "
                      "fix viscous 0.1 + fix nve (mass 1), dt 0.01, shrink-wrapped box. foamlab: "
                      "k_a = 0, k_v = 0, no objects, no gravity (repulsion and air drag). LAMMPS "
                      "has no velocity solve. foamlab 'same step': explicit Euler, dt 0.01, skin 0.3 "
-                     "(LAMMPS's settings); draft and balanced as their levels are."])
+                     "(LAMMPS's settings); draft and balanced as their levels are. Each foamlab figure "
+                     "covers the simulated time of LAMMPS's run (its steps x 0.01 s)."])
 
 
 # --------------------------------------------------------------------------------------- CLI

@@ -109,6 +109,63 @@ def contact_pass(pos, rad, ids, nl_start, nl_index, k_r, gravity, F, lam, n_nb, 
 
 
 @kernel
+def repulsion_half(pos, rad, ids, nl_start, nl_index, k_r, chunks, Fb, lb, cb):
+    """Repulsion over a half list (each pair once, Newton's third law: ``F^r_ji = -F^r_ij``), for
+    pipelines that need no contact graph (no attraction, no viscosity). Runs of bubbles go to
+    ``chunks`` threads, each adding into its own buffers ``Fb[c]``, ``lb[c]``, ``cb[c]``
+    (force, stiffness bound, contact count); :func:`reduce_chunks` sums them."""
+    n = len(rad)
+    size = (n + chunks - 1) // chunks
+    for c in nb.prange(chunks):
+        for i in range(n):
+            Fb[c, i, 0] = 0.0
+            Fb[c, i, 1] = 0.0
+            Fb[c, i, 2] = 0.0
+            lb[c, i] = 0.0
+            cb[c, i] = 0
+        for i in range(c * size, min(n, (c + 1) * size)):
+            for k in range(nl_start[i], nl_start[i + 1]):
+                j = nl_index[k]
+                R = rad[i] + rad[j]
+                dx = pos[i, 0] - pos[j, 0]
+                dy = pos[i, 1] - pos[j, 1]
+                dz = pos[i, 2] - pos[j, 2]
+                if dx * dx + dy * dy + dz * dz >= R * R:
+                    continue
+                d, ux, uy, uz = _unit(pos, ids, i, j, R)
+                f = repulsion(k_r, d, R)
+                Fb[c, i, 0] += f * ux
+                Fb[c, i, 1] += f * uy
+                Fb[c, i, 2] += f * uz
+                Fb[c, j, 0] -= f * ux
+                Fb[c, j, 1] -= f * uy
+                Fb[c, j, 2] -= f * uz
+                s = 2.0 * k_r / R
+                lb[c, i] += s
+                lb[c, j] += s
+                cb[c, i] += 1
+                cb[c, j] += 1
+
+
+@kernel
+def reduce_chunks(F, lam, n_nb, gravity, Fb, lb, cb):
+    """``F_i = F_g + sum_c Fb[c, i]``, and likewise the stiffness bound and the contact count."""
+    for i in nb.prange(len(F)):
+        fx, fy, fz, l, m = gravity[0], gravity[1], gravity[2], 0.0, 0
+        for c in range(Fb.shape[0]):
+            fx += Fb[c, i, 0]
+            fy += Fb[c, i, 1]
+            fz += Fb[c, i, 2]
+            l += lb[c, i]
+            m += cb[c, i]
+        F[i, 0] = fx
+        F[i, 1] = fy
+        F[i, 2] = fz
+        lam[i] = l
+        n_nb[i] = m
+
+
+@kernel
 def attraction_forces(pos, rad, c_start, n_nb, c_index, c_geo, k_a, F, lam):
     """Adds ``sum_j F^a_ij`` over the contacts found by :func:`contact_pass`."""
     for i in nb.prange(len(rad)):

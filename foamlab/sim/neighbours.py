@@ -103,11 +103,13 @@ def _fill_table(pos, rad, lo, hi, grid, nbk, chunks, bucket_start, e_idx, e_key,
 
 
 @kernel
-def _query(pos, rad, skin, lo, hi, grid, bucket_start, e_idx, e_key, e_flags, e_pos, out, count):
+def _query(pos, rad, skin, lo, hi, grid, bucket_start, e_idx, e_key, e_flags, e_pos, half, out,
+           count):
     """For every bubble, the others within ``r_i + r_j + skin``, each pair found from one cell only
     (the lower corner of the two boxes' intersection). Writes up to ``out.shape[1]`` per bubble into
     ``out[i]`` and the true number into ``count[i]`` (a larger number means: retry with more room).
-    The distance test runs in float32 with a margin, so the list is a superset of the exact one."""
+    The distance test runs in float32 with a margin, so the list is a superset of the exact one.
+    With ``half`` only the neighbours j > i are listed (each pair once)."""
     n = len(rad)
     cap = out.shape[1]
     hashed = grid[0] == 0
@@ -132,7 +134,7 @@ def _query(pos, rad, skin, lo, hi, grid, bucket_start, e_idx, e_key, e_flags, e_
                         cut = ri + e_pos[e, 3] * np.float32(1.0 + 1e-5)
                         if dx * dx + dy * dy + dz * dz < cut * cut:
                             j = e_idx[e]
-                            if j == i:
+                            if j == i or (half and j < i):
                                 continue
                             if k < cap:
                                 out[i, k] = j
@@ -173,12 +175,14 @@ def max_displacement_ratio(pos, ref, half_skin):
 
 
 class NeighbourList:
-    """A Verlet list (CSR: ``start`` (N + 1,), ``index``) over bubbles within ``r_i + r_j + skin``.
+    """A Verlet list (CSR: ``start`` (N + 1,), ``index``) over bubbles within ``r_i + r_j + skin``;
+    a full list (each pair from both sides) or, with ``half``, each pair once.
 
     ``update(pos, rad)`` rebuilds it when it is stale (or forced) and says whether it did."""
 
-    def __init__(self, skin: float):
+    def __init__(self, skin: float, half: bool = False):
         self.skin = float(skin)
+        self.half = bool(half)  # list each pair once (from its lower index)
         self.start = np.zeros(1, np.int64)
         self.index = np.zeros(0, np.int32)
         self.ref = None
@@ -235,7 +239,7 @@ class NeighbourList:
         while True:
             out = np.empty((n, self._cap), np.int32)
             _query(pos, rad, self.skin, lo, hi, grid, bucket_start, e_idx, e_key, e_flags, e_pos,
-                   out, count)
+                   self.half, out, count)
             most = int(count.max())
             if most <= self._cap:
                 break

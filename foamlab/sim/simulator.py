@@ -15,6 +15,7 @@ import threading
 import time
 
 import msgspec
+import numba as nb
 import numpy as np
 
 from ..errors import PresetError
@@ -22,6 +23,7 @@ from ..scene import Scene
 from ..state import FoamState
 from . import accuracy as _accuracy
 from . import events, forces, velocity
+from ._jit import PARALLEL_MIN
 from .integrators import StepControl, advance
 from .neighbours import NeighbourList
 from .objects import compile_surfaces
@@ -140,8 +142,10 @@ class Simulator:
         self._surf = compile_surfaces(scene.objects, f.k_r, f.k_a)
         self._gravity = np.array(f.gravity, float)
         skin = acc.skin * self._length
-        if not hasattr(self, "_nl") or self._nl.skin != skin:
-            self._nl = NeighbourList(skin)
+        # without attraction and viscosity nothing needs the contact graph: each pair once will do
+        half = f.k_a == 0 and f.k_v == 0
+        if not hasattr(self, "_nl") or self._nl.skin != skin or self._nl.half != half:
+            self._nl = NeighbourList(skin, half)
         eff = ["repulsion", "air"]
         if f.k_a > 0:
             eff.append("attraction")
@@ -219,6 +223,15 @@ class Simulator:
             self.stats["neighbour_rebuilds"] += 1
         t0 = self._phase("neighbours", t0)
         nl = self._nl
+        if nl.half:
+            chunks = nb.get_num_threads() if n >= PARALLEL_MIN else 1
+            Fb = np.empty((chunks, n, 3))
+            lb = np.empty((chunks, n))
+            cb = np.empty((chunks, n), np.int32)
+            forces.repulsion_half(y, rad, self._ids, nl.start, nl.index, f.k_r, chunks, Fb, lb, cb)
+            forces.reduce_chunks(F, lam, n_nb, g, Fb, lb, cb)
+            self._phase("forces", t0)
+            return n_nb, np.zeros(n + 1, np.int64), np.zeros(0, np.int32)
         c_index = np.empty(len(nl.index), np.int32)
         c_geo = np.empty((len(nl.index), 4))
         forces.contact_pass(y, rad, self._ids, nl.start, nl.index, f.k_r, g, F, lam,
