@@ -65,7 +65,8 @@ def _corner_flags(cx, cy, cz, l0, l1, l2):
 @kernel
 def _fill_table(pos, rad, lo, hi, grid, nbk, chunks, bucket_start, e_idx, e_key, e_flags, e_pos):
     """Counting sort of (bubble, cell) entries by table slot, in ``chunks`` runs of bubbles at once
-    (each with its own histogram, so that the order within a slot stays the bubble order). Each
+    (each with its own histogram, so that the order within a slot stays the bubble order, which
+    the half-list query relies on). Each
     entry carries what the query reads (bubble, cell key, corner flags, centre and radius in
     float32) so that the query reads little memory, in order."""
     n = len(lo)
@@ -102,6 +103,21 @@ def _fill_table(pos, rad, lo, hi, grid, nbk, chunks, bucket_start, e_idx, e_key,
                         hist[c, b] = e + 1
 
 
+@nb.njit(cache=True, inline="always")
+def _near(e, fi, key, hashed, xi, yi, zi, ri, e_flags, e_key, e_pos):
+    """Entry e pairs with the bubble at (xi, yi, zi) here: this cell is the lower corner of the two
+    boxes' intersection, and the centres lie within the (float32, padded) cutoff."""
+    if (fi | e_flags[e]) != 7:
+        return False
+    if hashed and e_key[e] != key:
+        return False
+    dx = xi - e_pos[e, 0]
+    dy = yi - e_pos[e, 1]
+    dz = zi - e_pos[e, 2]
+    cut = ri + e_pos[e, 3] * np.float32(1.0 + 1e-5)
+    return dx * dx + dy * dy + dz * dz < cut * cut
+
+
 @kernel
 def _query(pos, rad, skin, lo, hi, grid, bucket_start, e_idx, e_key, e_flags, e_pos, half, out,
            count):
@@ -123,22 +139,22 @@ def _query(pos, rad, skin, lo, hi, grid, bucket_start, e_idx, e_key, e_flags, e_
                     fi = _corner_flags(cx, cy, cz, lo[i, 0], lo[i, 1], lo[i, 2])
                     key = _key(cx, cy, cz)
                     b = _bucket(cx, cy, cz, grid)
-                    for e in range(bucket_start[b], bucket_start[b + 1]):
-                        if (fi | e_flags[e]) != 7:
-                            continue
-                        if hashed and e_key[e] != key:
-                            continue
-                        dx = xi - e_pos[e, 0]
-                        dy = yi - e_pos[e, 1]
-                        dz = zi - e_pos[e, 2]
-                        cut = ri + e_pos[e, 3] * np.float32(1.0 + 1e-5)
-                        if dx * dx + dy * dy + dz * dz < cut * cut:
-                            j = e_idx[e]
-                            if j == i or (half and j < i):
-                                continue
-                            if k < cap:
-                                out[i, k] = j
-                            k += 1
+                    lo_e, hi_e = bucket_start[b], bucket_start[b + 1]
+                    if half:  # a slot's entries are in bubble order: from the top down to j = i
+                        for e in range(hi_e - 1, lo_e - 1, -1):
+                            if e_idx[e] <= i:
+                                break
+                            if _near(e, fi, key, hashed, xi, yi, zi, ri, e_flags, e_key, e_pos):
+                                if k < cap:
+                                    out[i, k] = e_idx[e]
+                                k += 1
+                    else:
+                        for e in range(lo_e, hi_e):
+                            if _near(e, fi, key, hashed, xi, yi, zi, ri, e_flags, e_key,
+                                     e_pos) and e_idx[e] != i:
+                                if k < cap:
+                                    out[i, k] = e_idx[e]
+                                k += 1
         count[i] = k
 
 
