@@ -287,8 +287,11 @@ class FoamLab:
             p.cancel_button.disabled = False
             p.progress.value = 0.0
             p.progress.visible = True
+            first = ("" if self.rendered else
+                     " (the first render compiles the shader: up to a minute on a fresh install, "
+                     "cached after that)")
             p.render_info.content = (f"Rendering {size['width']}x{size['height']}, "
-                                     f"{size['samples']} samples ...")
+                                     f"{size['samples']} samples ...{first}")
 
         self._post(show)
         return True
