@@ -16,7 +16,7 @@ PARALLEL_MIN = int(os.environ.get("FOAMLAB_PARALLEL_MIN", "2000"))
 
 
 class Kernel:
-    """``k(n)(*args)`` picks the build for a problem of size n; ``k(*args)`` sizes by ``len(args[0])``."""
+    """``k(*args)`` runs the parallel build when ``len(args[0]) >= PARALLEL_MIN``, else the serial one."""
 
     def __init__(self, fn, **opts):
         self.__doc__ = fn.__doc__
@@ -30,9 +30,6 @@ class Kernel:
 
     def __call__(self, *args):
         return (self.par if len(args[0]) >= PARALLEL_MIN else self.ser)(*args)
-
-    def sized(self, n: int):
-        return self.par if n >= PARALLEL_MIN else self.ser
 
 
 def kernel(fn=None, **opts):

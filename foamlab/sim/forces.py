@@ -69,6 +69,20 @@ def _unit(pos, ids, i, j, R):
     return d, dx / d, dy / d, dz / d
 
 
+@nb.njit(cache=True, inline="always")
+def _contact(pos, rad, ids, i, j):
+    """(touching, R_ij, d_ij, u_ij): whether i and j overlap (``d < r_i + r_j``), and if so the
+    distance and unit vector from j towards i (the square root is taken only for contacts)."""
+    R = rad[i] + rad[j]
+    dx = pos[i, 0] - pos[j, 0]
+    dy = pos[i, 1] - pos[j, 1]
+    dz = pos[i, 2] - pos[j, 2]
+    if dx * dx + dy * dy + dz * dz >= R * R:
+        return False, R, 0.0, 0.0, 0.0, 0.0
+    d, ux, uy, uz = _unit(pos, ids, i, j, R)
+    return True, R, d, ux, uy, uz
+
+
 # -------------------------------------------------------------------------------- the kernels
 
 
@@ -83,13 +97,9 @@ def contact_pass(pos, rad, ids, nl_start, nl_index, k_r, gravity, F, lam, n_nb, 
         c = nl_start[i]
         for k in range(nl_start[i], nl_start[i + 1]):
             j = nl_index[k]
-            R = rad[i] + rad[j]
-            dx = pos[i, 0] - pos[j, 0]
-            dy = pos[i, 1] - pos[j, 1]
-            dz = pos[i, 2] - pos[j, 2]
-            if dx * dx + dy * dy + dz * dz >= R * R:
+            touching, R, d, ux, uy, uz = _contact(pos, rad, ids, i, j)
+            if not touching:
                 continue
-            d, ux, uy, uz = _unit(pos, ids, i, j, R)
             f = repulsion(k_r, d, R)
             fx += f * ux
             fy += f * uy
@@ -126,13 +136,9 @@ def repulsion_half(pos, rad, ids, nl_start, nl_index, k_r, chunks, Fb, lb, cb):
         for i in range(c * size, min(n, (c + 1) * size)):
             for k in range(nl_start[i], nl_start[i + 1]):
                 j = nl_index[k]
-                R = rad[i] + rad[j]
-                dx = pos[i, 0] - pos[j, 0]
-                dy = pos[i, 1] - pos[j, 1]
-                dz = pos[i, 2] - pos[j, 2]
-                if dx * dx + dy * dy + dz * dz >= R * R:
+                touching, R, d, ux, uy, uz = _contact(pos, rad, ids, i, j)
+                if not touching:
                     continue
-                d, ux, uy, uz = _unit(pos, ids, i, j, R)
                 f = repulsion(k_r, d, R)
                 Fb[c, i, 0] += f * ux
                 Fb[c, i, 1] += f * uy

@@ -37,10 +37,6 @@ class Surfaces:
     def count(self) -> int:
         return len(self.kind)
 
-    @property
-    def moving(self) -> bool:
-        return bool(np.any(self.velocity != 0))
-
     def at(self, t: float) -> np.ndarray:
         """The geometry at time t: half-space offsets move by ``m . w t``, sphere centres by ``w t``."""
         g = self.geom.copy()
