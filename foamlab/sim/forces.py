@@ -269,13 +269,14 @@ def keep_free(pos, kind, geom):
 
 
 @kernel
-def pair_energy(pos, rad, nl_start, nl_index, k_r):
-    """``sum over overlapping pairs k_r R/2 (1 - d/R)^2`` (each pair once)."""
+def pair_energy(pos, rad, nl_start, nl_index, k_r, half):
+    """``sum over overlapping pairs k_r R/2 (1 - d/R)^2`` (each pair once: a full list's from
+    its lower index, a half list's as listed)."""
     e = 0.0
     for i in nb.prange(len(rad)):
         for k in range(nl_start[i], nl_start[i + 1]):
             j = nl_index[k]
-            if j <= i:
+            if not half and j <= i:
                 continue
             R = rad[i] + rad[j]
             dx = pos[i, 0] - pos[j, 0]

@@ -11,6 +11,13 @@ each cell its box ``[p - r - skin/2, p + r + skin/2]`` covers, and a pair is rep
 one cell holding the lower corner of the two boxes' intersection, so each pair is found once. A large
 bubble covers many cells, but in a foam the cells covered add up to about the volume the bubbles fill,
 so a radius ratio of 1:20 costs in proportion to volume, never quadratically.
+
+Most foams are nearly monodisperse, and for them a cheaper structure does (``method = "uniform"``,
+chosen when the largest cutoff ``2 r_max + skin`` is at most 1.5 times the median one): each bubble
+in one cell of side ``2 r_max + skin``, the entries sorted by cell into one contiguous float32
+array, and each bubble's 27-cell block scanned as nine contiguous rows (a half list scans five,
+and part of its own row, as LAMMPS's half stencil does). Each pair is then tested once or twice,
+with no corner flags, from memory read in order.
 """
 
 from __future__ import annotations
@@ -21,6 +28,7 @@ import numpy as np
 from ._jit import PARALLEL_MIN, kernel
 
 _P1, _P2, _P3 = 73856093, 19349663, 83492791
+METHODS = ("auto", "uniform", "cells")
 
 
 @nb.njit(cache=True, inline="always")
@@ -158,6 +166,93 @@ def _query(pos, rad, skin, lo, hi, grid, bucket_start, e_idx, e_key, e_flags, e_
         count[i] = k
 
 
+@nb.njit(cache=True)
+def _sort_by_cell(pos, rad, origin, inv_h, dims, cell_start, s_idx, s_pos):
+    """Counting sort of the bubbles by cell (a dense grid ``dims``, x fastest): ``cell_start``
+    (cells + 1,), and per sorted entry the bubble and its centre relative to ``origin`` and radius
+    in float32."""
+    n = len(rad)
+    nx, ny = dims[0], dims[1]
+    cell = np.empty(n, np.int64)
+    cell_start[:] = 0
+    for i in range(n):
+        cx = min(max(int(np.floor((pos[i, 0] - origin[0]) * inv_h)), 0), dims[0] - 1)
+        cy = min(max(int(np.floor((pos[i, 1] - origin[1]) * inv_h)), 0), dims[1] - 1)
+        cz = min(max(int(np.floor((pos[i, 2] - origin[2]) * inv_h)), 0), dims[2] - 1)
+        c = cx + nx * (cy + ny * cz)
+        cell[i] = c
+        cell_start[c + 1] += 1
+    for b in range(len(cell_start) - 1):
+        cell_start[b + 1] += cell_start[b]
+    fill = cell_start[:-1].copy()
+    for i in range(n):
+        e = fill[cell[i]]
+        fill[cell[i]] = e + 1
+        s_idx[e] = i
+        s_pos[e, 0] = pos[i, 0] - origin[0]
+        s_pos[e, 1] = pos[i, 1] - origin[1]
+        s_pos[e, 2] = pos[i, 2] - origin[2]
+        s_pos[e, 3] = rad[i]
+
+
+@kernel
+def _query_uniform(s_idx, s_pos, cell_start, dims, h, skin, half, out, count):
+    """For each sorted entry a (bubble i = s_idx[a]), the entries within ``r_i + r_j + skin`` in
+    its 27-cell block (cells of side ``h >= 2 r_max + skin``), each row of three cells along x one
+    contiguous run of entries. With ``half`` only the entries after a in sorted order (the rows
+    above its own, and the rest of its own row): each pair once. The test is branch-free (every
+    candidate is written, the count advances on a hit). Float32 with a margin, as in
+    :func:`_query`: a superset of the exact list."""
+    n = len(s_idx)
+    cap = out.shape[1]
+    nx, ny, nz = dims[0], dims[1], dims[2]
+    pad = np.float32(1.0 + 1e-5)
+    for a in nb.prange(n):
+        i = s_idx[a]
+        xi, yi, zi = s_pos[a, 0], s_pos[a, 1], s_pos[a, 2]
+        ri = np.float32(s_pos[a, 3] + skin) * pad + np.float32(1e-6 * skin)
+        cx = min(max(int(np.floor(xi / h)), 0), nx - 1)
+        cy = min(max(int(np.floor(yi / h)), 0), ny - 1)
+        cz = min(max(int(np.floor(zi / h)), 0), nz - 1)
+        x0, x1 = max(cx - 1, 0), min(cx + 1, nx - 1)
+        k = 0
+        for z in range(max(cz - 1, 0), min(cz + 1, nz - 1) + 1):
+            if half and z < cz:
+                continue
+            for y in range(max(cy - 1, 0), min(cy + 1, ny - 1) + 1):
+                if half and z == cz and y < cy:
+                    continue
+                row = nx * (y + ny * z)
+                e0, e1 = cell_start[row + x0], cell_start[row + x1 + 1]
+                if half and z == cz and y == cy:
+                    e0 = a + 1
+                for e in range(e0, e1):
+                    dx = xi - s_pos[e, 0]
+                    dyy = yi - s_pos[e, 1]
+                    dzz = zi - s_pos[e, 2]
+                    cut = ri + s_pos[e, 3] * pad
+                    out[i, min(k, cap - 1)] = s_idx[e]
+                    k += (dx * dx + dyy * dyy + dzz * dzz < cut * cut) & (e != a)
+        count[i] = k
+
+
+@nb.njit(cache=True)
+def _bounds(pos, rad):
+    """(min corner, max corner, largest radius, mean radius) in one pass."""
+    n = len(rad)
+    lo = np.full(3, np.inf)
+    hi = np.full(3, -np.inf)
+    rmax = 0.0
+    rsum = 0.0
+    for i in range(n):
+        for a in range(3):
+            lo[a] = min(lo[a], pos[i, a])
+            hi[a] = max(hi[a], pos[i, a])
+        rmax = max(rmax, rad[i])
+        rsum += rad[i]
+    return lo, hi, rmax, rsum / max(n, 1)
+
+
 @kernel
 def _compact(count, out, start, index):
     for i in nb.prange(len(count)):
@@ -192,13 +287,20 @@ def max_displacement_ratio(pos, ref, half_skin):
 
 class NeighbourList:
     """A Verlet list (CSR: ``start`` (N + 1,), ``index``) over bubbles within ``r_i + r_j + skin``;
-    a full list (each pair from both sides) or, with ``half``, each pair once.
+    a full list (each pair from both sides) or, with ``half``, each pair once (from either side).
+    ``method``: "uniform" (one cell per bubble; narrow radius distributions), "cells" (any radii),
+    or "auto" (uniform when ``2 r_max + skin <= 1.5 (2 r_mean + skin)``); ``built_with`` says which
+    the last build used.
 
     ``update(pos, rad)`` rebuilds it when it is stale (or forced) and says whether it did."""
 
-    def __init__(self, skin: float, half: bool = False):
+    def __init__(self, skin: float, half: bool = False, method: str = "auto"):
+        if method not in METHODS:
+            raise ValueError(f"method: must be one of {', '.join(METHODS)}, got {method!r}")
         self.skin = float(skin)
-        self.half = bool(half)  # list each pair once (from its lower index)
+        self.half = bool(half)  # list each pair once (from either side)
+        self.method = method    # "auto": uniform when the radii allow, else cells
+        self.built_with = None
         self.start = np.zeros(1, np.int64)
         self.index = np.zeros(0, np.int32)
         self.ref = None
@@ -228,6 +330,51 @@ class NeighbourList:
             self.start = np.zeros(1, np.int64)
             self.index = np.zeros(0, np.int32)
             return
+        lo, hi, rmax, rmean = _bounds(pos, rad)
+        h = (2.0 * rmax + self.skin) * (1.0 + 1e-5)
+        dims = np.floor((hi - lo) / h).astype(np.int64) + 1
+        narrow = 2.0 * rmax + self.skin <= 1.5 * (2.0 * rmean + self.skin)
+        compact = float(np.prod(dims.astype(float))) <= max(8.0 * n, 4096.0)
+        if compact and (self.method == "uniform" or (self.method == "auto" and narrow)):
+            self._build_uniform(pos, rad, lo, h, dims)
+        else:
+            self._build_cells(pos, rad)
+
+    def _build_uniform(self, pos, rad, origin, h, dims):
+        """One entry per bubble in a dense grid of cells of side ``2 r_max + skin``."""
+        n = len(rad)
+        self.built_with = "uniform"
+        self.cells_entered = n
+        cell_start = np.empty(int(np.prod(dims)) + 1, np.int64)
+        s_idx = np.empty(n, np.int32)
+        s_pos = np.empty((n, 4), np.float32)
+        _sort_by_cell(pos, rad, origin, 1.0 / h, dims, cell_start, s_idx, s_pos)
+        self._finish(n, lambda out, count: _query_uniform(
+            s_idx, s_pos, cell_start, dims, h, self.skin, self.half, out, count))
+
+    def _finish(self, n, query):
+        """Run ``query(out, count)`` with room for ``self._cap`` neighbours a bubble (again with
+        more room if some bubble had more), then compact into CSR."""
+        count = np.empty(n, np.int64)
+        while True:
+            out = np.empty((n, self._cap), np.int32)
+            query(out, count)
+            most = int(count.max())
+            if most <= self._cap:
+                break
+            self._cap = most + 8
+        start = np.zeros(n + 1, np.int64)
+        np.cumsum(count, out=start[1:])
+        index = np.empty(int(start[-1]), np.int32)
+        _compact(count, out, start, index)
+        if most < self._cap // 3 and self._cap > 32:
+            self._cap = max(32, 2 * most)
+        self.start, self.index = start, index
+
+    def _build_cells(self, pos, rad):
+        """Every bubble entered in each cell its box covers (any radii)."""
+        n = len(rad)
+        self.built_with = "cells"
         h = 2.0 * float(np.median(rad)) + self.skin
         origin = pos.min(axis=0) - rad.max() - self.skin
         lo = np.empty((n, 3), np.int64)
@@ -251,19 +398,6 @@ class NeighbourList:
         chunks = nb.get_num_threads() if n >= PARALLEL_MIN else 1
         _fill_table(pos, rad, lo, hi, grid, nbk, chunks, bucket_start, e_idx, e_key, e_flags,
                     e_pos)
-        count = np.empty(n, np.int64)
-        while True:
-            out = np.empty((n, self._cap), np.int32)
-            _query(pos, rad, self.skin, lo, hi, grid, bucket_start, e_idx, e_key, e_flags, e_pos,
-                   self.half, out, count)
-            most = int(count.max())
-            if most <= self._cap:
-                break
-            self._cap = most + 8
-        start = np.zeros(n + 1, np.int64)
-        np.cumsum(count, out=start[1:])
-        index = np.empty(int(start[-1]), np.int32)
-        _compact(count, out, start, index)
-        if most < self._cap // 3 and self._cap > 32:
-            self._cap = max(32, 2 * most)
-        self.start, self.index = start, index
+        self._finish(n, lambda out, count: _query(
+            pos, rad, self.skin, lo, hi, grid, bucket_start, e_idx, e_key, e_flags, e_pos,
+            self.half, out, count))

@@ -126,7 +126,8 @@ class Simulator:
         e = 0.0
         if len(rad) > 1:
             self._nl.update(pos, rad)
-            e += forces.pair_energy(pos, rad, self._nl.start, self._nl.index, self._scene.foam.k_r)
+            e += forces.pair_energy(pos, rad, self._nl.start, self._nl.index,
+                                    self._scene.foam.k_r, self._nl.half)
         if self._surf.count:
             s = self._surf
             e += forces.object_energy(pos, rad, s.kind, s.at(self.t), s.coef)

@@ -21,7 +21,14 @@ def exact(nl, pos, rad, skin):
 
 
 def listed(nl):
-    return {(i, int(j)) for i in range(len(nl.start) - 1) for j in nl.index[nl.start[i]:nl.start[i + 1]]}
+    pairs = [(i, int(j)) for i in range(len(nl.start) - 1)
+             for j in nl.index[nl.start[i]:nl.start[i + 1]]]
+    got = set(pairs)
+    assert len(got) == len(pairs), "a pair is listed twice from the same side"
+    if nl.half:  # each pair once, from either side: mirror it to compare with the full list
+        assert not any((j, i) in got for i, j in got), "a half list holds a pair from both sides"
+        got |= {(j, i) for i, j in got}
+    return got
 
 
 @pytest.mark.parametrize("ratio", [1, 5, 20, 100])
@@ -33,6 +40,34 @@ def test_list_equals_brute_force(ratio):
     nl = NeighbourList(skin=0.15)
     nl.build(pos, rad)
     assert exact(nl, pos, rad, 0.15)
+
+
+@pytest.mark.parametrize("method", ["uniform", "cells"])
+@pytest.mark.parametrize("half", [False, True])
+def test_both_structures_and_half_lists_equal_brute_force(method, half):
+    """A polydisperse foam packed like the benchmark's, some bubbles on the grid's edges."""
+    rng = np.random.default_rng(7)
+    n = 900
+    rad = np.clip(rng.normal(1.0, 0.12, n), 0.64, 1.36)
+    pos = rng.uniform(-5, 14, (n, 3))
+    pos[:20, 0] = pos[:20, 0].min()  # a flat face at the low corner of the grid
+    nl = NeighbourList(skin=0.3, half=half, method=method)
+    nl.build(pos, rad)
+    assert nl.built_with == method
+    assert exact(nl, pos, rad, 0.3)
+
+
+def test_auto_picks_the_uniform_grid_only_for_narrow_radii():
+    rng = np.random.default_rng(8)
+    pos = rng.uniform(0, 10, (300, 3))
+    nl = NeighbourList(skin=0.2)
+    nl.build(pos, np.full(300, 0.5))
+    assert nl.built_with == "uniform"
+    rad = np.full(300, 0.5)
+    rad[0] = 2.0  # one bubble four times the others: a cell that big would hold far too many
+    nl.build(pos, rad)
+    assert nl.built_with == "cells"
+    assert exact(nl, pos, rad, 0.2)
 
 
 def test_rebuild_only_when_moved_half_the_skin():
