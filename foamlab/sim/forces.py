@@ -66,7 +66,8 @@ def _unit(pos, ids, i, j, R):
     if d <= 1e-12 * R:
         ux, uy, uz = coincident_direction(ids[i], ids[j])
         return d, ux, uy, uz
-    return d, dx / d, dy / d, dz / d
+    inv = 1.0 / d  # one division for the three components
+    return d, dx * inv, dy * inv, dz * inv
 
 
 @nb.njit(cache=True, inline="always")
@@ -298,3 +299,23 @@ def object_energy(pos, rad, kind, geom, coef):
             if s < rad[i]:
                 e += 0.5 * coef[k, 0] * rad[i] * (1.0 - s / rad[i]) ** 2
     return e
+
+
+@kernel
+def stiffest(lam, drag):
+    """``max_i lam_i / drag_i``: the stable explicit step is ``2 /`` this."""
+    m = 0.0
+    for i in nb.prange(len(lam)):
+        m = max(m, lam[i] / drag[i])
+    return m
+
+
+@kernel
+def step_velocity(y, pos, h):
+    """``(y - pos) / h``: the mean velocity over an accepted step."""
+    v = np.empty_like(y)
+    inv = 1.0 / h
+    for i in nb.prange(len(y)):
+        for a in range(3):
+            v[i, a] = (y[i, a] - pos[i, a]) * inv
+    return v

@@ -106,9 +106,21 @@ def _ratio(v, r):
     return float(m) if finite else np.inf
 
 
+@kernel
+def _euler(out, y, h, k1):
+    """``out = y + h k1``."""
+    for i in nb.prange(len(out)):
+        for a in range(3):
+            out[i, a] = y[i, a] + h * k1[i, a]
+
+
 def rk_step(f, t, y, h, k1, tab: Tableau):
     """One step of tableau ``tab``: (y_new, error estimate or None, last stage or None)."""
     s = len(tab.c)
+    if s == 1:  # explicit Euler: no stages to store
+        y_new = np.empty_like(y)
+        _euler(y_new, y, h * tab.b[0], k1)
+        return y_new, None, None
     ks = np.empty((s,) + y.shape)
     ks[0] = k1
     ys = np.empty_like(y)
@@ -161,17 +173,20 @@ def advance(system, duration: float, ctl: StepControl, stats: dict):
     t_end = system.t + duration
     eps = 1e-12 * max(1.0, abs(t_end))
     h_next = getattr(system, "h_next", None) or ctl.dt
-    k1, k1_version = None, None
+    k1, k1_version, vr = None, None, None
     rejects = 0
     while t_end - system.t > eps:
         t, y, r = system.t, system.y, system.radii
         if k1 is None or k1_version != system.version:
             k1 = system.rhs(t, y)
             k1_version = system.version
-            if _ratio(k1, system.radii) == np.inf:
+            vr = _ratio(k1, r)  # max |v_i| / r_i
+            if vr == np.inf:
                 raise SimulationError(
                     f"non-finite velocities at t = {t:.6g} s from a finite state; parameters "
                     "or positions are outside what the model can handle")
+        elif vr is None:
+            vr = _ratio(k1, r)
         remaining = t_end - t
         if adaptive:
             h = min(h_next, remaining)
@@ -182,13 +197,13 @@ def advance(system, duration: float, ctl: StepControl, stats: dict):
             h = remaining / math.ceil(remaining / h_fix - 1e-9) if h_fix < remaining else remaining
             if rejects:
                 h = min(h, h_next)
-        vr = _ratio(k1, r)
         if h * vr > ctl.max_move:
             h = 0.9 * ctl.max_move / vr  # 0.9: later stages may move a little further
             stats["capped_steps"] += 1
         y_new, err, k_last = rk_step(system.rhs, t, y, h, k1, tab)
         reason = None
-        moved = _moved(y_new, y, r)
+        # one stage: the move is h |k1| (k1 was checked finite); else measure it
+        moved = h * vr if len(tab.c) == 1 else _moved(y_new, y, r)
         if moved == np.inf or (err is not None and _ratio(err, r) == np.inf):
             reason, shrink = "non-finite", 0.25
         else:
@@ -218,7 +233,7 @@ def advance(system, duration: float, ctl: StepControl, stats: dict):
         version = system.version
         system.accept(t + h, y_new, h)
         if k_last is not None and system.version == version:
-            k1 = k_last  # FSAL: the last stage is the next step's first
+            k1, vr = k_last, None  # FSAL: the last stage is the next step's first
         else:
             k1 = None
     system.t = t_end if abs(system.t - t_end) <= eps else system.t

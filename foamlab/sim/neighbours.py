@@ -285,6 +285,27 @@ def max_displacement_ratio(pos, ref, half_skin):
     return np.sqrt(m) / half_skin if half_skin > 0 else (np.inf if m > 0 else 0.0)
 
 
+@kernel
+def displacement_bound(pos, ref, c, half_skin):
+    """One pass: (max_i |(p_i - ref_i) - c| / (skin / 2) for a given common vector c, and the
+    mean displacement). Any c gives a valid bound (see :func:`max_displacement_ratio`); the list
+    passes c extrapolated from the last checks, and only when this bound fails computes the exact
+    one around the mean."""
+    n = len(pos)
+    sx, sy, sz, m = 0.0, 0.0, 0.0, 0.0
+    for i in nb.prange(n):
+        dx = pos[i, 0] - ref[i, 0]
+        dy = pos[i, 1] - ref[i, 1]
+        dz = pos[i, 2] - ref[i, 2]
+        sx += dx
+        sy += dy
+        sz += dz
+        ex, ey, ez = dx - c[0], dy - c[1], dz - c[2]
+        m = max(m, ex * ex + ey * ey + ez * ez)
+    mean = np.array([sx, sy, sz]) / max(n, 1)
+    return (np.sqrt(m) / half_skin if half_skin > 0 else (np.inf if m > 0 else 0.0)), mean
+
+
 class NeighbourList:
     """A Verlet list (CSR: ``start`` (N + 1,), ``index``) over bubbles within ``r_i + r_j + skin``;
     a full list (each pair from both sides) or, with ``half``, each pair once (from either side).
@@ -314,6 +335,11 @@ class NeighbourList:
     def stale(self, pos) -> bool:
         if self.ref is None or len(self.ref) != len(pos):
             return True
+        c = 2.0 * self._drift[1] - self._drift[0]  # the mean motion, extrapolated
+        bound, mean = displacement_bound(pos, self.ref, c, 0.5 * self.skin)
+        self._drift = (self._drift[1], mean)
+        if bound < 1.0:
+            return False
         return max_displacement_ratio(pos, self.ref, 0.5 * self.skin) >= 1.0
 
     def update(self, pos, rad, force=False) -> bool:
@@ -326,6 +352,7 @@ class NeighbourList:
         n = len(rad)
         self.builds += 1
         self.ref = pos.copy()
+        self._drift = (np.zeros(3), np.zeros(3))  # the mean displacement at the last two checks
         if n == 0:
             self.start = np.zeros(1, np.int64)
             self.index = np.zeros(0, np.int32)

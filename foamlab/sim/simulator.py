@@ -50,6 +50,7 @@ class Simulator:
         self.t = float(st.time)
         self._next_id = int(self._ids.max()) + 1 if len(self._ids) else 0
         self._lock = threading.Lock()
+        self._buffers: dict = {}
         self._pending: dict = {}
         self.version = 0
         self.h_next = None
@@ -192,17 +193,27 @@ class Simulator:
         neighbours (Verlet list, rebuilt when stale), forces (contacts, repulsion, gravity,
         attraction), objects (surface forces and friction), velocity (the §4.4 system)."""
         n = len(self._rad)
-        F = np.empty((n, 3))          # becomes b_i = F^ra_i + g_i + F_g
-        lam = np.zeros(n)             # stiffness bound per bubble (stable step)
-        D = np.full(n, self._scene.foam.k_air)  # kof_i + k_air
+        F = self._buffer("F", (n, 3))   # becomes b_i = F^ra_i + g_i + F_g
+        lam = self._buffer("lam", (n,))  # stiffness bound per bubble (stable step)
+        lam[:] = 0.0
+        D = self._buffer("D", (n,))      # kof_i + k_air
+        D[:] = self._scene.foam.k_air
         contacts = self._bubble_forces(y, F, lam)
         n_obj = self._object_forces(t, y, contacts[0], F, D, lam)
         v, drag = self._solve_velocities(F, D, contacts)
         self._last_eval = (F, D, contacts[0], n_obj)
-        lmax = float(np.max(lam / drag)) if n else 0.0
+        lmax = forces.stiffest(lam, drag) if n else 0.0
         self.stable_dt = 2.0 / lmax if lmax > 0 else math.inf
         self.stats["stable_dt"] = self.stable_dt
         return v
+
+    def _buffer(self, name: str, shape: tuple, dtype=np.float64) -> np.ndarray:
+        """A work array kept between evaluations (contents undefined), reallocated when the number
+        of bubbles changes. Only the last evaluation's arrays are read afterwards (evaluate())."""
+        buf = self._buffers.get(name)
+        if buf is None or buf.shape != shape or buf.dtype != dtype:
+            buf = self._buffers[name] = np.empty(shape, dtype)
+        return buf
 
     def _phase(self, name: str, t0: float) -> float:
         t1 = time.perf_counter()
@@ -226,9 +237,9 @@ class Simulator:
         nl = self._nl
         if nl.half:
             chunks = nb.get_num_threads() if n >= PARALLEL_MIN else 1
-            Fb = np.empty((chunks, n, 3))
-            lb = np.empty((chunks, n))
-            cb = np.empty((chunks, n), np.int32)
+            Fb = self._buffer("Fb", (chunks, n, 3))
+            lb = self._buffer("lb", (chunks, n))
+            cb = self._buffer("cb", (chunks, n), np.int32)
             forces.repulsion_half(y, rad, self._ids, nl.start, nl.index, f.k_r, chunks, Fb, lb, cb)
             forces.reduce_chunks(F, lam, n_nb, g, Fb, lb, cb)
             self._phase("forces", t0)
@@ -267,8 +278,8 @@ class Simulator:
         n_nb, c_start, c_index = contacts
         n = len(D)
         k_v = self._scene.foam.k_v
-        v = self._vel_guess(n)
         if "viscosity" in self._effects and n > 1:
+            v = self._vel_guess(n)
             acc = self.accuracy
             if acc.solver == "jacobi":
                 it, res = velocity.jacobi(b, D, n_nb, c_start, c_index, k_v, v, acc.jacobi_sweeps)
@@ -279,6 +290,7 @@ class Simulator:
             self.stats["residual"] = res
             drag = D + k_v * (n_nb > 0)
         else:
+            v = np.empty((n, 3))
             velocity.explicit_velocities(b, D, v)
             drag = D
         self._v_last = v
@@ -297,7 +309,7 @@ class Simulator:
             if kept:
                 self.stats["kept_inside"] += int(kept)
                 self.version += 1  # the last stage was evaluated before the correction
-        self._vel = (y - self._pos) / h
+        self._vel = forces.step_velocity(y, self._pos, h)
         self._pos = y
         self.t = t
         if "rupture" in self._effects or "sources" in self._effects:

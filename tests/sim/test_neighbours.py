@@ -119,3 +119,26 @@ def test_crowded_bubbles_grow_the_room_per_bubble():
     nl = NeighbourList(skin=0.1)
     nl.build(pos, rad)
     assert exact(nl, pos, rad, 0.1)
+
+
+@pytest.mark.parametrize("apart", [0.15, 0.21])
+def test_a_steadily_drifting_foam_keeps_its_list_until_one_bubble_moves_apart(apart):
+    """The one-pass check around the extrapolated mean motion, then the exact one: a drifting
+    foam keeps its list, a kept list holds every contact, and a bubble that moved more than a
+    skin from the rest (more than half a skin from any common motion) forces a rebuild."""
+    rng = np.random.default_rng(4)
+    pos = rng.uniform(0, 5, (300, 3))
+    rad = np.full(300, 0.4)
+    nl = NeighbourList(skin=0.2)
+    nl.update(pos, rad)
+    before = listed(nl)
+    drift = np.array([0.02, 0.01, -0.015])
+    for k in range(1, 30):  # the whole foam drifts 3 skins, far beyond half a skin
+        assert not nl.update(pos + k * drift, rad)
+    moved = pos + 30 * drift
+    moved[5] += [0.0, apart, 0.0]
+    rebuilt = nl.update(moved, rad)
+    if apart > 0.2:
+        assert rebuilt
+    elif not rebuilt:
+        assert brute(moved, rad, 0.0) <= before  # kept: still every contact
