@@ -18,9 +18,10 @@ from .objects import SPHERE, surface_distance
 
 
 @nb.njit(cache=True, inline="always")
-def repulsion(k_r, d, R):
-    """§4.1: ``F^r_ij = k_r (1/d - 1/R)(p_i - p_j) = k_r (1 - d/R) u_ij``; returns its size."""
-    return k_r * (1.0 - d / R)
+def repulsion(k_r, d, inv_R):
+    """§4.1: ``F^r_ij = k_r (1/d - 1/R)(p_i - p_j) = k_r (1 - d/R) u_ij``; returns its size.
+    Takes ``inv_R = 1 / R``, which the kernels also need for the stiffness ``2 k_r / R``."""
+    return k_r * (1.0 - d * inv_R)
 
 
 @nb.njit(cache=True, inline="always")
@@ -58,30 +59,24 @@ def coincident_direction(id_i, id_j):
 
 
 @nb.njit(cache=True, inline="always")
-def _unit(pos, ids, i, j, R):
-    dx = pos[i, 0] - pos[j, 0]
-    dy = pos[i, 1] - pos[j, 1]
-    dz = pos[i, 2] - pos[j, 2]
-    d = np.sqrt(dx * dx + dy * dy + dz * dz)
-    if d <= 1e-12 * R:
-        ux, uy, uz = coincident_direction(ids[i], ids[j])
-        return d, ux, uy, uz
-    inv = 1.0 / d  # one division for the three components
-    return d, dx * inv, dy * inv, dz * inv
-
-
-@nb.njit(cache=True, inline="always")
 def _contact(pos, rad, ids, i, j):
-    """(touching, R_ij, d_ij, u_ij): whether i and j overlap (``d < r_i + r_j``), and if so the
-    distance and unit vector from j towards i (the square root is taken only for contacts)."""
+    """(m, R_ij, d_ij, u_ij): ``m`` is 1 when i and j overlap (``d < r_i + r_j``) and 0 otherwise,
+    with the distance and unit vector from j towards i. Computed for every listed pair and
+    weighted by ``m`` rather than branched on: about a third of the listed pairs do not touch, in
+    no predictable order, and a mispredicted branch costs more than the arithmetic it would skip.
+    Coincident centres (rare) get the fixed direction of docs/model.md."""
     R = rad[i] + rad[j]
     dx = pos[i, 0] - pos[j, 0]
     dy = pos[i, 1] - pos[j, 1]
     dz = pos[i, 2] - pos[j, 2]
-    if dx * dx + dy * dy + dz * dz >= R * R:
-        return False, R, 0.0, 0.0, 0.0, 0.0
-    d, ux, uy, uz = _unit(pos, ids, i, j, R)
-    return True, R, d, ux, uy, uz
+    d2 = dx * dx + dy * dy + dz * dz
+    m = 1 if d2 < R * R else 0
+    d = np.sqrt(d2)
+    if d <= 1e-12 * R:
+        ux, uy, uz = coincident_direction(ids[i], ids[j])
+        return m, R, d, ux, uy, uz
+    inv = 1.0 / d  # one division for the three components
+    return m, R, d, dx * inv, dy * inv, dz * inv
 
 
 # -------------------------------------------------------------------------------- the kernels
@@ -98,20 +93,19 @@ def contact_pass(pos, rad, ids, nl_start, nl_index, k_r, gravity, F, lam, n_nb, 
         c = nl_start[i]
         for k in range(nl_start[i], nl_start[i + 1]):
             j = nl_index[k]
-            touching, R, d, ux, uy, uz = _contact(pos, rad, ids, i, j)
-            if not touching:
-                continue
-            f = repulsion(k_r, d, R)
+            m, R, d, ux, uy, uz = _contact(pos, rad, ids, i, j)
+            inv_R = 1.0 / R
+            f = m * repulsion(k_r, d, inv_R)
             fx += f * ux
             fy += f * uy
             fz += f * uz
-            l += 2.0 * k_r / R
-            c_index[c] = j
+            l += m * 2.0 * k_r * inv_R
+            c_index[c] = j  # written always, kept (c advances) only for a contact
             c_geo[c, 0] = d
             c_geo[c, 1] = ux
             c_geo[c, 2] = uy
             c_geo[c, 3] = uz
-            c += 1
+            c += m
         n_nb[i] = c - nl_start[i]
         F[i, 0] = fx
         F[i, 1] = fy
@@ -137,21 +131,20 @@ def repulsion_half(pos, rad, ids, nl_start, nl_index, k_r, chunks, Fb, lb, cb):
         for i in range(c * size, min(n, (c + 1) * size)):
             for k in range(nl_start[i], nl_start[i + 1]):
                 j = nl_index[k]
-                touching, R, d, ux, uy, uz = _contact(pos, rad, ids, i, j)
-                if not touching:
-                    continue
-                f = repulsion(k_r, d, R)
+                m, R, d, ux, uy, uz = _contact(pos, rad, ids, i, j)
+                inv_R = 1.0 / R
+                f = m * repulsion(k_r, d, inv_R)
                 Fb[c, i, 0] += f * ux
                 Fb[c, i, 1] += f * uy
                 Fb[c, i, 2] += f * uz
                 Fb[c, j, 0] -= f * ux
                 Fb[c, j, 1] -= f * uy
                 Fb[c, j, 2] -= f * uz
-                s = 2.0 * k_r / R
+                s = m * 2.0 * k_r * inv_R
                 lb[c, i] += s
                 lb[c, j] += s
-                cb[c, i] += 1
-                cb[c, j] += 1
+                cb[c, i] += m
+                cb[c, j] += m
 
 
 @kernel

@@ -195,14 +195,15 @@ def _sort_by_cell(pos, rad, origin, inv_h, dims, cell_start, s_idx, s_pos):
         s_pos[e, 3] = rad[i]
 
 
-@kernel
-def _query_uniform(s_idx, s_pos, cell_start, dims, h, skin, half, out, count):
+@kernel(fastmath=True)
+def _query_uniform(s_idx, s_pos, cell_start, dims, h, rmax, skin, half, out, count):
     """For each sorted entry a (bubble i = s_idx[a]), the entries within ``r_i + r_j + skin`` in
-    its 27-cell block (cells of side ``h >= 2 r_max + skin``), each row of three cells along x one
-    contiguous run of entries. With ``half`` only the entries after a in sorted order (the rows
+    the cells (side ``h >= 2 r_max + skin``) within ``r_i + r_max + skin`` of its centre: at most
+    27, and each row of them along x one contiguous run of entries. With ``half`` only the entries after a in sorted order (the rows
     above its own, and the rest of its own row): each pair once. The test is branch-free (every
     candidate is written, the count advances on a hit). Float32 with a margin, as in
-    :func:`_query`: a superset of the exact list."""
+    :func:`_query` (fastmath: the margin, 1e-5 relative, covers its reassociation): a superset of
+    the exact list."""
     n = len(s_idx)
     cap = out.shape[1]
     nx, ny, nz = dims[0], dims[1], dims[2]
@@ -214,12 +215,17 @@ def _query_uniform(s_idx, s_pos, cell_start, dims, h, skin, half, out, count):
         cx = min(max(int(np.floor(xi / h)), 0), nx - 1)
         cy = min(max(int(np.floor(yi / h)), 0), ny - 1)
         cz = min(max(int(np.floor(zi / h)), 0), nz - 1)
-        x0, x1 = max(cx - 1, 0), min(cx + 1, nx - 1)
+        # the cells within c_i = r_i + r_max + skin of the centre: 2 or 3 along each axis
+        ci = (ri + rmax) * pad
+        x0 = max(int(np.floor((xi - ci) / h)), 0)
+        x1 = min(int(np.floor((xi + ci) / h)), nx - 1)
         k = 0
-        for z in range(max(cz - 1, 0), min(cz + 1, nz - 1) + 1):
+        for z in range(max(int(np.floor((zi - ci) / h)), 0),
+                       min(int(np.floor((zi + ci) / h)), nz - 1) + 1):
             if half and z < cz:
                 continue
-            for y in range(max(cy - 1, 0), min(cy + 1, ny - 1) + 1):
+            for y in range(max(int(np.floor((yi - ci) / h)), 0),
+                           min(int(np.floor((yi + ci) / h)), ny - 1) + 1):
                 if half and z == cz and y < cy:
                     continue
                 row = nx * (y + ny * z)
@@ -328,6 +334,7 @@ class NeighbourList:
         self.builds = 0
         self.cells_entered = 0
         self._cap = 32  # room per bubble in the one-pass query; grows when a bubble needs more
+        self._out = None  # the query's (bubbles, room) scratch array, kept between builds
 
     def invalidate(self):
         self.ref = None
@@ -363,11 +370,11 @@ class NeighbourList:
         narrow = 2.0 * rmax + self.skin <= 1.5 * (2.0 * rmean + self.skin)
         compact = float(np.prod(dims.astype(float))) <= max(8.0 * n, 4096.0)
         if compact and (self.method == "uniform" or (self.method == "auto" and narrow)):
-            self._build_uniform(pos, rad, lo, h, dims)
+            self._build_uniform(pos, rad, lo, h, dims, rmax)
         else:
             self._build_cells(pos, rad)
 
-    def _build_uniform(self, pos, rad, origin, h, dims):
+    def _build_uniform(self, pos, rad, origin, h, dims, rmax):
         """One entry per bubble in a dense grid of cells of side ``2 r_max + skin``."""
         n = len(rad)
         self.built_with = "uniform"
@@ -377,14 +384,16 @@ class NeighbourList:
         s_pos = np.empty((n, 4), np.float32)
         _sort_by_cell(pos, rad, origin, 1.0 / h, dims, cell_start, s_idx, s_pos)
         self._finish(n, lambda out, count: _query_uniform(
-            s_idx, s_pos, cell_start, dims, h, self.skin, self.half, out, count))
+            s_idx, s_pos, cell_start, dims, h, rmax, self.skin, self.half, out, count))
 
     def _finish(self, n, query):
         """Run ``query(out, count)`` with room for ``self._cap`` neighbours a bubble (again with
         more room if some bubble had more), then compact into CSR."""
         count = np.empty(n, np.int64)
         while True:
-            out = np.empty((n, self._cap), np.int32)
+            out = self._out
+            if out is None or out.shape[0] < n or out.shape[1] != self._cap:
+                out = self._out = np.empty((n, self._cap), np.int32)  # kept: no page faults
             query(out, count)
             most = int(count.max())
             if most <= self._cap:
