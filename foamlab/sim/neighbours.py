@@ -12,12 +12,13 @@ one cell holding the lower corner of the two boxes' intersection, so each pair i
 bubble covers many cells, but in a foam the cells covered add up to about the volume the bubbles fill,
 so a radius ratio of 1:20 costs in proportion to volume, never quadratically.
 
-Most foams are nearly monodisperse, and for them a cheaper structure does (``method = "uniform"``,
-chosen when the largest cutoff ``2 r_max + skin`` is at most 1.5 times the median one): each bubble
-in one cell of side ``2 r_max + skin``, the entries sorted by cell into one contiguous float32
-array, and each bubble's 27-cell block scanned as nine contiguous rows (a half list scans five,
-and part of its own row, as LAMMPS's half stencil does). Each pair is then tested once or twice,
-with no corner flags, from memory read in order.
+Most foams have radii within a factor of two or so, and for them a cheaper structure does
+(``method = "uniform"``, chosen when the largest cutoff ``2 r_max + skin`` is at most twice the
+mean one): each bubble in one cell of side ``2 r_max + skin``, the entries sorted by cell into one
+contiguous float32 array, and of each bubble's 27-cell block only the cells within
+``r_i + r_max + skin`` scanned, row by row along x as contiguous runs (a half list scans the rows
+above its own and the rest of its own row, as LAMMPS's half stencil does). Each pair is then tested
+once or twice, with no corner flags, from memory read in order.
 """
 
 from __future__ import annotations
@@ -316,7 +317,9 @@ class NeighbourList:
     """A Verlet list (CSR: ``start`` (N + 1,), ``index``) over bubbles within ``r_i + r_j + skin``;
     a full list (each pair from both sides) or, with ``half``, each pair once (from either side).
     ``method``: "uniform" (one cell per bubble; narrow radius distributions), "cells" (any radii),
-    or "auto" (uniform when ``2 r_max + skin <= 1.5 (2 r_mean + skin)``); ``built_with`` says which
+    or "auto" (uniform when ``2 r_max + skin <= 2 (2 r_mean + skin)``: its cells then hold up to
+    8 times the volume of the box grid's, whose every test costs about 4 times as much, with
+    corner flags and unpredictable branches); ``built_with`` says which
     the last build used.
 
     ``update(pos, rad)`` rebuilds it when it is stale (or forced) and says whether it did."""
@@ -367,7 +370,7 @@ class NeighbourList:
         lo, hi, rmax, rmean = _bounds(pos, rad)
         h = (2.0 * rmax + self.skin) * (1.0 + 1e-5)
         dims = np.floor((hi - lo) / h).astype(np.int64) + 1
-        narrow = 2.0 * rmax + self.skin <= 1.5 * (2.0 * rmean + self.skin)
+        narrow = 2.0 * rmax + self.skin <= 2.0 * (2.0 * rmean + self.skin)
         compact = float(np.prod(dims.astype(float))) <= max(8.0 * n, 4096.0)
         if compact and (self.method == "uniform" or (self.method == "auto" and narrow)):
             self._build_uniform(pos, rad, lo, h, dims, rmax)
