@@ -51,13 +51,14 @@ class Simulator:
         self._next_id = int(self._ids.max()) + 1 if len(self._ids) else 0
         self._lock = threading.Lock()
         self._buffers: dict = {}
+        self._v_last = np.zeros((0, 3))  # the last velocity solve: the next one's start
         self._pending: dict = {}
         self.version = 0
         self.h_next = None
         self.stats = {"steps": 0, "rejected_steps": 0, "capped_steps": 0, "neighbour_rebuilds": 0,
                       "phase_seconds": {p: 0.0 for p in PHASES}, "solver_iterations": 0,
                       "residual": 0.0, "stable_dt": math.inf, "ruptured": 0, "born": 0,
-                      "kept_inside": 0}
+                      "kept_inside": 0, "solver_iterations_total": 0}
         mean_r = float(self._rad.mean()) if len(self._rad) else _source_mean_radius(scene)
         self._length = mean_r
         self._configure(scene)
@@ -287,6 +288,7 @@ class Simulator:
                 it, res = velocity.cg(b, D, n_nb, c_start, c_index, k_v, v, acc.solver_tol,
                                       acc.cg_max_iter)
             self.stats["solver_iterations"] = it
+            self.stats["solver_iterations_total"] += it
             self.stats["residual"] = res
             drag = D + k_v * (n_nb > 0)
         else:
@@ -298,8 +300,10 @@ class Simulator:
         return v, drag
 
     def _vel_guess(self, n):
-        v = getattr(self, "_v_last", None)
-        return v.copy() if v is not None and len(v) == n else np.zeros((n, 3))
+        """The solver's start: the last solution (extrapolating from the two last solves in time
+        was measured to save no iterations: contacts make the velocities change unevenly)."""
+        v = self._v_last
+        return v.copy() if len(v) == n else np.zeros((n, 3))
 
     def accept(self, t: float, y: np.ndarray, h: float) -> None:
         """Commit a step: centres that crossed an object surface are put back on it (docs/model.md),
@@ -329,7 +333,7 @@ class Simulator:
                 self.stats["ruptured"] += int((~keep).sum())
                 self._pos, self._rad = self._pos[keep], self._rad[keep]
                 self._vel, self._ids = self._vel[keep], self._ids[keep]
-                if getattr(self, "_v_last", None) is not None and len(self._v_last) == len(keep):
+                if len(self._v_last) == len(keep):
                     self._v_last = self._v_last[keep]
                 changed = True
         if "sources" in self._effects:
@@ -343,7 +347,7 @@ class Simulator:
                 self._rad = np.concatenate([self._rad, r])
                 self._vel = np.concatenate([self._vel, np.zeros((m, 3))])
                 self._ids = np.concatenate([self._ids, ids])
-                if getattr(self, "_v_last", None) is not None:
+                if len(self._v_last) == len(self._rad) - m:
                     self._v_last = np.concatenate([self._v_last, np.zeros((m, 3))])
                 changed = True
         if changed:
