@@ -62,3 +62,28 @@ def test_bad_preset_value_exit_2(tmp_path):
     p.write_text('{"foam": {"k_air": 0}}')
     r = run("simulate", str(p), "--seconds", "1")
     assert r.returncode == 2 and "foam.k_air" in r.stderr
+
+
+def test_bench_sim_prints_its_tables(tmp_path):
+    """A tiny run of the simulation benchmark: sections 1 and 2 with the reference ratio."""
+    md = tmp_path / "bench.md"
+    r = run("bench", "sim", "--sizes", "300", "--repeats", "1", "--skip", "3,4,5,6,7,8",
+            "--markdown", str(md))
+    assert r.returncode == 0, r.stderr
+    text = md.read_text()
+    assert "### 1. Per-step cost" in text and "### 2. Numpy reference vs foamlab" in text
+    rows = [l for l in text.splitlines() if l.startswith("| 300 |")]
+    assert len(rows) == 4  # three levels, then the reference row
+    ratio = float(rows[-1].split("|")[6])  # ref/matched
+    assert ratio > 0
+
+
+@pytest.mark.parametrize("args,msg", [
+    (["bench", "sim", "--sizes", "ten"], "--sizes"),
+    (["bench", "sim", "--sizes", "1"], "--sizes"),
+])
+def test_bench_bad_input_one_line_exit_2(args, msg):
+    r = run(*args)
+    assert r.returncode == 2
+    lines = [l for l in r.stderr.splitlines() if l.strip()]
+    assert len(lines) == 1 and msg in lines[0], r.stderr

@@ -214,6 +214,19 @@ def _verdict(value: float, target: float, smaller_is_better: bool) -> str:
 
 # ------------------------------------------------------------------------------------ sections
 
+def prime_kernels() -> None:
+    """Load (or compile) every simulation kernel the tables use before anything is timed: a small
+    foam at each level and in the repulsion-only pipeline, long enough for neighbour rebuilds and
+    both staleness checks, serial and parallel builds."""
+    from .. import Simulator
+
+    for n in (300, 2_500):
+        for level in LEVELS:
+            Simulator(foam_scene(n, level)).advance(0.3)
+        Simulator(foam_scene(n, "draft", k_a=0.0, k_v=0.0, objects=False,
+                             gravity=(0.0, 0.0, 0.0))).advance(0.3)
+
+
 def section_steps(rep: Report, sizes, repeats):
     """1: ms a step and ns a bubble-step, per size and level."""
     results = {}
@@ -233,7 +246,8 @@ def section_steps(rep: Report, sizes, repeats):
               ["N", "level", "ms/step", "min ms/step", "ns/bubble-step", "steps/repeat",
                "rejected/repeat",
                "rebuilds/step", "neighbours ms", "forces+objects ms", "velocity ms"],
-              rows, [f"Median over {repeats} repeats after a 0.05 s warm-up; per step = wall / "
+              rows, [f"Median over {repeats} repeats after a 0.05 s warm-up (every kernel loaded "
+                     "beforehand); per step = wall / "
                      "accepted steps (rejected steps' cost included). Phases from "
                      "sim.stats['phase_seconds'], ms a step. min = the least disturbed repeat "
                      "(other processes on the machine inflate the median)."])
@@ -603,9 +617,7 @@ def run(argv: list[str]) -> int:
              f"start {load[0]:.2f}. Sizes {', '.join(f'{s:,}' for s in a.sizes)}; "
              f"{a.repeats} repeats.\n")
     try:
-        # compile everything once before any timing
-        for level in LEVELS:
-            foamlab.Simulator(foam_scene(200, level)).advance(0.02)
+        prime_kernels()  # compile (or load) everything once before any timing
         foamlab.Simulator(foam_scene(200, MATCHED)).advance(0.02)
         results = section_steps(rep, a.sizes, a.repeats) if 1 not in a.skip else {}
         if 2 not in a.skip:
