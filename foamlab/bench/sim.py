@@ -42,7 +42,7 @@ DT = 0.01
 PACKING = 0.7
 RADIUS_MEAN, RADIUS_STD = 1.0, 0.12
 # "matched": foamlab taking the reference's own step (explicit Euler, CG to 1e-6, dt 0.01)
-MATCHED = {"level": "draft", "integrator": "euler", "solver": "cg", "solver_tol": 1e-6,
+MATCHED = {"level": "draft", "integrator": "euler", "dt": DT, "solver": "cg", "solver_tol": 1e-6,
            "cg_max_iter": 10_000}
 REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
@@ -281,10 +281,9 @@ def section_reference(rep: Report, sizes, repeats, sim_results):
              "(euler, CG 1e-6, dt 0.01). Ratios are reference ms / foamlab ms (larger: foamlab "
              "faster); a balanced step (Heun) evaluates the velocities twice."]
     if EFFECTS_N in sizes:
-        notes.append(f"Target >= 20x at N = {EFFECTS_N:,}: matched {ratios[(EFFECTS_N, 'matched')]:.1f}x "
-                     f"({_verdict(ratios[(EFFECTS_N, 'matched')], 20, False)}), balanced "
-                     f"{ratios[(EFFECTS_N, 'balanced')]:.1f}x "
-                     f"({_verdict(ratios[(EFFECTS_N, 'balanced')], 20, False)}).")
+        notes.append("Target >= 20x at N = {:,}: ".format(EFFECTS_N) + ", ".join(
+            f"{k} {ratios[(EFFECTS_N, k)]:.1f}x ({_verdict(ratios[(EFFECTS_N, k)], 20, False)})"
+            for k in ("matched", "draft", "balanced")) + ".")
     rep.table("2. Numpy reference vs foamlab",
               ["N", "reference ms/step", "contacts / forces / solve ms", "CG its/component",
                "matched ms/step", "ref/matched", "ref/draft", "ref/balanced", "ref/accurate"],
