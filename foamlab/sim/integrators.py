@@ -219,6 +219,8 @@ def advance(system, duration: float, ctl: StepControl, stats: dict):
                     h_next = h * min(1.0 if rejects else 5.0, grow)
         if reason is not None:
             stats["rejected_steps"] += 1
+            by = stats.setdefault("rejected_by", {})
+            by[reason] = by.get(reason, 0) + 1
             rejects += 1
             h_next = h * shrink
             if rejects > ctl.max_rejects or h_next < 1e-14 * max(1.0, abs(t)):

@@ -58,7 +58,7 @@ class Simulator:
         self.stats = {"steps": 0, "rejected_steps": 0, "capped_steps": 0, "neighbour_rebuilds": 0,
                       "phase_seconds": {p: 0.0 for p in PHASES}, "solver_iterations": 0,
                       "residual": 0.0, "stable_dt": math.inf, "ruptured": 0, "born": 0,
-                      "kept_inside": 0, "solver_iterations_total": 0}
+                      "kept_inside": 0, "solver_iterations_total": 0, "rejected_by": {}}
         mean_r = float(self._rad.mean()) if len(self._rad) else _source_mean_radius(scene)
         self._length = mean_r
         self._configure(scene)

@@ -72,6 +72,7 @@ def test_non_finite_steps_are_rejected_then_reported_and_the_state_kept():
     with pytest.raises(SimulationError, match="rejected"):
         sim.advance(1.0)
     assert sim.stats["rejected_steps"] > 10
+    assert sim.stats["rejected_by"] == {"non-finite": sim.stats["rejected_steps"]}
     np.testing.assert_array_equal(sim.state.positions, good.positions)
     assert sim.time == good.time
 
