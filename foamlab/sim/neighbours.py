@@ -128,12 +128,13 @@ def _near(e, fi, key, hashed, xi, yi, zi, ri, e_flags, e_key, e_pos):
 
 
 @kernel
-def _query(pos, rad, skin, lo, hi, grid, bucket_start, e_idx, e_key, e_flags, e_pos, half, out,
-           count):
+def _query(pos, rad, skin, slack, lo, hi, grid, bucket_start, e_idx, e_key, e_flags, e_pos, half,
+           out, count):
     """For every bubble, the others within ``r_i + r_j + skin``, each pair found from one cell only
     (the lower corner of the two boxes' intersection). Writes up to ``out.shape[1]`` per bubble into
     ``out[i]`` and the true number into ``count[i]`` (a larger number means: retry with more room).
-    The distance test runs in float32 with a margin, so the list is a superset of the exact one.
+    The distance test runs in float32 with a margin (1e-5 relative, plus ``slack`` for the
+    rounding of the centres), so the list is a superset of the exact one.
     With ``half`` only the neighbours j > i are listed (each pair once)."""
     n = len(rad)
     cap = out.shape[1]
@@ -141,7 +142,7 @@ def _query(pos, rad, skin, lo, hi, grid, bucket_start, e_idx, e_key, e_flags, e_
     for i in nb.prange(n):
         k = 0
         xi, yi, zi = np.float32(pos[i, 0]), np.float32(pos[i, 1]), np.float32(pos[i, 2])
-        ri = np.float32(rad[i] + skin) * np.float32(1.0 + 1e-5) + np.float32(1e-6 * skin)
+        ri = np.float32(rad[i] + skin) * np.float32(1.0 + 1e-5) + np.float32(1e-6 * skin + slack)
         for cz in range(lo[i, 2], hi[i, 2] + 1):
             for cy in range(lo[i, 1], hi[i, 1] + 1):
                 for cx in range(lo[i, 0], hi[i, 0] + 1):
@@ -168,10 +169,11 @@ def _query(pos, rad, skin, lo, hi, grid, bucket_start, e_idx, e_key, e_flags, e_
 
 
 @nb.njit(cache=True)
-def _sort_by_cell(pos, rad, origin, inv_h, dims, cell_start, s_idx, s_pos):
+def _sort_by_cell(pos, rad, origin, inv_h, dims, cell_start, s_idx, s_pos, s_cell):
     """Counting sort of the bubbles by cell (a dense grid ``dims``, x fastest): ``cell_start``
-    (cells + 1,), and per sorted entry the bubble and its centre relative to ``origin`` and radius
-    in float32."""
+    (cells + 1,), and per sorted entry the bubble, its centre relative to ``origin`` and radius
+    in float32, and its cell (the query takes the cell from here, not from the rounded centre,
+    so that "after me in sorted order" means the same to both bubbles of a pair)."""
     n = len(rad)
     nx, ny = dims[0], dims[1]
     cell = np.empty(n, np.int64)
@@ -194,17 +196,22 @@ def _sort_by_cell(pos, rad, origin, inv_h, dims, cell_start, s_idx, s_pos):
         s_pos[e, 1] = pos[i, 1] - origin[1]
         s_pos[e, 2] = pos[i, 2] - origin[2]
         s_pos[e, 3] = rad[i]
+        c = cell[i]
+        s_cell[e, 0] = c % nx
+        s_cell[e, 1] = (c // nx) % ny
+        s_cell[e, 2] = c // (nx * ny)
 
 
 @kernel(fastmath=True)
-def _query_uniform(s_idx, s_pos, cell_start, dims, h, rmax, skin, half, out, count):
+def _query_uniform(s_idx, s_pos, s_cell, cell_start, dims, h, rmax, skin, slack, half, out,
+                   count):
     """For each sorted entry a (bubble i = s_idx[a]), the entries within ``r_i + r_j + skin`` in
     the cells (side ``h >= 2 r_max + skin``) within ``r_i + r_max + skin`` of its centre: at most
     27, and each row of them along x one contiguous run of entries. With ``half`` only the entries after a in sorted order (the rows
     above its own, and the rest of its own row): each pair once. The test is branch-free (every
     candidate is written, the count advances on a hit). Float32 with a margin, as in
-    :func:`_query` (fastmath: the margin, 1e-5 relative, covers its reassociation): a superset of
-    the exact list."""
+    :func:`_query` (1e-5 relative, which also covers fastmath's reassociation, plus ``slack`` for
+    the rounding of the centres): a superset of the exact list."""
     n = len(s_idx)
     cap = out.shape[1]
     nx, ny, nz = dims[0], dims[1], dims[2]
@@ -212,21 +219,19 @@ def _query_uniform(s_idx, s_pos, cell_start, dims, h, rmax, skin, half, out, cou
     for a in nb.prange(n):
         i = s_idx[a]
         xi, yi, zi = s_pos[a, 0], s_pos[a, 1], s_pos[a, 2]
-        ri = np.float32(s_pos[a, 3] + skin) * pad + np.float32(1e-6 * skin)
-        cx = min(max(int(np.floor(xi / h)), 0), nx - 1)
-        cy = min(max(int(np.floor(yi / h)), 0), ny - 1)
-        cz = min(max(int(np.floor(zi / h)), 0), nz - 1)
+        ri = np.float32(s_pos[a, 3] + skin) * pad + np.float32(1e-6 * skin + slack)
+        cx, cy, cz = s_cell[a, 0], s_cell[a, 1], s_cell[a, 2]
         # the cells within c_i = r_i + r_max + skin of the centre: 2 or 3 along each axis
-        ci = (ri + rmax) * pad
-        x0 = max(int(np.floor((xi - ci) / h)), 0)
-        x1 = min(int(np.floor((xi + ci) / h)), nx - 1)
+        ci = (ri + rmax) * pad + slack
+        x0 = min(max(int(np.floor((xi - ci) / h)), 0), cx)
+        x1 = max(min(int(np.floor((xi + ci) / h)), nx - 1), cx)
         k = 0
-        for z in range(max(int(np.floor((zi - ci) / h)), 0),
-                       min(int(np.floor((zi + ci) / h)), nz - 1) + 1):
+        for z in range(min(max(int(np.floor((zi - ci) / h)), 0), cz),
+                       max(min(int(np.floor((zi + ci) / h)), nz - 1), cz) + 1):
             if half and z < cz:
                 continue
-            for y in range(max(int(np.floor((yi - ci) / h)), 0),
-                           min(int(np.floor((yi + ci) / h)), ny - 1) + 1):
+            for y in range(min(max(int(np.floor((yi - ci) / h)), 0), cy),
+                           max(min(int(np.floor((yi + ci) / h)), ny - 1), cy) + 1):
                 if half and z == cz and y < cy:
                     continue
                 row = nx * (y + ny * z)
@@ -241,6 +246,13 @@ def _query_uniform(s_idx, s_pos, cell_start, dims, h, rmax, skin, half, out, cou
                     out[i, min(k, cap - 1)] = s_idx[e]
                     k += (dx * dx + dyy * dyy + dzz * dzz < cut * cut) & (e != a)
         count[i] = k
+
+
+def _rounding_slack(extent: float) -> float:
+    """A distance that covers float32 rounding of coordinates up to ``extent`` in size: each is
+    off by at most half an ulp (``2^-24 extent``), a difference of two by twice that, a distance
+    over three axes by ``sqrt(3)`` times more; 8 ulps leave room for the arithmetic."""
+    return 8.0 * 2.0 ** -24 * extent
 
 
 @nb.njit(cache=True)
@@ -385,13 +397,16 @@ class NeighbourList:
         cell_start = np.empty(int(np.prod(dims)) + 1, np.int64)
         s_idx = np.empty(n, np.int32)
         s_pos = np.empty((n, 4), np.float32)
-        _sort_by_cell(pos, rad, origin, 1.0 / h, dims, cell_start, s_idx, s_pos)
+        s_cell = np.empty((n, 3), np.int32)
+        _sort_by_cell(pos, rad, origin, 1.0 / h, dims, cell_start, s_idx, s_pos, s_cell)
+        slack = _rounding_slack(float(np.max(dims)) * h)  # centres within dims * h of origin
         self._finish(n, lambda out, count: _query_uniform(
-            s_idx, s_pos, cell_start, dims, h, rmax, self.skin, self.half, out, count))
+            s_idx, s_pos, s_cell, cell_start, dims, h, rmax, self.skin, slack, self.half, out,
+            count))
 
     def _finish(self, n, query):
-        """Run ``query(out, count)`` with room for ``self._cap`` neighbours a bubble (again with
-        more room if some bubble had more), then compact into CSR."""
+        """Run ``query(out, count)`` with room for ``self._cap - 1`` neighbours a bubble (again
+        with more room if some bubble had more), then compact into CSR."""
         count = np.empty(n, np.int64)
         while True:
             out = self._out
@@ -399,7 +414,7 @@ class NeighbourList:
                 out = self._out = np.empty((n, self._cap), np.int32)  # kept: no page faults
             query(out, count)
             most = int(count.max())
-            if most <= self._cap:
+            if most < self._cap:  # the last slot is the branch-free query's scratch slot
                 break
             self._cap = most + 8
         start = np.zeros(n + 1, np.int64)
@@ -437,6 +452,7 @@ class NeighbourList:
         chunks = nb.get_num_threads() if n >= PARALLEL_MIN else 1
         _fill_table(pos, rad, lo, hi, grid, nbk, chunks, bucket_start, e_idx, e_key, e_flags,
                     e_pos)
+        slack = _rounding_slack(float(np.abs(pos).max()))  # absolute centres, in float32
         self._finish(n, lambda out, count: _query(
-            pos, rad, self.skin, lo, hi, grid, bucket_start, e_idx, e_key, e_flags, e_pos,
+            pos, rad, self.skin, slack, lo, hi, grid, bucket_start, e_idx, e_key, e_flags, e_pos,
             self.half, out, count))

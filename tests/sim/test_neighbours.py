@@ -57,6 +57,22 @@ def test_both_structures_and_half_lists_equal_brute_force(method, half):
     assert exact(nl, pos, rad, 0.3)
 
 
+@pytest.mark.parametrize("method", ["uniform", "cells"])
+@pytest.mark.parametrize("half", [False, True])
+def test_far_from_the_origin_and_on_cell_boundaries(method, half):
+    """Centres 10^4 away from the origin (float32 keeps about 1e-3 there), and a lattice whose
+    spacing is the uniform grid's cell, so that many centres lie on cell faces."""
+    rad = np.full(512, 0.5)
+    skin = 0.2
+    h = (2 * 0.5 + skin) * (1 + 1e-5)  # the uniform grid's cell side for these radii
+    lattice = np.stack(np.meshgrid(*[np.arange(8)] * 3, indexing="ij"), -1).reshape(-1, 3)
+    for pos in (lattice * h * 0.5 + 1e4, lattice * h - 3.0):
+        nl = NeighbourList(skin=skin, half=half, method=method)
+        nl.build(pos, rad)
+        assert nl.built_with == method
+        assert exact(nl, pos, rad, skin)
+
+
 def test_auto_picks_the_uniform_grid_only_for_narrow_radii():
     rng = np.random.default_rng(8)
     pos = rng.uniform(0, 10, (300, 3))
