@@ -67,7 +67,7 @@ def test_bad_preset_value_exit_2(tmp_path):
 def test_bench_sim_prints_its_tables(tmp_path):
     """A tiny run of the simulation benchmark: sections 1 and 2 with the reference ratio."""
     md = tmp_path / "bench.md"
-    r = run("bench", "sim", "--sizes", "300", "--repeats", "1", "--skip", "3,4,5,6,7,8",
+    r = run("bench", "sim", "--sizes", "300", "--repeats", "1", "--skip", "3,4,5,6,7,8,9",
             "--markdown", str(md))
     assert r.returncode == 0, r.stderr
     text = md.read_text()

@@ -12,7 +12,8 @@ the same run on the same machine (figures vary by up to 25% between runs; see
 5. frame cost of each preset in ``presets/*.json`` at ``balanced`` (target: slide-3000 <= 40 ms);
 6. peak memory at the largest N (target <= 1 GB);
 7. numba compile time, cold (empty cache folder) and cached;
-8. LAMMPS side by side (``--lammps``; only when the ``lammps`` module imports; never a dependency).
+8. LAMMPS side by side (``--lammps``; only when the ``lammps`` module imports; never a dependency);
+9. bubble order: a foam handed over in random order, with and without the spatial reordering.
 
 The foam (§4, anchors.md): radii normal(1, 0.12), packing fraction 0.7 in a cube that is also the
 box container, ``k_r 1, k_a 0.3, k_v 1, k_air 0.1``, gravity ``(0, 0, -0.1)``; fixed-step levels
@@ -30,6 +31,8 @@ import subprocess
 import sys
 import tempfile
 import time
+
+import numpy as np
 
 from ..cliutil import Parser, UsageError
 from ..scene import Scene
@@ -82,14 +85,14 @@ def _steps_for(n: int) -> int:
     return max(3, min(50, int(200_000 / max(n, 1))))
 
 
-def time_simulator(scene: Scene, repeats: int, steps: int, warmup_s: float = 0.05):
+def time_simulator(scene: Scene, repeats: int, steps: int, warmup_s: float = 0.05, state=None):
     """Advance a fresh ``Simulator`` by ``warmup_s`` (compiles, relaxes the packing), then
     ``repeats`` times by ``steps * DT`` seconds. Returns a dict: ``ms_step`` (median over repeats of
     wall / accepted steps), ``steps`` and ``rejected`` (per repeat, mean), ``rebuilds`` (per step),
     ``phases`` (ms a step, from ``stats["phase_seconds"]``), ``effects``, ``n`` and the simulator."""
     from .. import Simulator
 
-    sim = Simulator(scene, seed=0)
+    sim = Simulator(scene, seed=0, state=state)
     if warmup_s > 0:
         sim.advance(warmup_s)
     per_step, steps_taken, rejected = [], [], []
@@ -550,6 +553,42 @@ def section_lammps(rep: Report, sizes, repeats, enabled: bool):
                      "covers the simulated time of LAMMPS's run (its steps x 0.01 s)."])
 
 
+def section_order(rep: Report, sizes, repeats):
+    """9: a foam handed over in random order, with and without the simulator's spatial order."""
+    from .. import FoamState, Simulator
+    from ..sim import simulator as simmod
+
+    n = max(sizes)
+    if n < simmod.REORDER_MIN:
+        rep.text(f"9. Bubble order: skipped (N = {n:,} is below the reordering threshold).\n")
+        return
+    scene = foam_scene(n, "balanced")
+    st = scene.initial_state()
+    perm = np.random.default_rng(1).permutation(n)
+    shuffled = FoamState(st.positions[perm].copy(), st.radii[perm].copy())
+    rows = []
+    saved = simmod.REORDER_MIN
+    try:
+        for label, state, minimum in (("spatial (the packing's own)", None, saved),
+                                      ("random", shuffled, 10 ** 12),
+                                      ("random", shuffled, saved)):
+            simmod.REORDER_MIN = minimum
+            res = time_simulator(scene, repeats, _steps_for(n), state=state)
+            rows.append([label, "on" if minimum == saved else "off", res["ms_step"],
+                         res["sim"].stats["reorders"]])
+            res.pop("sim")
+    finally:
+        simmod.REORDER_MIN = saved
+    base = rows[0][2]
+    for r in rows:
+        r.insert(3, r[2] / base)
+    rep.table(f"9. Bubble order at N = {n:,}, balanced",
+              ["order handed over", "spatial reordering", "ms/step", "vs spatial", "reorders"],
+              rows, ["The simulator keeps its arrays in the order of the neighbour grid's cells "
+                     f"(above {saved:,} bubbles, renewed every {simmod.REORDER_EVERY} rebuilds); "
+                     "sim.state keeps the caller's order."])
+
+
 # --------------------------------------------------------------------------------------- CLI
 
 def _parse(argv):
@@ -560,7 +599,7 @@ def _parse(argv):
     ap.add_argument("--lammps", action="store_true", help="time LAMMPS side by side if installed")
     ap.add_argument("--markdown", metavar="FILE", help="also write the tables to FILE (atomically)")
     ap.add_argument("--presets", metavar="DIR", help="preset folder (default: the repository's)")
-    ap.add_argument("--skip", default="", help="comma-separated sections to skip (1-8)")
+    ap.add_argument("--skip", default="", help="comma-separated sections to skip (1-9)")
     a = ap.parse_args(argv)
     if a.sizes is not None:
         try:
@@ -585,9 +624,9 @@ def _parse(argv):
     try:
         a.skip = {int(s) for s in a.skip.split(",") if s.strip()}
     except ValueError:
-        raise UsageError(f"--skip: expected section numbers 1-8, got {a.skip!r}") from None
-    if not a.skip <= set(range(1, 9)):
-        raise UsageError(f"--skip: expected section numbers 1-8, got {sorted(a.skip)}")
+        raise UsageError(f"--skip: expected section numbers 1-9, got {a.skip!r}") from None
+    if not a.skip <= set(range(1, 10)):
+        raise UsageError(f"--skip: expected section numbers 1-9, got {sorted(a.skip)}")
     if {2, 3} - a.skip and 1 in a.skip:
         raise UsageError("--skip: sections 2 and 3 need section 1")
     return a
@@ -633,6 +672,8 @@ def run(argv: list[str]) -> int:
             section_compile(rep)
         if 8 not in a.skip:
             section_lammps(rep, a.sizes, a.repeats, a.lammps)
+        if 9 not in a.skip:
+            section_order(rep, a.sizes, a.repeats)
     except KeyboardInterrupt:
         print("foamlab bench sim: interrupted", file=sys.stderr)
         rep.save()

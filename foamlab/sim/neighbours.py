@@ -325,6 +325,21 @@ def displacement_bound(pos, ref, c, half_skin):
     return (np.sqrt(m) / half_skin if half_skin > 0 else (np.inf if m > 0 else 0.0)), mean
 
 
+def spatial_order(pos, h: float) -> np.ndarray:
+    """A permutation that puts the bubbles in the order of the cells (side ``h``, x fastest)
+    holding their centres, as the uniform grid scans them: neighbours then lie close together in
+    memory (LAMMPS sorts its atoms by bin for the same reason)."""
+    n = len(pos)
+    if n == 0:
+        return np.zeros(0, np.int64)
+    lo, hi, _, _ = _bounds(pos, np.zeros(n))
+    dims = np.floor((hi - lo) / h).astype(np.int64) + 1
+    c = np.floor((pos - lo) / h).astype(np.int64)
+    np.minimum(c, dims - 1, out=c)
+    key = c[:, 0] + dims[0] * (c[:, 1] + dims[1] * c[:, 2])
+    return np.argsort(key, kind="stable")
+
+
 class NeighbourList:
     """A Verlet list (CSR: ``start`` (N + 1,), ``index``) over bubbles within ``r_i + r_j + skin``;
     a full list (each pair from both sides) or, with ``half``, each pair once (from either side).

@@ -25,9 +25,16 @@ from . import accuracy as _accuracy
 from . import events, forces, velocity
 from ._jit import PARALLEL_MIN
 from .integrators import StepControl, advance
-from .neighbours import NeighbourList
+from .neighbours import NeighbourList, spatial_order
 from .objects import compile_surfaces
 
+# Bubbles are kept in spatial order (cells of the neighbour grid) for memory locality: a foam in
+# random order steps 1.25 x (10,000 bubbles), 1.5 x (30,000) to 1.75 x (100,000) slower. Below
+# REORDER_MIN bubbles the arrays stay in cache and the order does not matter; the order is renewed
+# every REORDER_EVERY neighbour rebuilds. The public arrays (state, evaluate) keep the caller's
+# order throughout.
+REORDER_MIN = 5_000
+REORDER_EVERY = 20
 PHASES = ("neighbours", "forces", "objects", "velocity", "integrate", "events")
 LIVE_PARAMS = ("k_r", "k_a", "k_v", "k_air", "gravity", "rupture_rate", "source_rate", "accuracy")
 
@@ -52,13 +59,18 @@ class Simulator:
         self._lock = threading.Lock()
         self._buffers: dict = {}
         self._v_last = np.zeros((0, 3))  # the last velocity solve: the next one's start
+        # internal order -> the caller's: bubble k of the arrays is number _rank[k] in the
+        # caller's order (the initial state's, newborns appended); None while they agree
+        self._rank = None
+        self._reorder_at = 0  # the neighbour-rebuild count at which to renew the order
         self._pending: dict = {}
         self.version = 0
         self.h_next = None
         self.stats = {"steps": 0, "rejected_steps": 0, "capped_steps": 0, "neighbour_rebuilds": 0,
                       "phase_seconds": {p: 0.0 for p in PHASES}, "solver_iterations": 0,
                       "residual": 0.0, "stable_dt": math.inf, "ruptured": 0, "born": 0,
-                      "kept_inside": 0, "solver_iterations_total": 0, "rejected_by": {}}
+                      "kept_inside": 0, "solver_iterations_total": 0, "rejected_by": {},
+                      "reorders": 0}
         mean_r = float(self._rad.mean()) if len(self._rad) else _source_mean_radius(scene)
         self._length = mean_r
         self._configure(scene)
@@ -67,9 +79,11 @@ class Simulator:
     # ------------------------------------------------------------------------------ public
     @property
     def state(self) -> FoamState:
-        """A copy of the current frame (safe to read from any thread)."""
-        pos, rad, vel, ids, t = self._snapshot
-        return FoamState(pos.copy(), rad.copy(), vel.copy(), ids.copy(), t)
+        """A copy of the current frame (safe to read from any thread), in the caller's order: the
+        initial state's, with bubbles born since appended and ruptured ones left out."""
+        pos, rad, vel, ids, t, rank = self._snapshot
+        return FoamState(_unsort(pos, rank), _unsort(rad, rank), _unsort(vel, rank),
+                         _unsort(ids, rank), t)
 
     @property
     def time(self) -> float:
@@ -117,10 +131,12 @@ class Simulator:
         """The §4.4 quantities at the current positions: ``velocities``, ``b`` (= F^ra + g + F_g),
         ``drag`` (kof + k_air), ``n_nb`` (|NB_i|), ``n_obj`` (|NO_i|) and the solver ``residual``."""
         self._apply_pending()
-        v = self.rhs(self.t, self._pos).copy()
+        v = self.rhs(self.t, self._pos)
         b, D, n_nb, n_obj = self._last_eval
-        return {"velocities": v, "b": b.copy(), "drag": D.copy(), "n_nb": n_nb.copy(),
-                "n_obj": n_obj.copy(), "residual": self.stats["residual"]}
+        k = self._rank
+        return {"velocities": _unsort(v, k), "b": _unsort(b, k), "drag": _unsort(D, k),
+                "n_nb": _unsort(n_nb, k), "n_obj": _unsort(n_obj, k),
+                "residual": self.stats["residual"]}
 
     def potential_energy(self) -> float:
         """``U`` of docs/model.md: overlapping pairs plus touching object surfaces."""
@@ -320,6 +336,7 @@ class Simulator:
             t0 = time.perf_counter()
             self._events(h)
             self.stats["phase_seconds"]["events"] += time.perf_counter() - t0
+        self._maybe_reorder()
         self._publish()
         if self._pending:
             self._apply_pending()
@@ -331,6 +348,10 @@ class Simulator:
             keep = events.rupture_mask(self.rng, len(self._rad), f.rupture_rate, h)
             if not keep.all():
                 self.stats["ruptured"] += int((~keep).sum())
+                if self._rank is not None:  # the survivors' places in the caller's order
+                    kept = np.zeros(len(keep), bool)
+                    kept[self._rank[keep]] = True
+                    self._rank = (np.cumsum(kept) - 1)[self._rank[keep]]
                 self._pos, self._rad = self._pos[keep], self._rad[keep]
                 self._vel, self._ids = self._vel[keep], self._ids[keep]
                 if len(self._v_last) == len(keep):
@@ -346,6 +367,9 @@ class Simulator:
                 self._pos = np.concatenate([self._pos, p])
                 self._rad = np.concatenate([self._rad, r])
                 self._vel = np.concatenate([self._vel, np.zeros((m, 3))])
+                if self._rank is not None:  # newborns come last in the caller's order
+                    self._rank = np.concatenate([self._rank, np.arange(len(self._rad) - m,
+                                                                       len(self._rad))])
                 self._ids = np.concatenate([self._ids, ids])
                 if len(self._v_last) == len(self._rad) - m:
                     self._v_last = np.concatenate([self._v_last, np.zeros((m, 3))])
@@ -354,10 +378,37 @@ class Simulator:
             self._nl.invalidate()
             self.version += 1
 
+    def _maybe_reorder(self) -> None:
+        """Renew the spatial order of the arrays (see REORDER_MIN): the first step of a large foam,
+        then every REORDER_EVERY neighbour rebuilds. The list is rebuilt for the new order."""
+        n = len(self._rad)
+        rebuilds = self.stats["neighbour_rebuilds"]
+        if n < REORDER_MIN or rebuilds < self._reorder_at:
+            return
+        self._reorder_at = rebuilds + REORDER_EVERY
+        perm = spatial_order(self._pos, 2.0 * float(self._rad.max()) + self._nl.skin)
+        self._pos, self._rad, self._ids = self._pos[perm], self._rad[perm], self._ids[perm]
+        self._vel = self._vel[perm]
+        if len(self._v_last) == n:
+            self._v_last = self._v_last[perm]
+        self._rank = (np.arange(n) if self._rank is None else self._rank)[perm]
+        self._nl.invalidate()
+        self.version += 1
+        self.stats["reorders"] += 1
+
     def _publish(self) -> None:
-        self._snapshot = (self._pos, self._rad, self._vel, self._ids, self.t)
+        self._snapshot = (self._pos, self._rad, self._vel, self._ids, self.t, self._rank)
         self.stats["count"] = len(self._rad)
         self.stats["time"] = self.t
+
+
+def _unsort(a: np.ndarray, rank) -> np.ndarray:
+    """A copy of per-bubble array ``a`` in the caller's order (``rank``: see Simulator._rank)."""
+    if rank is None:
+        return a.copy()
+    out = np.empty_like(a)
+    out[rank] = a
+    return out
 
 
 def _source_mean_radius(scene: Scene) -> float:
