@@ -31,10 +31,11 @@ from .objects import compile_surfaces
 # Bubbles are kept in spatial order (cells of the neighbour grid) for memory locality: a foam in
 # random order steps 1.25 x (10,000 bubbles), 1.5 x (30,000) to 1.75 x (100,000) slower. Below
 # REORDER_MIN bubbles the arrays stay in cache and the order does not matter; the order is renewed
-# every REORDER_EVERY neighbour rebuilds. The public arrays (state, evaluate) keep the caller's
-# order throughout.
+# every REORDER_EVERY neighbour rebuilds when it has become scattered. The public arrays (state,
+# evaluate) keep the caller's order throughout.
 REORDER_MIN = 5_000
 REORDER_EVERY = 20
+REORDER_GAIN = 2.0  # reorder when array neighbours lie this much further apart than they would
 PHASES = ("neighbours", "forces", "objects", "velocity", "integrate", "events")
 LIVE_PARAMS = ("k_r", "k_a", "k_v", "k_air", "gravity", "rupture_rate", "source_rate", "accuracy")
 
@@ -379,14 +380,19 @@ class Simulator:
             self.version += 1
 
     def _maybe_reorder(self) -> None:
-        """Renew the spatial order of the arrays (see REORDER_MIN): the first step of a large foam,
-        then every REORDER_EVERY neighbour rebuilds. The list is rebuilt for the new order."""
+        """Renew the spatial order of the arrays (see REORDER_MIN) if the current one is scattered:
+        checked at the first step of a large foam, then every REORDER_EVERY neighbour rebuilds.
+        The list is rebuilt for the new order."""
         n = len(self._rad)
         rebuilds = self.stats["neighbour_rebuilds"]
         if n < REORDER_MIN or rebuilds < self._reorder_at:
             return
         self._reorder_at = rebuilds + REORDER_EVERY
         perm = spatial_order(self._pos, 2.0 * float(self._rad.max()) + self._nl.skin)
+        # only a clearly scattered order is worth it: a lattice-like one (a packing's own) steps
+        # as fast as the cell order or faster, and costs a rebuild to change
+        if _scatter(self._pos) <= REORDER_GAIN * _scatter(self._pos[perm]):
+            return
         self._pos, self._rad, self._ids = self._pos[perm], self._rad[perm], self._ids[perm]
         self._vel = self._vel[perm]
         if len(self._v_last) == n:
@@ -400,6 +406,12 @@ class Simulator:
         self._snapshot = (self._pos, self._rad, self._vel, self._ids, self.t, self._rank)
         self.stats["count"] = len(self._rad)
         self.stats["time"] = self.t
+
+
+def _scatter(pos: np.ndarray) -> float:
+    """Mean distance between bubbles adjacent in the arrays: about 1.5 spacings in the cell
+    order, 2 in a lattice's, half the foam's size in a random order."""
+    return float(np.sqrt((np.diff(pos, axis=0) ** 2).sum(axis=1)).mean()) if len(pos) > 1 else 0.0
 
 
 def _unsort(a: np.ndarray, rank) -> np.ndarray:
