@@ -240,21 +240,27 @@ def keep_free(pos, kind, geom):
     bubbles through. Returns how many centres were moved."""
     moved = 0
     m = len(kind)
+    spheres = 0
+    for k in range(m):
+        spheres += kind[k] == SPHERE
     for i in nb.prange(len(pos)):
         hit = False
         for sweep in range(3):
             clean = True
-            for kk in range(2 * m):
-                k = kk % m
-                if (kk < m) != (kind[k] == SPHERE):
+            for first in (True, False):  # spheres, then half-spaces
+                if first and spheres == 0:
                     continue
-                s, nx, ny, nz = surface_distance(kind[k], geom[k], pos[i, 0], pos[i, 1], pos[i, 2])
-                if s < 0.0:
-                    pos[i, 0] -= s * nx
-                    pos[i, 1] -= s * ny
-                    pos[i, 2] -= s * nz
-                    clean = False
-                    hit = True
+                for k in range(m):
+                    if (kind[k] == SPHERE) != first:
+                        continue
+                    s, nx, ny, nz = surface_distance(kind[k], geom[k], pos[i, 0], pos[i, 1],
+                                                     pos[i, 2])
+                    if s < 0.0:
+                        pos[i, 0] -= s * nx
+                        pos[i, 1] -= s * ny
+                        pos[i, 2] -= s * nz
+                        clean = False
+                        hit = True
             if clean:
                 break
         if hit:

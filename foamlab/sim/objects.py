@@ -38,7 +38,10 @@ class Surfaces:
         return len(self.kind)
 
     def at(self, t: float) -> np.ndarray:
-        """The geometry at time t: half-space offsets move by ``m . w t``, sphere centres by ``w t``."""
+        """The geometry at time t: half-space offsets move by ``m . w t``, sphere centres by ``w t``.
+        Static surfaces return ``geom`` itself (read-only for the kernels)."""
+        if not self.velocity.any():
+            return self.geom
         g = self.geom.copy()
         if t != 0 and self.count:
             hs = self.kind == HALFSPACE
