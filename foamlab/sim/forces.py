@@ -61,10 +61,11 @@ def coincident_direction(id_i, id_j):
 @nb.njit(cache=True, inline="always")
 def _contact(pos, rad, ids, i, j):
     """(m, R_ij, d_ij, u_ij): ``m`` is 1 when i and j overlap (``d < r_i + r_j``) and 0 otherwise,
-    with the distance and unit vector from j towards i. Computed for every listed pair and
-    weighted by ``m`` rather than branched on: about a third of the listed pairs do not touch, in
-    no predictable order, and a mispredicted branch costs more than the arithmetic it would skip.
-    Coincident centres (rare) get the fixed direction of docs/model.md."""
+    with the distance and unit vector from j towards i. The kernels either skip ``m = 0`` or, in
+    large foams (``branchless``, see BRANCHLESS_MIN), weight every listed pair by ``m``: a third
+    to a half of the listed pairs do not touch, in no predictable order, and a mispredicted branch
+    costs more than the arithmetic it would skip. Coincident centres (rare) get the fixed
+    direction of docs/model.md."""
     R = rad[i] + rad[j]
     dx = pos[i, 0] - pos[j, 0]
     dy = pos[i, 1] - pos[j, 1]
@@ -81,12 +82,18 @@ def _contact(pos, rad, ids, i, j):
 
 # -------------------------------------------------------------------------------- the kernels
 
+# Below this many bubbles the contact kernels branch on "touching" (a small foam's pattern of
+# contacts repeats from step to step and the branch predictor learns it); above it they weight by
+# the overlap instead (measured: 0.6 x the time from 1,000 bubbles up, a toss-up at 400-700).
+BRANCHLESS_MIN = 1000
+
 
 @kernel
-def contact_pass(pos, rad, ids, nl_start, nl_index, k_r, gravity, F, lam, n_nb, c_index, c_geo):
+def contact_pass(pos, rad, ids, nl_start, nl_index, k_r, gravity, F, lam, n_nb, c_index, c_geo,
+                 branchless=True):
     """One pass over the Verlet list: the contacts (``n_nb[i] = |NB_i|``, stored in place in the
     list's slots ``nl_start[i] .. nl_start[i] + n_nb[i]`` with their ``(d, u_ij)`` in ``c_geo``) and
-    ``F_i = F_g + sum_j F^r_ij``."""
+    ``F_i = F_g + sum_j F^r_ij``. ``branchless``: see :func:`_contact`."""
     for i in nb.prange(len(rad)):
         fx, fy, fz = gravity[0], gravity[1], gravity[2]
         l = 0.0
@@ -94,6 +101,8 @@ def contact_pass(pos, rad, ids, nl_start, nl_index, k_r, gravity, F, lam, n_nb, 
         for k in range(nl_start[i], nl_start[i + 1]):
             j = nl_index[k]
             m, R, d, ux, uy, uz = _contact(pos, rad, ids, i, j)
+            if not branchless and m == 0:
+                continue
             inv_R = 1.0 / R
             f = m * repulsion(k_r, d, inv_R)
             fx += f * ux
@@ -114,7 +123,7 @@ def contact_pass(pos, rad, ids, nl_start, nl_index, k_r, gravity, F, lam, n_nb, 
 
 
 @kernel
-def repulsion_half(pos, rad, ids, nl_start, nl_index, k_r, chunks, Fb, lb, cb):
+def repulsion_half(pos, rad, ids, nl_start, nl_index, k_r, chunks, Fb, lb, cb, branchless=True):
     """Repulsion over a half list (each pair once, Newton's third law: ``F^r_ji = -F^r_ij``), for
     pipelines that need no contact graph (no attraction, no viscosity). Runs of bubbles go to
     ``chunks`` threads, each adding into its own buffers ``Fb[c]``, ``lb[c]``, ``cb[c]``
@@ -132,6 +141,8 @@ def repulsion_half(pos, rad, ids, nl_start, nl_index, k_r, chunks, Fb, lb, cb):
             for k in range(nl_start[i], nl_start[i + 1]):
                 j = nl_index[k]
                 m, R, d, ux, uy, uz = _contact(pos, rad, ids, i, j)
+                if not branchless and m == 0:
+                    continue
                 inv_R = 1.0 / R
                 f = m * repulsion(k_r, d, inv_R)
                 Fb[c, i, 0] += f * ux

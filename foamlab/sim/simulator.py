@@ -258,14 +258,15 @@ class Simulator:
             Fb = self._buffer("Fb", (chunks, n, 3))
             lb = self._buffer("lb", (chunks, n))
             cb = self._buffer("cb", (chunks, n), np.int32)
-            forces.repulsion_half(y, rad, self._ids, nl.start, nl.index, f.k_r, chunks, Fb, lb, cb)
+            forces.repulsion_half(y, rad, self._ids, nl.start, nl.index, f.k_r, chunks, Fb, lb, cb,
+                                  n >= forces.BRANCHLESS_MIN)
             forces.reduce_chunks(F, lam, n_nb, g, Fb, lb, cb)
             self._phase("forces", t0)
             return n_nb, np.zeros(n + 1, np.int64), np.zeros(0, np.int32)
         c_index = np.empty(len(nl.index), np.int32)
         c_geo = np.empty((len(nl.index), 4))
         forces.contact_pass(y, rad, self._ids, nl.start, nl.index, f.k_r, g, F, lam,
-                            n_nb, c_index, c_geo)
+                            n_nb, c_index, c_geo, n >= forces.BRANCHLESS_MIN)
         if "attraction" in self._effects:
             forces.attraction_forces(y, rad, nl.start, n_nb, c_index, c_geo, f.k_a, F, lam)
         self._phase("forces", t0)
