@@ -459,7 +459,7 @@ import json, math, os, sys, tempfile, time
 import numpy as np
 from lammps import lammps
 from foamlab.bench.sim import foam_scene
-n, steps, threads = int(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3])
+n, steps, threads, every = int(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3]), sys.argv[4] == "1"
 st = foam_scene(n, "draft").initial_state()
 p, r = st.positions, st.radii
 # bin the radii into atom types; harmonic/cut: E = k (rc - d)^2, F = 2 k (rc - d) for d < rc;
@@ -477,7 +477,8 @@ with open(os.path.join(d, "foam.data"), "w") as f:
     f.write("\nMasses\n\n" + "".join(f"{t + 1} 1.0\n" for t in range(T)))
     f.write("\nAtoms # atomic\n\n")
     f.write("".join(f"{i + 1} {typ[i] + 1} {p[i, 0]} {p[i, 1]} {p[i, 2]}\n" for i in range(n)))
-args = ["-log", "none", "-screen", "none", "-nocite"]
+log = os.path.join(d, "log.lammps")
+args = ["-log", log, "-screen", "none", "-nocite"]
 if threads > 1:
     args += ["-sf", "omp", "-pk", "omp", str(threads)]
 lmp = lammps(cmdargs=args)
@@ -487,14 +488,18 @@ for a in range(T):
     for b in range(a, T):
         R = centre[a] + centre[b]
         cmds.append(f"pair_coeff {a + 1} {b + 1} {1.0 / (2 * R)} {R}")
-cmds += ["neighbor 0.3 bin", "neigh_modify delay 0 every 1 check yes",
+# every: a neighbour build every step (check no), to time one build by difference
+cmds += ["neighbor 0.3 bin", f"neigh_modify delay 0 every 1 check {'no' if every else 'yes'}",
          "fix damp all viscous 0.1", "fix move all nve", "timestep 0.01", "thermo 0", "run 0"]
 for c in cmds:
     lmp.command(c)
 t0 = time.perf_counter()
 lmp.command(f"run {steps}")
 wall = time.perf_counter() - t0
-print(json.dumps({"ms_step": wall * 1e3 / steps, "version": lmp.version()}))
+lmp.close()
+builds = [int(l.split("=")[1]) for l in open(log) if l.startswith("Neighbor list builds")]
+print(json.dumps({"ms_step": wall * 1e3 / steps, "builds": builds[-1] if builds else -1,
+                  "version": lmp.version()}))
 """
 
 
@@ -516,41 +521,94 @@ def section_lammps(rep: Report, sizes, repeats, enabled: bool):
                   ["The 'lammps' Python module does not import (try pip install 'lammps[mpi]'; "
                    "it is not a foamlab dependency)."])
         return
-    rows = []
+    rows, build_rows = [], []
+    same = {"level": "draft", "integrator": "euler", "dt": DT, "skin": 0.3 / RADIUS_MEAN,
+            "cfl": 0.0}
     for n in [s for s in sizes if s >= 10_000] or [max(sizes)]:
         steps = max(20, min(500, int(2_000_000 / n)))
-        lam = {}
-        for threads in (1, 2):
+
+        def lammps(threads, every=False):
             try:
-                walls = [_run_python(_LAMMPS_CODE, [n, steps, threads], env=_lammps_env())[0]
-                         for _ in range(max(1, min(repeats, 3)))]
-                lam[threads] = statistics.median(w["ms_step"] for w in walls)
+                return _run_python(_LAMMPS_CODE, [n, steps, threads, int(every)],
+                                   env=_lammps_env())[0]
             except Exception as e:
-                lam[threads] = float("nan")
                 rep.text(f"LAMMPS N={n} threads={threads}: {e}"[:200])
-        fl = {}
-        same = {"level": "draft", "integrator": "euler", "dt": DT, "skin": 0.3 / RADIUS_MEAN,
-                "cfl": 0.0}
-        for name, acc in (("same", same), ("draft", "draft"), ("balanced", "balanced")):
-            # the same simulated time as LAMMPS's run, so that neighbour rebuilds are amortised alike
-            res = time_simulator(foam_scene(n, acc, k_a=0.0, k_v=0.0, objects=False,
-                                            gravity=(0.0, 0.0, 0.0)), repeats, steps)
-            fl[name] = res["ms_step"]
-        ok = math.isfinite(lam[2])
-        rows.append([n, lam[1], lam[2], fl["same"], fl["draft"], fl["balanced"],
-                     fl["draft"] / lam[2] if ok else float("nan"),
-                     fl["same"] / lam[2] if ok else float("nan")])
+                return {"ms_step": float("nan"), "builds": -1}
+
+        def foamlab(acc):
+            # LAMMPS's window: from the packing (after the first step, as LAMMPS's timed run
+            # starts after its setup run), the same simulated time, a fresh simulator each time
+            scene = foam_scene(n, acc, k_a=0.0, k_v=0.0, objects=False, gravity=(0.0, 0.0, 0.0))
+            res = time_simulator(scene, 1, steps, warmup_s=DT)
+            return res["ms_step"], res["rebuilds"] * res["steps"], res["sim"]
+
+        lam1 = lammps(1)["ms_step"]
+        reps = {k: [] for k in ("lammps", "lammps_every", "same", "draft", "balanced",
+                                "fl_build")}
+        builds = {"lammps": 0, "same": 0}
+        for _ in range(max(3, min(repeats, 5))):  # interleaved: each ratio from one machine state
+            r = lammps(2)
+            reps["lammps"].append(r["ms_step"])
+            builds["lammps"] = r["builds"]
+            reps["lammps_every"].append(lammps(2, every=True)["ms_step"])
+            for name, acc in (("same", same), ("draft", "draft"), ("balanced", "balanced")):
+                ms, nb_, sim = foamlab(acc)
+                reps[name].append(ms)
+                if name == "same":
+                    builds["same"] = nb_
+                    reps["fl_build"].append(_build_ms(sim))
+        med = {k: statistics.median(v) for k, v in reps.items()}
+        bl = max(builds["lammps"], 0)
+        # one LAMMPS build, by difference: the every-step run holds `steps` builds, the other `bl`
+        lam_build = (med["lammps_every"] - med["lammps"]) * steps / max(steps - bl, 1)
+        lam_free = med["lammps"] - bl / steps * lam_build  # a LAMMPS step without builds
+        fl_free = med["same"] - builds["same"] / steps * med["fl_build"]  # and foamlab's
+        per = builds["same"] / steps
+        ratio = {k: statistics.median(a / b for a, b in zip(reps[k], reps["lammps"]))
+                 for k in ("same", "draft")}
+        rows.append([n, lam1, med["lammps"], med["same"], med["draft"], med["balanced"],
+                     ratio["same"], ratio["draft"], f"{builds['lammps']} / {builds['same']}"])
+        build_rows.append([n, lam_free, fl_free, fl_free / lam_free, lam_build,
+                           med["fl_build"], med["fl_build"] / lam_build,
+                           med["same"] / (lam_free + per * lam_build)])
     rep.table("8. LAMMPS side by side (repulsion + drag only)",
               ["N", "LAMMPS 1 thread ms/step", "LAMMPS 2 OpenMP ms/step",
                "foamlab same step ms/step", "foamlab draft ms/step",
-               "foamlab balanced ms/step", "draft / LAMMPS 2 threads (target <= 1.5)",
-               "same step / LAMMPS 2 threads"],
+               "foamlab balanced ms/step", "same step / LAMMPS 2 threads",
+               "draft / LAMMPS 2 threads", "neighbour builds in the window (LAMMPS / foamlab)"],
               rows, ["LAMMPS: pair_style harmonic/cut (radii in 16 type bins), neighbour skin 0.3, "
                      "fix viscous 0.1 + fix nve (mass 1), dt 0.01, shrink-wrapped box. foamlab: "
                      "k_a = 0, k_v = 0, no objects, no gravity (repulsion and air drag). LAMMPS "
                      "has no velocity solve. foamlab 'same step': explicit Euler, dt 0.01, skin 0.3 "
-                     "(LAMMPS's settings); draft and balanced as their levels are. Each foamlab figure "
-                     "covers the simulated time of LAMMPS's run (its steps x 0.01 s)."])
+                     "(LAMMPS's settings); draft and balanced as their levels are. Each figure "
+                     "covers the same simulated time from the packing (its steps x 0.01 s, a fresh "
+                     "run each time); LAMMPS and foamlab runs alternate, ratios are medians of the "
+                     "per-repeat ratios. The windows do not hold the same work: LAMMPS's atoms start "
+                     "from rest and barely move, foamlab's massless bubbles move at once at F / k_air "
+                     "and need neighbour builds; the next table separates the two costs."])
+    rep.table("8b. The step and the neighbour build, separately (2 threads each)",
+              ["N", "LAMMPS step without builds ms", "foamlab same step without builds ms",
+               "step: foamlab / LAMMPS (target <= 1.5)", "LAMMPS one build ms",
+               "foamlab one build ms", "build: foamlab / LAMMPS",
+               "the window at foamlab's build count: foamlab / LAMMPS"],
+              build_rows, ["LAMMPS's build: from its ms/step with a build every step (neigh_modify "
+                           "check no) and its ms/step with its own builds. foamlab's: "
+                           "NeighbourList.build (half list, uniform grid) on the window's last "
+                           "positions, median of 5. Each step without builds: the window's ms/step "
+                           "less its builds' share. Last column: foamlab's window against LAMMPS's "
+                           "step plus foamlab's number of builds at LAMMPS's build cost."])
+
+
+def _build_ms(sim, repeats: int = 5) -> float:
+    """Median wall time (ms) of a fresh build of ``sim``'s neighbour list at its positions."""
+    nl = sim._nl
+    pos, rad = sim._pos, sim._rad
+    walls = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        nl.build(pos, rad)
+        walls.append(time.perf_counter() - t0)
+    return statistics.median(walls) * 1e3
 
 
 def section_order(rep: Report, sizes, repeats):
