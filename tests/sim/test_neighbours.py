@@ -115,13 +115,17 @@ def test_unequal_radii_cost_scales_with_volume_not_quadratically():
     assert per[1] < 1.5 * per[0]
 
 
-def test_a_foam_moving_as_a_whole_keeps_its_list():
-    rng = np.random.default_rng(2)
-    pos = rng.uniform(0, 5, (200, 3))
-    rad = np.full(200, 0.4)
-    nl = NeighbourList(skin=0.2)
+def listed_foam(seed, n, radius=0.4, skin=0.2, box=5.0):
+    """A random foam, its list built: (positions, radii, list, the pairs listed)."""
+    pos = np.random.default_rng(seed).uniform(0, box, (n, 3))
+    rad = np.full(n, radius)
+    nl = NeighbourList(skin=skin)
     nl.update(pos, rad)
-    before = listed(nl)
+    return pos, rad, nl, listed(nl)
+
+
+def test_a_foam_moving_as_a_whole_keeps_its_list():
+    pos, rad, nl, before = listed_foam(2, 200)
     shifted = pos + [3.0, -1.0, 0.5]
     shifted[3] += [0.05, 0, 0]
     assert not nl.update(shifted, rad)  # relative motion below half the skin: still valid
@@ -142,12 +146,7 @@ def test_a_steadily_drifting_foam_keeps_its_list_until_one_bubble_moves_apart(ap
     """The one-pass check around the extrapolated mean motion, then the exact one: a drifting
     foam keeps its list, a kept list holds every contact, and a bubble that moved more than a
     skin from the rest (more than half a skin from any common motion) forces a rebuild."""
-    rng = np.random.default_rng(4)
-    pos = rng.uniform(0, 5, (300, 3))
-    rad = np.full(300, 0.4)
-    nl = NeighbourList(skin=0.2)
-    nl.update(pos, rad)
-    before = listed(nl)
+    pos, rad, nl, before = listed_foam(4, 300)
     drift = np.array([0.02, 0.01, -0.015])
     for k in range(1, 30):  # the whole foam drifts 3 skins, far beyond half a skin
         assert not nl.update(pos + k * drift, rad)
