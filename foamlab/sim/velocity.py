@@ -26,36 +26,6 @@ import numpy as np
 from ._jit import kernel
 
 
-BLOCK = 256
-
-
-@nb.njit(cache=True)
-def degree_order(n_nb, block):
-    """The rows in blocks of ``block`` consecutive bubbles, each block sorted by contact count.
-
-    The solvers visit rows in this order: the inner loop over a row's contacts then runs the same
-    number of times for long stretches, so its exit is predicted (in natural order it is
-    mispredicted about once a row, which costs as much as the row's arithmetic), while the blocks
-    keep the memory order and split evenly between threads."""
-    n = len(n_nb)
-    perm = np.empty(n, np.int64)
-    most = 0
-    for i in range(n):
-        most = max(most, n_nb[i])
-    cnt = np.empty(most + 2, np.int64)
-    for b0 in range(0, n, block):
-        b1 = min(n, b0 + block)
-        cnt[:] = 0
-        for i in range(b0, b1):
-            cnt[n_nb[i] + 1] += 1
-        for d in range(most + 1):
-            cnt[d + 1] += cnt[d]
-        for i in range(b0, b1):
-            perm[b0 + cnt[n_nb[i]]] = i
-            cnt[n_nb[i]] += 1
-    return perm
-
-
 @kernel
 def explicit_velocities(b, D, v):
     """``k_v = 0``: ``v_i = b_i / D_i``."""
@@ -65,9 +35,8 @@ def explicit_velocities(b, D, v):
 
 
 @kernel
-def _jacobi_sweep(b, D, n_nb, c_start, c_index, k_v, v_in, v_out, order):
-    for a in nb.prange(len(D)):
-        i = order[a]
+def _jacobi_sweep(b, D, n_nb, c_start, c_index, k_v, v_in, v_out):
+    for i in nb.prange(len(D)):
         n = n_nb[i]
         if n == 0:
             for a in range(3):
@@ -110,16 +79,15 @@ def jacobi(b, D, n_nb, c_start, c_index, k_v, v, sweeps):
     """``sweeps`` Jacobi iterations from the velocities in ``v`` (updated in place)."""
     tmp = np.empty_like(v)
     src, dst = v, tmp
-    order = degree_order(n_nb, BLOCK)
     for _ in range(sweeps):
-        _jacobi_sweep(b, D, n_nb, c_start, c_index, k_v, src, dst, order)
+        _jacobi_sweep(b, D, n_nb, c_start, c_index, k_v, src, dst)
         src, dst = dst, src
     if src is not v:
         v[:] = src
     return sweeps, residual(b, D, n_nb, c_start, c_index, k_v, v)
 
 
-def _cg_impl(b, D, n_nb, c_start, c_index, k_v, x, tol, max_iter, order):
+def _cg_impl(b, D, n_nb, c_start, c_index, k_v, x, tol, max_iter):
     """Jacobi-preconditioned CG on the three columns at once (each with its own alpha, beta).
 
     Two parallel loops an iteration: the new search direction ``p = z + beta p`` is formed inside
@@ -136,8 +104,7 @@ def _cg_impl(b, D, n_nb, c_start, c_index, k_v, x, tol, max_iter, order):
     rz = np.zeros(3)
     rr = np.zeros(3)
     b0, b1, b2, z0s, z1s, z2s, r0s, r1s, r2s = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
-    for a in nb.prange(n):  # rows in degree order (see degree_order)
-        i = order[a]
+    for i in nb.prange(n):
         m = max(n_nb[i], 1)
         diag = k_v * n_nb[i] + m * D[i]
         inv_diag[i] = 1.0 / diag
@@ -172,8 +139,7 @@ def _cg_impl(b, D, n_nb, c_start, c_index, k_v, x, tol, max_iter, order):
         if rr[0] <= tol2 * bb[0] and rr[1] <= tol2 * bb[1] and rr[2] <= tol2 * bb[2]:
             break
         d0, d1, d2 = 0.0, 0.0, 0.0
-        for a in nb.prange(n):  # q = z + beta p (the new direction) and Ap = A q
-            i = order[a]
+        for i in nb.prange(n):  # q = z + beta p (the new direction) and Ap = A q
             diag = k_v * n_nb[i] + max(n_nb[i], 1) * D[i]
             sx, sy, sz = 0.0, 0.0, 0.0
             for k in range(c_start[i], c_start[i] + n_nb[i]):
@@ -230,6 +196,5 @@ _cg = kernel(_cg_impl)
 
 def cg(b, D, n_nb, c_start, c_index, k_v, v, tol, max_iter):
     """Preconditioned CG from the velocities in ``v`` (updated in place); (iterations, residual)."""
-    order = degree_order(n_nb, BLOCK)
-    it, res = _cg(b, D, n_nb, c_start, c_index, k_v, v, tol, max_iter, order)
+    it, res = _cg(b, D, n_nb, c_start, c_index, k_v, v, tol, max_iter)
     return int(it), float(res)
