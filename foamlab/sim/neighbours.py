@@ -396,16 +396,27 @@ class NeighbourList:
             return
         lo, hi, rmax, rmean = _bounds(pos, rad)
         h = (2.0 * rmax + self.skin) * (1.0 + 1e-5)
+        limit = max(8.0 * n, 4096.0)  # cells of the dense grid
+        box = lo
         dims = np.floor((hi - lo) / h).astype(np.int64) + 1
+        if float(np.prod(dims.astype(float))) > limit and n >= 250:
+            # a few bubbles far out must not blow the grid up: the box of the central 99.6 % on
+            # each axis, the rest clamped into its border cells (clamping moves no two centres
+            # further apart, so neighbours stay in neighbouring cells)
+            k = n // 250
+            box = np.array([np.partition(pos[:, a], k)[k] for a in range(3)])
+            top = np.array([np.partition(pos[:, a], n - 1 - k)[n - 1 - k] for a in range(3)])
+            dims = np.floor((top - box) / h).astype(np.int64) + 1
         narrow = 2.0 * rmax + self.skin <= 2.0 * (2.0 * rmean + self.skin)
-        compact = float(np.prod(dims.astype(float))) <= max(8.0 * n, 4096.0)
+        compact = float(np.prod(dims.astype(float))) <= limit
         if compact and (self.method == "uniform" or (self.method == "auto" and narrow)):
-            self._build_uniform(pos, rad, lo, h, dims, rmax)
+            self._build_uniform(pos, rad, box, h, dims, rmax, float((hi - lo).max()))
         else:
             self._build_cells(pos, rad)
 
-    def _build_uniform(self, pos, rad, origin, h, dims, rmax):
-        """One entry per bubble in a dense grid of cells of side ``2 r_max + skin``."""
+    def _build_uniform(self, pos, rad, origin, h, dims, rmax, extent):
+        """One entry per bubble in a dense grid of cells of side ``2 r_max + skin`` from
+        ``origin``, centres outside it in its border cells; ``extent``: the foam's size."""
         n = len(rad)
         self.built_with = "uniform"
         self.cells_entered = n
@@ -414,7 +425,7 @@ class NeighbourList:
         s_pos = np.empty((n, 4), np.float32)
         s_cell = np.empty((n, 3), np.int32)
         _sort_by_cell(pos, rad, origin, 1.0 / h, dims, cell_start, s_idx, s_pos, s_cell)
-        slack = _rounding_slack(float(np.max(dims)) * h)  # centres within dims * h of origin
+        slack = _rounding_slack(extent + float(np.max(dims)) * h)  # |centre - origin| bound
         self._finish(n, lambda out, count: _query_uniform(
             s_idx, s_pos, s_cell, cell_start, dims, h, rmax, self.skin, slack, self.half, out,
             count))

@@ -13,10 +13,10 @@ def brute(pos, rad, skin):
     return {(i, j) for i, j in zip(*np.nonzero(m))}
 
 
-def exact(nl, pos, rad, skin):
+def exact(nl, pos, rad, skin, margin=None):
     """The list holds every pair within r_i + r_j + skin, and none beyond a float32 margin."""
     got = listed(nl)
-    loose = brute(pos, rad, skin + 1e-4 * (skin + 2 * rad.max()))
+    loose = brute(pos, rad, skin + (margin or 1e-4 * (skin + 2 * rad.max())))
     return brute(pos, rad, skin) <= got <= loose
 
 
@@ -71,6 +71,23 @@ def test_far_from_the_origin_and_on_cell_boundaries(method, half):
         nl.build(pos, rad)
         assert nl.built_with == method
         assert exact(nl, pos, rad, skin)
+
+
+@pytest.mark.parametrize("half", [False, True])
+def test_a_few_strays_far_away_keep_the_uniform_grid(half):
+    """A compact foam and a handful of bubbles far out on every side (and two close together far
+    out): the grid covers the foam, the strays share its border cells, the list stays exact."""
+    rng = np.random.default_rng(9)
+    pos = rng.uniform(0, 10, (1000, 3))
+    pos[:3] = [[400.0, 5, 5], [-300.0, 5, 5], [5, 5, 900.0]]
+    pos[3:5] = [[5, -700.0, 5], [5.3, -700.2, 5.1]]  # a touching pair far out
+    rad = np.full(1000, 0.5)
+    nl = NeighbourList(skin=0.2, half=half)
+    nl.build(pos, rad)
+    assert nl.built_with == "uniform"
+    # float32 centres 1,600 apart are good to about 1e-4: the margin grows with the foam's size
+    assert exact(nl, pos, rad, 0.2, margin=1e-6 * 1600)
+    assert (3, 4) in listed(nl) or (4, 3) in listed(nl)
 
 
 def test_auto_picks_the_uniform_grid_only_for_narrow_radii():
