@@ -346,8 +346,9 @@ class NeighbourList:
     ``method``: "uniform" (one cell per bubble; narrow radius distributions), "cells" (any radii),
     or "auto" (uniform when ``2 r_max + skin <= 2 (2 r_mean + skin)``: its cells then hold up to
     8 times the volume of the box grid's, whose every test costs about 4 times as much, with
-    corner flags and unpredictable branches); ``built_with`` says which
-    the last build used.
+    corner flags and unpredictable branches). The uniform grid's dense array of cells may hold at
+    most 8 per bubble; a foam too spread out for that, even without its outermost 0.4 % on each
+    axis, is built with "cells". ``built_with`` says which the last build used.
 
     ``update(pos, rad)`` rebuilds it when it is stale (or forced) and says whether it did."""
 
