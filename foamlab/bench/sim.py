@@ -527,7 +527,7 @@ def section_lammps(rep: Report, sizes, repeats, enabled: bool):
     for n in [s for s in sizes if s >= 10_000] or [max(sizes)]:
         steps = max(20, min(500, int(2_000_000 / n)))
 
-        def lammps(threads, every=False):
+        def lammps_run(threads, every=False):
             try:
                 return _run_python(_LAMMPS_CODE, [n, steps, threads, int(every)],
                                    env=_lammps_env())[0]
@@ -535,24 +535,24 @@ def section_lammps(rep: Report, sizes, repeats, enabled: bool):
                 rep.text(f"LAMMPS N={n} threads={threads}: {e}"[:200])
                 return {"ms_step": float("nan"), "builds": -1}
 
-        def foamlab(acc):
+        def foamlab_window(acc):
             # LAMMPS's window: from the packing (after the first step, as LAMMPS's timed run
             # starts after its setup run), the same simulated time, a fresh simulator each time
             scene = foam_scene(n, acc, k_a=0.0, k_v=0.0, objects=False, gravity=(0.0, 0.0, 0.0))
             res = time_simulator(scene, 1, steps, warmup_s=DT)
             return res["ms_step"], res["rebuilds"] * res["steps"], res["sim"]
 
-        lam1 = lammps(1)["ms_step"]
+        lam1 = lammps_run(1)["ms_step"]
         reps = {k: [] for k in ("lammps", "lammps_every", "same", "draft", "balanced",
                                 "fl_build")}
         builds = {"lammps": 0, "same": 0}
         for _ in range(max(3, min(repeats, 5))):  # interleaved: each ratio from one machine state
-            r = lammps(2)
+            r = lammps_run(2)
             reps["lammps"].append(r["ms_step"])
             builds["lammps"] = r["builds"]
-            reps["lammps_every"].append(lammps(2, every=True)["ms_step"])
+            reps["lammps_every"].append(lammps_run(2, every=True)["ms_step"])
             for name, acc in (("same", same), ("draft", "draft"), ("balanced", "balanced")):
-                ms, nb_, sim = foamlab(acc)
+                ms, nb_, sim = foamlab_window(acc)
                 reps[name].append(ms)
                 if name == "same":
                     builds["same"] = nb_

@@ -59,13 +59,15 @@ def coincident_direction(id_i, id_j):
 
 
 @nb.njit(cache=True, inline="always")
-def _contact(pos, rad, ids, i, j):
-    """(m, R_ij, d_ij, u_ij): ``m`` is 1 when i and j overlap (``d < r_i + r_j``) and 0 otherwise,
-    with the distance and unit vector from j towards i. The kernels either skip ``m = 0`` or, in
-    large foams (``branchless``, see BRANCHLESS_MIN), weight every listed pair by ``m``: a third
-    to a half of the listed pairs do not touch, in no predictable order, and a mispredicted branch
-    costs more than the arithmetic it would skip. Coincident centres (rare) get the fixed
-    direction of docs/model.md."""
+def _contact(pos, rad, ids, i, j, k_r):
+    """(m, d_ij, u_ij, f, s) for a listed pair: ``m`` is 1 when i and j overlap
+    (``d < r_i + r_j``) and 0 otherwise, the distance and unit vector from j towards i, and,
+    weighted by ``m``, the repulsion's size ``f`` (:func:`repulsion`) and the pair's stiffness
+    ``s = 2 k_r / R``. The kernels either skip ``m = 0`` or, in large foams (``branchless``, see
+    BRANCHLESS_MIN), add every listed pair weighted by ``m``: a third to a half of the listed
+    pairs do not touch, in no predictable order, and a mispredicted branch costs more than the
+    arithmetic it would skip. Coincident centres (rare) get the fixed direction of
+    docs/model.md."""
     R = rad[i] + rad[j]
     dx = pos[i, 0] - pos[j, 0]
     dy = pos[i, 1] - pos[j, 1]
@@ -73,11 +75,14 @@ def _contact(pos, rad, ids, i, j):
     d2 = dx * dx + dy * dy + dz * dz
     m = 1 if d2 < R * R else 0
     d = np.sqrt(d2)
+    inv_R = 1.0 / R
+    f = m * repulsion(k_r, d, inv_R)
+    s = m * 2.0 * k_r * inv_R
     if d <= 1e-12 * R:
         ux, uy, uz = coincident_direction(ids[i], ids[j])
-        return m, R, d, ux, uy, uz
+        return m, d, ux, uy, uz, f, s
     inv = 1.0 / d  # one division for the three components
-    return m, R, d, dx * inv, dy * inv, dz * inv
+    return m, d, dx * inv, dy * inv, dz * inv, f, s
 
 
 # -------------------------------------------------------------------------------- the kernels
@@ -100,15 +105,13 @@ def contact_pass(pos, rad, ids, nl_start, nl_index, k_r, gravity, F, lam, n_nb, 
         c = nl_start[i]
         for k in range(nl_start[i], nl_start[i + 1]):
             j = nl_index[k]
-            m, R, d, ux, uy, uz = _contact(pos, rad, ids, i, j)
+            m, d, ux, uy, uz, f, s = _contact(pos, rad, ids, i, j, k_r)
             if not branchless and m == 0:
                 continue
-            inv_R = 1.0 / R
-            f = m * repulsion(k_r, d, inv_R)
             fx += f * ux
             fy += f * uy
             fz += f * uz
-            l += m * 2.0 * k_r * inv_R
+            l += s
             c_index[c] = j  # written always, kept (c advances) only for a contact
             c_geo[c, 0] = d
             c_geo[c, 1] = ux
@@ -140,18 +143,15 @@ def repulsion_half(pos, rad, ids, nl_start, nl_index, k_r, chunks, Fb, lb, cb, b
         for i in range(c * size, min(n, (c + 1) * size)):
             for k in range(nl_start[i], nl_start[i + 1]):
                 j = nl_index[k]
-                m, R, d, ux, uy, uz = _contact(pos, rad, ids, i, j)
+                m, d, ux, uy, uz, f, s = _contact(pos, rad, ids, i, j, k_r)
                 if not branchless and m == 0:
                     continue
-                inv_R = 1.0 / R
-                f = m * repulsion(k_r, d, inv_R)
                 Fb[c, i, 0] += f * ux
                 Fb[c, i, 1] += f * uy
                 Fb[c, i, 2] += f * uz
                 Fb[c, j, 0] -= f * ux
                 Fb[c, j, 1] -= f * uy
                 Fb[c, j, 2] -= f * uz
-                s = m * 2.0 * k_r * inv_R
                 lb[c, i] += s
                 lb[c, j] += s
                 cb[c, i] += m
@@ -318,14 +318,3 @@ def stiffest(lam, drag):
     for i in nb.prange(len(lam)):
         m = max(m, lam[i] / drag[i])
     return m
-
-
-@kernel
-def step_velocity(y, pos, h):
-    """``(y - pos) / h``: the mean velocity over an accepted step."""
-    v = np.empty_like(y)
-    inv = 1.0 / h
-    for i in nb.prange(len(y)):
-        for a in range(3):
-            v[i, a] = (y[i, a] - pos[i, a]) * inv
-    return v

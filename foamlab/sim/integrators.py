@@ -107,19 +107,22 @@ def _ratio(v, r):
 
 
 @kernel
-def _euler(out, y, h, k1):
-    """``out = y + h k1``."""
-    for i in nb.prange(len(out)):
+def step_velocity(y_new, y, h):
+    """``(y_new - y) / h``: the mean velocity over an accepted step."""
+    v = np.empty_like(y_new)
+    inv = 1.0 / h
+    for i in nb.prange(len(y_new)):
         for a in range(3):
-            out[i, a] = y[i, a] + h * k1[i, a]
+            v[i, a] = (y_new[i, a] - y[i, a]) * inv
+    return v
 
 
 def rk_step(f, t, y, h, k1, tab: Tableau):
     """One step of tableau ``tab``: (y_new, error estimate or None, last stage or None)."""
     s = len(tab.c)
-    if s == 1:  # explicit Euler: no stages to store
+    if s == 1:  # explicit Euler: the one stage as a view, nothing to store
         y_new = np.empty_like(y)
-        _euler(y_new, y, h * tab.b[0], k1)
+        _combine(y_new, y, h, np.asarray(tab.b, float), k1[None], 1)
         return y_new, None, None
     ks = np.empty((s,) + y.shape)
     ks[0] = k1

@@ -207,8 +207,9 @@ def _query_uniform(s_idx, s_pos, s_cell, cell_start, dims, h, rmax, skin, slack,
                    count):
     """For each sorted entry a (bubble i = s_idx[a]), the entries within ``r_i + r_j + skin`` in
     the cells (side ``h >= 2 r_max + skin``) within ``r_i + r_max + skin`` of its centre: at most
-    27, and each row of them along x one contiguous run of entries. With ``half`` only the entries after a in sorted order (the rows
-    above its own, and the rest of its own row): each pair once. The test is branch-free (every
+    27, and each row of them along x one contiguous run of entries. With ``half`` only the
+    entries after a in sorted order (the rows above its own, and the rest of its own row): each
+    pair once. The test is branch-free (every
     candidate is written, the count advances on a hit). Float32 with a margin, as in
     :func:`_query` (1e-5 relative, which also covers fastmath's reassociation, plus ``slack`` for
     the rounding of the centres): a superset of the exact list."""

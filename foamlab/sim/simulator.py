@@ -24,7 +24,7 @@ from ..state import FoamState
 from . import accuracy as _accuracy
 from . import events, forces, velocity
 from ._jit import PARALLEL_MIN
-from .integrators import StepControl, advance
+from .integrators import StepControl, advance, step_velocity
 from .neighbours import NeighbourList, spatial_order
 from .objects import compile_surfaces
 
@@ -331,7 +331,7 @@ class Simulator:
             if kept:
                 self.stats["kept_inside"] += int(kept)
                 self.version += 1  # the last stage was evaluated before the correction
-        self._vel = forces.step_velocity(y, self._pos, h)
+        self._vel = step_velocity(y, self._pos, h)
         self._pos = y
         self.t = t
         if "rupture" in self._effects or "sources" in self._effects:
