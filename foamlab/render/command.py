@@ -122,10 +122,7 @@ def run(argv: list[str]) -> int:
             print(f"{args.out}: {params.width}x{params.height}, {params.samples} spp, "
                   f"{state.count} bubbles, {dt:.2f} s", file=sys.stderr)
         return 0
-    except UsageError as e:
-        print(f"{PROG}: error: {e}", file=sys.stderr)
-        return 2
-    except PresetError as e:
+    except (UsageError, PresetError) as e:
         print(f"{PROG}: error: {e}", file=sys.stderr)
         return 2
     except SimulationError as e:

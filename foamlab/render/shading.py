@@ -124,20 +124,19 @@ def _any_perpendicular(x, y, z):
 
 
 @njit(cache=True, _nrt=False)
+def _cross(ax, ay, az, bx, by, bz):
+    return ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx
+
+
+@njit(cache=True, _nrt=False)
 def principal_direction2(ax, ay, az, bx, by, bz, dx, dy, dz):
     """§5.2, two adjacent surfaces: ``d = n_a x n_b / |n_a x n_b|``. When the normals are
     (anti)parallel, ``d = n_a x ray / |...|`` (a direction in the border's plane), else any
     perpendicular of ``n_a``."""
-    x = ay * bz - az * by
-    y = az * bx - ax * bz
-    z = ax * by - ay * bx
-    x, y, z, n = _normalise(x, y, z)
+    x, y, z, n = _normalise(*_cross(ax, ay, az, bx, by, bz))
     if n > 1e-6:
         return x, y, z
-    x = ay * dz - az * dy
-    y = az * dx - ax * dz
-    z = ax * dy - ay * dx
-    x, y, z, n = _normalise(x, y, z)
+    x, y, z, n = _normalise(*_cross(ax, ay, az, dx, dy, dz))
     if n > 1e-6:
         return x, y, z
     return _any_perpendicular(ax, ay, az)
