@@ -94,31 +94,50 @@ BRANCHLESS_MIN = 1000
 
 
 @kernel
-def contact_pass(pos, rad, ids, nl_start, nl_index, k_r, gravity, F, lam, n_nb, c_index, c_geo,
-                 branchless=True):
-    """One pass over the Verlet list: the contacts (``n_nb[i] = |NB_i|``, stored in place in the
-    list's slots ``nl_start[i] .. nl_start[i] + n_nb[i]`` with their ``(d, u_ij)`` in ``c_geo``) and
-    ``F_i = F_g + sum_j F^r_ij``. ``branchless``: see :func:`_contact`."""
+def find_contacts(pos, rad, nl_start, nl_index, n_nb, c_index, branchless=True):
+    """The contacts ``NB_i`` (listed pairs with ``d < r_i + r_j``, §4.1): ``n_nb[i] = |NB_i|``,
+    their indices stored in place in the list's slots ``nl_start[i] .. nl_start[i] + n_nb[i]`` of
+    ``c_index``. Only the squared distance is needed here; :func:`contact_forces` then works on the
+    contacts alone (fewer than half the listed pairs). ``branchless``: see :func:`_contact`."""
     for i in nb.prange(len(rad)):
-        fx, fy, fz = gravity[0], gravity[1], gravity[2]
-        l = 0.0
+        xi, yi, zi, ri = pos[i, 0], pos[i, 1], pos[i, 2], rad[i]
         c = nl_start[i]
         for k in range(nl_start[i], nl_start[i + 1]):
             j = nl_index[k]
+            R = ri + rad[j]
+            dx = xi - pos[j, 0]
+            dy = yi - pos[j, 1]
+            dz = zi - pos[j, 2]
+            touch = dx * dx + dy * dy + dz * dz < R * R
+            if branchless:
+                c_index[c] = j  # written always, kept (c advances) only for a contact
+                c += 1 if touch else 0
+            elif touch:
+                c_index[c] = j
+                c += 1
+        n_nb[i] = c - nl_start[i]
+
+
+@kernel
+def contact_forces(pos, rad, ids, c_start, n_nb, c_index, k_r, k_a, gravity, F, lam):
+    """``F_i = F_g + sum_{j in NB_i} (F^r_ij + F^a_ij)`` over the contacts of
+    :func:`find_contacts` (:func:`repulsion`, and :func:`attraction` when ``k_a > 0``: it needs
+    every neighbour's ``|NB_j|``, hence the separate pass before), and the stiffness bound
+    ``lam_i``."""
+    for i in nb.prange(len(rad)):
+        fx, fy, fz = gravity[0], gravity[1], gravity[2]
+        l = 0.0
+        n_i = n_nb[i]
+        for k in range(c_start[i], c_start[i] + n_i):
+            j = c_index[k]
             m, d, ux, uy, uz, f, s = _contact(pos, rad, ids, i, j, k_r)
-            if not branchless and m == 0:
-                continue
+            if k_a != 0.0:
+                f -= attraction(k_a, n_i, n_nb[j], d, rad[i], rad[j])
+                s += k_a * (1.0 / n_i + 1.0 / n_nb[j]) / min(rad[i], rad[j])
             fx += f * ux
             fy += f * uy
             fz += f * uz
             l += s
-            c_index[c] = j  # written always, kept (c advances) only for a contact
-            c_geo[c, 0] = d
-            c_geo[c, 1] = ux
-            c_geo[c, 2] = uy
-            c_geo[c, 3] = uz
-            c += m
-        n_nb[i] = c - nl_start[i]
         F[i, 0] = fx
         F[i, 1] = fy
         F[i, 2] = fz
@@ -174,25 +193,6 @@ def reduce_chunks(F, lam, n_nb, gravity, Fb, lb, cb):
         F[i, 2] = fz
         lam[i] = l
         n_nb[i] = m
-
-
-@kernel
-def attraction_forces(pos, rad, c_start, n_nb, c_index, c_geo, k_a, F, lam):
-    """Adds ``sum_j F^a_ij`` over the contacts found by :func:`contact_pass`."""
-    for i in nb.prange(len(rad)):
-        fx, fy, fz = 0.0, 0.0, 0.0
-        l = 0.0
-        for k in range(c_start[i], c_start[i] + n_nb[i]):
-            j = c_index[k]
-            f = attraction(k_a, n_nb[i], n_nb[j], c_geo[k, 0], rad[i], rad[j])
-            fx -= f * c_geo[k, 1]
-            fy -= f * c_geo[k, 2]
-            fz -= f * c_geo[k, 3]
-            l += k_a * (1.0 / n_nb[i] + 1.0 / n_nb[j]) / min(rad[i], rad[j])
-        F[i, 0] += fx
-        F[i, 1] += fy
-        F[i, 2] += fz
-        lam[i] += l
 
 
 @kernel

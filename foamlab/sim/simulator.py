@@ -264,11 +264,10 @@ class Simulator:
             self._phase("forces", t0)
             return n_nb, np.zeros(n + 1, np.int64), np.zeros(0, np.int32)
         c_index = np.empty(len(nl.index), np.int32)
-        c_geo = np.empty((len(nl.index), 4))
-        forces.contact_pass(y, rad, self._ids, nl.start, nl.index, f.k_r, g, F, lam,
-                            n_nb, c_index, c_geo, n >= forces.BRANCHLESS_MIN)
-        if "attraction" in self._effects:
-            forces.attraction_forces(y, rad, nl.start, n_nb, c_index, c_geo, f.k_a, F, lam)
+        forces.find_contacts(y, rad, nl.start, nl.index, n_nb, c_index,
+                             n >= forces.BRANCHLESS_MIN)
+        k_a = f.k_a if "attraction" in self._effects else 0.0
+        forces.contact_forces(y, rad, self._ids, nl.start, n_nb, c_index, f.k_r, k_a, g, F, lam)
         self._phase("forces", t0)
         return n_nb, nl.start, c_index
 

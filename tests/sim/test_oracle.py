@@ -35,6 +35,29 @@ def test_velocities_match_reference(seed, k_a, k_v):
     np.testing.assert_allclose(got["velocities"], ref.velocities, rtol=0, atol=1e-8 * scale)
 
 
+@pytest.mark.parametrize("k_a,k_v", [(0.0, 0.0), (0.4, 1.5)])
+def test_large_foam_kernels_match_reference(k_a, k_v):
+    """2,500 bubbles: the parallel, branch-free kernels (PARALLEL_MIN, BRANCHLESS_MIN) and the
+    uniform neighbour grid, which the 300-bubble cases above do not reach."""
+    from foamlab.sim import _jit, forces
+
+    n = 2500
+    assert n >= _jit.PARALLEL_MIN and n >= forces.BRANCHLESS_MIN
+    side = 6.0 * (n / 300) ** (1 / 3)
+    foam = random_foam(n, seed=11, box=side, rmin=0.7, rmax=1.2)
+    objs = [{"kind": "box", "min": [-0.5] * 3, "max": [side + 0.5] * 3, "k_of": 0.2},
+            {"kind": "sphere", "center": [side / 2] * 3, "radius": 2.0, "k_of": 0.3}]
+    sc = scene({"k_a": k_a, "k_v": k_v, "gravity": [0.0, 0.05, -0.3]}, objs, accuracy=TIGHT)
+    sim = Simulator(sc, state=foam)
+    got = sim.evaluate()
+    ref = reference.evaluate(sc, foam.positions, foam.radii, foam.ids, time=0.0)
+    assert got["n_nb"].mean() > 2, "the foam must be dense enough to test contacts"
+    np.testing.assert_array_equal(got["n_nb"], ref.n_nb)
+    np.testing.assert_allclose(got["b"], ref.b, rtol=1e-10, atol=1e-12)
+    scale = np.abs(ref.velocities).max()
+    np.testing.assert_allclose(got["velocities"], ref.velocities, rtol=0, atol=1e-8 * scale)
+
+
 def test_moving_objects_match_reference_at_later_time():
     foam = random_foam(200, seed=5)
     objs = [dict(OBJECTS[1], velocity=[0.5, -0.2, 0.1]), OBJECTS[2]]
