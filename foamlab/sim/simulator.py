@@ -22,6 +22,7 @@ from ..errors import PresetError
 from ..scene import Scene
 from ..state import FoamState
 from . import accuracy as _accuracy
+from .allocator import keep_freed_memory
 from . import events, forces, velocity
 from ._jit import PARALLEL_MIN
 from .integrators import StepControl, advance, step_velocity
@@ -49,6 +50,7 @@ class Simulator:
         if not isinstance(seed, (int, np.integer)) or seed < 0:
             raise ValueError(f"seed: must be a non-negative integer, got {seed!r}")
         self.seed = int(seed)
+        keep_freed_memory()  # a step's work arrays would otherwise fault their pages in anew
         self.rng = np.random.default_rng(self.seed)
         st = scene.initial_state() if state is None else state
         self._pos = st.positions.copy()
