@@ -7,6 +7,8 @@ the same run on the same machine (figures vary by up to 25% between runs; see
 1. per-step cost (ms a step, ns a bubble-step) at each accuracy level, for a foam like anchors.md's;
 2. the same foam stepped by the plain numpy/scipy reference (``foamlab.sim.reference.step``, explicit
    Euler + Jacobi-preconditioned CG to 1e-6), and reference / foamlab (target >= 20x at N = 10,000);
+   2b. at N = 10,000, the reference and foamlab runs over the same simulated time with their
+   errors against a fine solution: what foamlab costs at the reference's accuracy;
 3. scaling: ns a bubble-step at the largest N over that at 3,000 (target <= 1.5);
 4. effects: the step with one effect switched off (or on) at a time, with the phase split;
 5. frame cost of each preset in ``presets/*.json`` at ``balanced`` (target: slide-3000 <= 40 ms);
@@ -292,6 +294,104 @@ def section_reference(rep: Report, sizes, repeats, sim_results):
                "matched ms/step", "ref/matched", "ref/draft", "ref/balanced", "ref/accurate"],
               rows, notes)
     return ratios
+
+
+# 2b: the runs compared at equal simulated time; the fine solution's settings
+EQUAL_T = 0.2
+FINE = {"level": "accurate", "integrator": "heun", "dt": 0.000625, "solver": "cg",
+        "solver_tol": 1e-10, "cg_max_iter": 10_000, "max_move": 1.0, "cfl": 0.0}
+EQUAL_RUNS = (  # (label, accuracy): the levels, the reference's own step, and steps around them
+    ("draft", "draft"),
+    ("balanced", "balanced"),
+    ("accurate", "accurate"),
+    ("the reference's step (euler 0.01, CG 1e-6)", MATCHED),
+    ("euler 0.01, CG 1e-3", dict(MATCHED, solver_tol=1e-3)),
+    ("euler 0.01, CG 1e-2", dict(MATCHED, solver_tol=1e-2)),
+    ("heun 0.02, CG 3e-3", {"level": "balanced", "solver_tol": 3e-3}),
+    ("heun 0.03, CG 1e-3", {"level": "balanced", "dt": 0.03}),
+    ("heun 0.04, CG 1e-3", {"level": "balanced", "dt": 0.04}),
+    ("euler 0.02, CG 1e-3", dict(MATCHED, dt=0.02, solver_tol=1e-3)),
+)
+
+
+def _rms_error(p, ref, mean_r):
+    return float(np.sqrt(((p - ref) ** 2).sum(axis=1).mean()) / mean_r)
+
+
+def section_equal_accuracy(rep: Report, n: int, repeats: int):
+    """2b: the reference and foamlab runs over the same simulated time, each with its position
+    error against a fine solution: what foamlab costs at the reference's accuracy."""
+    from .. import Simulator
+    from ..sim import reference
+
+    scene = foam_scene(n, "balanced")
+    sim = Simulator(scene, seed=0)
+    sim.advance(0.05)  # the relaxed foam of sections 1 and 2
+    st0 = sim.state
+    mean_r = float(st0.radii.mean())
+
+    def foamlab_run(acc, reps):
+        walls = []
+        for _ in range(reps):
+            run = Simulator(foam_scene(n, acc), seed=0, state=st0)
+            t0 = time.perf_counter()
+            out = run.advance(EQUAL_T)
+            walls.append(time.perf_counter() - t0)
+        return out.positions, statistics.median(walls), run.stats
+
+    fine, _, fine_stats = foamlab_run(FINE, 1)
+    coarser, _, _ = foamlab_run(dict(FINE, dt=2 * FINE["dt"]), 1)
+    fine_bound = _rms_error(coarser, fine, mean_r)
+    steps = int(round(EQUAL_T / DT))
+    walls = []
+    for _ in range(max(1, min(repeats, 3))):
+        p = st0.positions.copy()
+        t0 = time.perf_counter()
+        for k in range(steps):
+            p = reference.step(scene, p, st0.radii, st0.ids, st0.time + k * DT, dt=DT)
+        walls.append(time.perf_counter() - t0)
+    ref_wall = statistics.median(walls)
+    ref_err = _rms_error(p, fine, mean_r)
+    rows = [["numpy reference", "euler, dt 0.01, CG 1e-6", ref_wall * 1e3, ref_wall * 1e3 * DT / EQUAL_T,
+             ref_err, 1.0, 1.0, "yes", steps]]
+    best = None
+    for label, acc in EQUAL_RUNS:
+        p, wall, st = foamlab_run(acc, repeats)
+        err = _rms_error(p, fine, mean_r)
+        ok = err <= ref_err
+        a = _accuracy_label(acc)
+        rows.append([f"foamlab {label}", a, wall * 1e3, wall * 1e3 * DT / EQUAL_T, err, err / ref_err,
+                     ref_wall / wall, "yes" if ok else "no", st["steps"]])
+        if ok and (best is None or wall < best[1]):
+            best = (label, wall)
+    notes = [f"N = {n:,}, the relaxed foam of sections 1-2, advanced {EQUAL_T} s by each run; "
+             f"error = RMS position error / mean radius against a fine solution (heun, dt "
+             f"{FINE['dt']}, CG 1e-10), which differs by {fine_bound:.1e} from the same at twice "
+             f"the step. Walls: medians of {repeats} runs (the reference: "
+             f"{max(1, min(repeats, 3))}); ms per 0.01 s = the cost of one reference step's "
+             "worth of simulated time. 'as accurate' = error <= the reference's."]
+    levels = [r for r in rows[1:4] if r[7] == "yes"]
+    if best is not None:
+        notes.append(
+            f"At the reference's accuracy or better over the same simulated time: fastest "
+            f"foamlab run '{best[0]}' {ref_wall / best[1]:.1f}x the reference; of the levels, "
+            + (", ".join(f"{r[0].split()[-1]} {r[6]:.1f}x" for r in levels) or "none")
+            + f" (target >= 20x: {_verdict(ref_wall / best[1], 20, False)}).")
+    rep.table(f"2b. Equal accuracy at N = {n:,}: the same simulated time, error against a fine "
+              "solution", ["run", "settings", "wall ms", "ms per 0.01 s simulated", "rms err (r)",
+                           "err / reference's", "reference wall / wall", "as accurate",
+                           "steps"], rows, notes)
+    return {"reference_error": ref_err, "best": best, "fine_bound": fine_bound,
+            "kept_inside": fine_stats["kept_inside"]}
+
+
+def _accuracy_label(acc) -> str:
+    from ..sim.accuracy import resolve
+
+    a = resolve(acc)
+    tol = "" if a.integrator not in ("rk23", "rk45") else f" tol {a.tol:g} r"
+    step = f"dt {a.dt:g}" if not tol else "adaptive"
+    return f"{a.integrator}, {step}{tol}, {a.solver} {a.solver_tol:g}"
 
 
 def section_scaling(rep: Report, sizes, sim_results):
@@ -718,6 +818,8 @@ def run(argv: list[str]) -> int:
         results = section_steps(rep, a.sizes, a.repeats) if 1 not in a.skip else {}
         if 2 not in a.skip:
             section_reference(rep, a.sizes, a.repeats, results)
+            if EFFECTS_N in a.sizes:
+                section_equal_accuracy(rep, EFFECTS_N, a.repeats)
         if 3 not in a.skip:
             section_scaling(rep, a.sizes, results)
         if 4 not in a.skip:

@@ -281,6 +281,45 @@ def _compact(count, out, start, index):
             index[s + k] = out[i, k]
 
 
+@nb.njit(cache=True)
+def _mirror_starts(count, out, start):
+    """``start`` of the full list whose rows are a half list's (each pair once) plus every bubble
+    that listed the row's bubble."""
+    n = len(count)
+    rc = np.zeros(n, np.int64)
+    for i in range(n):
+        for k in range(count[i]):
+            rc[out[i, k]] += 1
+    start[0] = 0
+    for i in range(n):
+        start[i + 1] = start[i] + count[i] + rc[i]
+
+
+@kernel
+def _mirror_fill(count, out, start, index):
+    """Each row of the full list: its own half-list entries, then (:func:`_mirror_reverse`) the
+    bubbles that listed it."""
+    for i in nb.prange(len(count)):
+        s = start[i]
+        for k in range(count[i]):
+            index[s + k] = out[i, k]
+
+
+@nb.njit(cache=True)
+def _mirror_reverse(count, out, start, index):
+    """Appends i to the row of every j that i lists, in the order of i (serial: rows are written
+    from anywhere; deterministic)."""
+    n = len(count)
+    fill = np.empty(n, np.int64)
+    for i in range(n):
+        fill[i] = start[i] + count[i]
+    for i in range(n):
+        for k in range(count[i]):
+            j = out[i, k]
+            index[fill[j]] = i
+            fill[j] += 1
+
+
 @kernel
 def max_displacement_ratio(pos, ref, half_skin):
     """max_i |(p_i - ref_i) - c| / (skin / 2), with c the mean displacement.
@@ -428,13 +467,15 @@ class NeighbourList:
         s_cell = np.empty((n, 3), np.int32)
         _sort_by_cell(pos, rad, origin, 1.0 / h, dims, cell_start, s_idx, s_pos, s_cell)
         slack = _rounding_slack(extent + float(np.max(dims)) * h)  # |centre - origin| bound
+        # a full list is the half list mirrored: the half query visits half the cells
         self._finish(n, lambda out, count: _query_uniform(
-            s_idx, s_pos, s_cell, cell_start, dims, h, rmax, self.skin, slack, self.half, out,
-            count))
+            s_idx, s_pos, s_cell, cell_start, dims, h, rmax, self.skin, slack, True, out,
+            count), mirror=not self.half)
 
-    def _finish(self, n, query):
+    def _finish(self, n, query, mirror=False):
         """Run ``query(out, count)`` with room for ``self._cap - 1`` neighbours a bubble (again
-        with more room if some bubble had more), then compact into CSR."""
+        with more room if some bubble had more), then compact into CSR; ``mirror``: the query
+        gave a half list, the CSR is the full one (each pair from both sides)."""
         count = np.empty(n, np.int64)
         while True:
             out = self._out
@@ -446,9 +487,15 @@ class NeighbourList:
                 break
             self._cap = most + 8
         start = np.zeros(n + 1, np.int64)
-        np.cumsum(count, out=start[1:])
-        index = np.empty(int(start[-1]), np.int32)
-        _compact(count, out, start, index)
+        if mirror:
+            _mirror_starts(count, out, start)
+            index = np.empty(int(start[-1]), np.int32)
+            _mirror_fill(count, out, start, index)
+            _mirror_reverse(count, out, start, index)
+        else:
+            np.cumsum(count, out=start[1:])
+            index = np.empty(int(start[-1]), np.int32)
+            _compact(count, out, start, index)
         if most < self._cap // 3 and self._cap > 32:
             self._cap = max(32, 2 * most)
         self.start, self.index = start, index

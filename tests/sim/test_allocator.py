@@ -11,16 +11,16 @@ pytestmark = pytest.mark.skipif(
     reason="the thresholds are glibc's")
 
 # Minor page faults a step of the 10,000-bubble benchmark foam at draft (its arrays are over
-# glibc's default 128 KiB mmap threshold), after a warm-up; printed with whether the thresholds
+# glibc's default 128 KiB mmap threshold), in a second 0.4 s window; printed with whether the thresholds
 # were applied.
 STEPS = """
 import resource, foamlab
 from foamlab.bench.sim import foam_scene
 from foamlab.sim import allocator
 sim = foamlab.Simulator(foam_scene(10_000, "draft"))
-sim.advance(0.1)
-f0, s0 = resource.getrusage(resource.RUSAGE_SELF).ru_minflt, sim.stats["steps"]
-sim.advance(0.4)
+for window in range(2):  # the first compiles what a cold cache lacks (rebuilds, checks)
+    f0, s0 = resource.getrusage(resource.RUSAGE_SELF).ru_minflt, sim.stats["steps"]
+    sim.advance(0.4)
 steps = sim.stats["steps"] - s0
 print(allocator.keep_freed_memory(), (resource.getrusage(resource.RUSAGE_SELF).ru_minflt - f0) / steps)
 """
