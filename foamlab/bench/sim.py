@@ -352,9 +352,10 @@ def section_equal_accuracy(rep: Report, n: int, repeats: int):
         walls.append(time.perf_counter() - t0)
     ref_wall = statistics.median(walls)
     ref_err = _rms_error(p, fine, mean_r)
+    ref_p = p
     rows = [["numpy reference", "euler, dt 0.01, CG 1e-6", ref_wall * 1e3, ref_wall * 1e3 * DT / EQUAL_T,
              ref_err, 1.0, 1.0, "yes", steps]]
-    best = None
+    best, errors, same_step = None, {}, math.nan
     for label, acc in EQUAL_RUNS:
         p, wall, st = foamlab_run(acc, repeats)
         err = _rms_error(p, fine, mean_r)
@@ -364,6 +365,9 @@ def section_equal_accuracy(rep: Report, n: int, repeats: int):
                      ref_wall / wall, "yes" if ok else "no", st["steps"]])
         if ok and (best is None or wall < best[1]):
             best = (label, wall)
+        errors[label] = err
+        if acc is MATCHED:  # the same method as the reference: the same trajectory
+            same_step = _rms_error(p, ref_p, mean_r)
     notes = [f"N = {n:,}, the relaxed foam of sections 1-2, advanced {EQUAL_T} s by each run; "
              f"error = RMS position error / mean radius against a fine solution (heun, dt "
              f"{FINE['dt']}, CG 1e-10), which differs by {fine_bound:.1e} from the same at twice "
@@ -381,7 +385,8 @@ def section_equal_accuracy(rep: Report, n: int, repeats: int):
               "solution", ["run", "settings", "wall ms", "ms per 0.01 s simulated", "rms err (r)",
                            "err / reference's", "reference wall / wall", "as accurate",
                            "steps"], rows, notes)
-    return {"reference_error": ref_err, "best": best, "fine_bound": fine_bound,
+    return {"reference_error": ref_err, "errors": errors, "best": best,
+            "fine_bound": fine_bound, "same_step_difference": same_step,
             "kept_inside": fine_stats["kept_inside"]}
 
 
