@@ -121,6 +121,10 @@ def settings(cfg) -> list[tuple[str, str, dict]]:
         out.append(("skin", f"skin={skin:g}", {**BASE, **SOLVER_STEP, "skin": skin}))
     for level in ("draft", "balanced", "accurate"):
         out.append(("level", level, level))
+    # the levels' own solver tolerance against a tighter and a looser one (foamlab.sim.accuracy)
+    for level, tols in (("balanced", (1e-3, 1e-2)), ("accurate", (1e-8, 1e-6))):
+        for tol in tols:
+            out.append(("level", f"{level}, CG {tol:g}", {"level": level, "solver_tol": tol}))
     return out
 
 

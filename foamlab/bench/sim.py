@@ -307,9 +307,9 @@ EQUAL_RUNS = (  # (label, accuracy): the levels, the reference's own step, and s
     ("the reference's step (euler 0.01, CG 1e-6)", MATCHED),
     ("euler 0.01, CG 1e-3", dict(MATCHED, solver_tol=1e-3)),
     ("euler 0.01, CG 1e-2", dict(MATCHED, solver_tol=1e-2)),
-    ("heun 0.02, CG 3e-3", {"level": "balanced", "solver_tol": 3e-3}),
-    ("heun 0.03, CG 1e-3", {"level": "balanced", "dt": 0.03}),
-    ("heun 0.04, CG 1e-3", {"level": "balanced", "dt": 0.04}),
+    ("heun 0.02, CG 1e-3", {"level": "balanced", "solver_tol": 1e-3}),
+    ("heun 0.03, CG 3e-3", {"level": "balanced", "dt": 0.03, "solver_tol": 3e-3}),
+    ("heun 0.04, CG 3e-3", {"level": "balanced", "dt": 0.04, "solver_tol": 3e-3}),
     ("euler 0.02, CG 1e-3", dict(MATCHED, dt=0.02, solver_tol=1e-3)),
 )
 

@@ -3,8 +3,14 @@
 | level    | integrator | step                    | velocity solver           | skin   | max move |
 |----------|------------|-------------------------|---------------------------|--------|----------|
 | draft    | euler      | dt 1/25 s, cfl 0.9      | CG to 1e-2, warm          | 0.5 r  | 0.3 r    |
-| balanced | heun       | dt 1/50 s, cfl 0.8      | CG to 1e-3                | 0.5 r  | 0.25 r   |
-| accurate | rk23       | tol 1e-4 r (adaptive)   | CG to 1e-8                | 0.4 r  | 0.05 r   |
+| balanced | heun       | dt 1/50 s, cfl 0.8      | CG to 3e-3                | 0.5 r  | 0.25 r   |
+| accurate | rk23       | tol 1e-4 r (adaptive)   | CG to 1e-7                | 0.4 r  | 0.05 r   |
+
+The solver tolerances are the loosest that leave a level's error where it was: measured on the
+accuracy study's three scenes (slide, jammed, dry; 0.3 s against rk45 at tol 1e-8), balanced with
+CG to 3e-3 instead of 1e-3 had the same position error (-4 % to +0.6 %) at 0.85-0.90 x the time (CG
+to 1e-2: 1.3 to 2 x the error), and accurate with CG to 1e-7 instead of 1e-8 the same error (to 4
+digits) at 0.86-0.89 x the time (1e-6: up to 3 % more error). docs/accuracy.md has the sweeps.
 
 Warm-started Jacobi sweeps (``"solver": "jacobi"``) are cheaper per solve but converge slowly on
 a viscous foam (``k_v >> k_air``): ``bench accuracy`` measured 4 sweeps at 40x the error of CG to
@@ -42,8 +48,8 @@ class Accuracy:
 
 LEVELS = {
     "draft": Accuracy("draft", "euler", 0.04, 1e-2, "cg", 1e-2, 4, 200, 0.5, 0.3, 0.9),
-    "balanced": Accuracy("balanced", "heun", 0.02, 1e-3, "cg", 1e-3, 8, 500, 0.5, 0.25, 0.8),
-    "accurate": Accuracy("accurate", "rk23", 0.002, 1e-4, "cg", 1e-8, 20, 2000, 0.4, 0.05, 0.5),
+    "balanced": Accuracy("balanced", "heun", 0.02, 1e-3, "cg", 3e-3, 8, 500, 0.5, 0.25, 0.8),
+    "accurate": Accuracy("accurate", "rk23", 0.002, 1e-4, "cg", 1e-7, 20, 2000, 0.4, 0.05, 0.5),
 }
 
 
