@@ -10,7 +10,9 @@ The solver tolerances are the loosest that leave a level's error where it was: m
 accuracy study's three scenes (slide, jammed, dry; 0.3 s against rk45 at tol 1e-8), balanced with
 CG to 3e-3 instead of 1e-3 had the same position error (-4 % to +0.6 %) at 0.85-0.90 x the time (CG
 to 1e-2: 1.3 to 2 x the error), and accurate with CG to 1e-7 instead of 1e-8 the same error (to 4
-digits) at 0.86-0.89 x the time (1e-6: up to 3 % more error). docs/accuracy.md has the sweeps.
+digits) at 0.86-0.89 x the time (1e-6: up to 3 % more error). docs/accuracy.md has the sweeps
+(rows "balanced, CG ..." and "accurate, CG ..."); in its dry scene Heun's step error dominates and
+CG to 1e-2 would do as well, in slide it doubles the error.
 
 Warm-started Jacobi sweeps (``"solver": "jacobi"``) are cheaper per solve but converge slowly on
 a viscous foam (``k_v >> k_air``): ``bench accuracy`` measured 4 sweeps at 40x the error of CG to
