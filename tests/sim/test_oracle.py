@@ -18,21 +18,27 @@ OBJECTS = [
 TIGHT = {"level": "accurate", "solver": "cg", "solver_tol": 1e-12, "cg_max_iter": 5000}
 
 
-@pytest.mark.parametrize("seed", [0, 1, 2])
-@pytest.mark.parametrize("k_a,k_v", [(0.0, 0.0), (0.4, 0.0), (0.0, 1.5), (0.4, 1.5)])
-def test_velocities_match_reference(seed, k_a, k_v):
-    foam = random_foam(300, seed=seed)
-    sc = scene({"k_a": k_a, "k_v": k_v, "gravity": [0.0, 0.05, -0.3]}, OBJECTS, accuracy=TIGHT)
-    sim = Simulator(sc, state=foam)
-    got = sim.evaluate()
+def _matches_reference(sc, foam):
+    """The simulator's §4.4 quantities at ``foam`` against the numpy reference's; returns the
+    contact counts."""
+    got = Simulator(sc, state=foam).evaluate()
     ref = reference.evaluate(sc, foam.positions, foam.radii, foam.ids, time=0.0)
-    assert got["n_nb"].sum() > 300, "the foam must be dense enough to test contacts"
     np.testing.assert_array_equal(got["n_nb"], ref.n_nb)
     np.testing.assert_array_equal(got["n_obj"], ref.n_obj)
     np.testing.assert_allclose(got["b"], ref.b, rtol=1e-10, atol=1e-12)
     np.testing.assert_allclose(got["drag"], ref.kof + sc.foam.k_air, rtol=1e-12)
     scale = np.abs(ref.velocities).max()
     np.testing.assert_allclose(got["velocities"], ref.velocities, rtol=0, atol=1e-8 * scale)
+    return got["n_nb"]
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+@pytest.mark.parametrize("k_a,k_v", [(0.0, 0.0), (0.4, 0.0), (0.0, 1.5), (0.4, 1.5)])
+def test_velocities_match_reference(seed, k_a, k_v):
+    foam = random_foam(300, seed=seed)
+    sc = scene({"k_a": k_a, "k_v": k_v, "gravity": [0.0, 0.05, -0.3]}, OBJECTS, accuracy=TIGHT)
+    n_nb = _matches_reference(sc, foam)
+    assert n_nb.sum() > 300, "the foam must be dense enough to test contacts"
 
 
 @pytest.mark.parametrize("k_a,k_v", [(0.0, 0.0), (0.4, 1.5)])
@@ -48,14 +54,8 @@ def test_large_foam_kernels_match_reference(k_a, k_v):
     objs = [{"kind": "box", "min": [-0.5] * 3, "max": [side + 0.5] * 3, "k_of": 0.2},
             {"kind": "sphere", "center": [side / 2] * 3, "radius": 2.0, "k_of": 0.3}]
     sc = scene({"k_a": k_a, "k_v": k_v, "gravity": [0.0, 0.05, -0.3]}, objs, accuracy=TIGHT)
-    sim = Simulator(sc, state=foam)
-    got = sim.evaluate()
-    ref = reference.evaluate(sc, foam.positions, foam.radii, foam.ids, time=0.0)
-    assert got["n_nb"].mean() > 2, "the foam must be dense enough to test contacts"
-    np.testing.assert_array_equal(got["n_nb"], ref.n_nb)
-    np.testing.assert_allclose(got["b"], ref.b, rtol=1e-10, atol=1e-12)
-    scale = np.abs(ref.velocities).max()
-    np.testing.assert_allclose(got["velocities"], ref.velocities, rtol=0, atol=1e-8 * scale)
+    n_nb = _matches_reference(sc, foam)
+    assert n_nb.mean() > 2, "the foam must be dense enough to test contacts"
 
 
 def test_moving_objects_match_reference_at_later_time():
