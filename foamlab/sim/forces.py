@@ -196,9 +196,10 @@ def reduce_chunks(F, lam, n_nb, gravity, Fb, lb, cb):
 
 
 @kernel
-def object_forces(pos, rad, n_nb, kind, geom, coef, svel, F, kof, g, n_obj, lam):
-    """Adds the object repulsion and attraction of every touching surface (s < r) and sets the
-    friction terms ``kof_i = mean k_of`` and ``g_i = mean k_of w`` over the touching surfaces."""
+def object_forces(pos, rad, n_nb, kind, geom, coef, svel, F, D, n_obj, lam):
+    """Adds the object repulsion and attraction of every touching surface (s < r), and the
+    friction terms of §4.2 over the touching surfaces: ``g_i = mean k_of w`` (the surfaces'
+    velocities ``w``) into ``F`` and ``kof_i = mean k_of`` into the drag ``D``."""
     for i in nb.prange(len(rad)):
         x, y, z, r = pos[i, 0], pos[i, 1], pos[i, 2], rad[i]
         touching = 0
@@ -207,10 +208,6 @@ def object_forces(pos, rad, n_nb, kind, geom, coef, svel, F, kof, g, n_obj, lam)
             if s < r:
                 touching += 1
         n_obj[i] = touching
-        kof[i] = 0.0
-        g[i, 0] = 0.0
-        g[i, 1] = 0.0
-        g[i, 2] = 0.0
         if touching == 0:
             continue
         contacts = n_nb[i] + touching
@@ -232,13 +229,10 @@ def object_forces(pos, rad, n_nb, kind, geom, coef, svel, F, kof, g, n_obj, lam)
             gx += coef[k, 2] * svel[k, 0]
             gy += coef[k, 2] * svel[k, 1]
             gz += coef[k, 2] * svel[k, 2]
-        F[i, 0] += fx
-        F[i, 1] += fy
-        F[i, 2] += fz
-        kof[i] = ko / touching
-        g[i, 0] = gx / touching
-        g[i, 1] = gy / touching
-        g[i, 2] = gz / touching
+        F[i, 0] += fx + gx / touching
+        F[i, 1] += fy + gy / touching
+        F[i, 2] += fz + gz / touching
+        D[i] += ko / touching
         lam[i] += l
 
 
@@ -312,9 +306,12 @@ def object_energy(pos, rad, kind, geom, coef):
 
 
 @kernel
-def stiffest(lam, drag):
-    """``max_i lam_i / drag_i``: the stable explicit step is ``2 /`` this."""
+def stiffest(lam, D, n_nb, k_v):
+    """``max_i lam_i / (D_i + k_v [|NB_i| > 0])``, the stiffness over the drag each bubble feels
+    (air, friction, and viscosity when it has neighbours): the stable explicit step is ``2 /``
+    this."""
     m = 0.0
     for i in nb.prange(len(lam)):
-        m = max(m, lam[i] / drag[i])
+        drag = D[i] + (k_v if n_nb[i] > 0 else 0.0)
+        m = max(m, lam[i] / drag)
     return m

@@ -220,9 +220,10 @@ class Simulator:
         D[:] = self._scene.foam.k_air
         contacts = self._bubble_forces(y, F, lam)
         n_obj = self._object_forces(t, y, contacts[0], F, D, lam)
-        v, drag = self._solve_velocities(F, D, contacts)
+        v = self._solve_velocities(F, D, contacts)
         self._last_eval = (F, D, contacts[0], n_obj)
-        lmax = forces.stiffest(lam, drag) if n else 0.0
+        k_v = self._scene.foam.k_v if "viscosity" in self._effects else 0.0
+        lmax = forces.stiffest(lam, D, contacts[0], k_v) if n else 0.0
         self.stable_dt = 2.0 / lmax if lmax > 0 else math.inf
         self.stats["stable_dt"] = self.stable_dt
         return v
@@ -281,19 +282,15 @@ class Simulator:
             return np.zeros(n, np.int32)
         t0 = time.perf_counter()
         s = self._surf
-        kof = np.empty(n)
-        gf = np.empty((n, 3))
         n_obj = np.empty(n, np.int32)
         forces.object_forces(y, self._rad, n_nb, s.kind, s.at(t), s.coef, s.velocity,
-                             F, kof, gf, n_obj, lam)
-        F += gf
-        D += kof
+                             F, D, n_obj, lam)
         self._phase("objects", t0)
         return n_obj
 
     def _solve_velocities(self, b, D, contacts):
         """§4.4: explicit when ``k_v = 0``, else Jacobi or CG warm-started from the last solution.
-        Returns the velocities and the drag each bubble feels (for the stable step)."""
+        Returns the velocities."""
         t0 = time.perf_counter()
         n_nb, c_start, c_index = contacts
         n = len(D)
@@ -309,14 +306,12 @@ class Simulator:
             self.stats["solver_iterations"] = it
             self.stats["solver_iterations_total"] += it
             self.stats["residual"] = res
-            drag = D + k_v * (n_nb > 0)
         else:
             v = np.empty((n, 3))
             velocity.explicit_velocities(b, D, v)
-            drag = D
         self._v_last = v
         self._phase("velocity", t0)
-        return v, drag
+        return v
 
     def _vel_guess(self, n):
         """The solver's start: the last solution (extrapolating from the two last solves in time
