@@ -25,11 +25,13 @@ def repulsion(k_r, d, inv_R):
 
 
 @nb.njit(cache=True, inline="always")
-def attraction(k_a, n_i, n_j, d, r_i, r_j):
+def attraction(k_a, inv_n_i, inv_n_j, d, r_max, inv_r_min):
     """§4.1: ``F^a_ij = k_a c_nb c_dist (p_j - p_i)/d``, ``c_nb = (1/|NB_i| + 1/|NB_j|)/2``,
-    ``c_dist = (d - max r)/min r``; returns its size along ``-u_ij`` (negative pushes apart)."""
-    c_nb = 0.5 * (1.0 / n_i + 1.0 / n_j)
-    return k_a * c_nb * (d - max(r_i, r_j)) / min(r_i, r_j)
+    ``c_dist = (d - max r)/min r``; returns its size along ``-u_ij`` (negative pushes apart).
+    Takes the reciprocals ``1/|NB_i|``, ``1/|NB_j|`` and ``1/min r``, which are per bubble (the
+    kernel looks them up instead of dividing for every contact)."""
+    c_nb = 0.5 * (inv_n_i + inv_n_j)
+    return k_a * c_nb * (d - r_max) * inv_r_min
 
 
 @nb.njit(cache=True, inline="always")
@@ -94,11 +96,12 @@ BRANCHLESS_MIN = 1000
 
 
 @kernel
-def find_contacts(pos, rad, nl_start, nl_index, n_nb, c_index, branchless=True):
-    """The contacts ``NB_i`` (listed pairs with ``d < r_i + r_j``, §4.1): ``n_nb[i] = |NB_i|``,
-    their indices stored in place in the list's slots ``nl_start[i] .. nl_start[i] + n_nb[i]`` of
-    ``c_index``. Only the squared distance is needed here; :func:`contact_forces` then works on the
-    contacts alone (fewer than half the listed pairs). ``branchless``: see :func:`_contact`."""
+def find_contacts(pos, rad, nl_start, nl_index, n_nb, inv_n, c_index, branchless=True):
+    """The contacts ``NB_i`` (listed pairs with ``d < r_i + r_j``, §4.1): ``n_nb[i] = |NB_i|``
+    (and ``inv_n[i] = 1 / |NB_i|``, 0 without contacts), their indices stored in place in the
+    list's slots ``nl_start[i] .. nl_start[i] + n_nb[i]`` of ``c_index``. Only the squared
+    distance is needed here; :func:`contact_forces` then works on the contacts alone (fewer than
+    half the listed pairs). ``branchless``: see :func:`_contact`."""
     for i in nb.prange(len(rad)):
         xi, yi, zi, ri = pos[i, 0], pos[i, 1], pos[i, 2], rad[i]
         c = nl_start[i]
@@ -115,25 +118,28 @@ def find_contacts(pos, rad, nl_start, nl_index, n_nb, c_index, branchless=True):
             elif touch:
                 c_index[c] = j
                 c += 1
-        n_nb[i] = c - nl_start[i]
+        m = c - nl_start[i]
+        n_nb[i] = m
+        inv_n[i] = 1.0 / m if m > 0 else 0.0
 
 
 @kernel
-def contact_forces(pos, rad, ids, c_start, n_nb, c_index, k_r, k_a, gravity, F, lam):
+def contact_forces(pos, rad, inv_r, ids, c_start, n_nb, inv_n, c_index, k_r, k_a, gravity, F,
+                   lam):
     """``F_i = F_g + sum_{j in NB_i} (F^r_ij + F^a_ij)`` over the contacts of
     :func:`find_contacts` (:func:`repulsion`, and :func:`attraction` when ``k_a > 0``: it needs
     every neighbour's ``|NB_j|``, hence the separate pass before), and the stiffness bound
-    ``lam_i``."""
+    ``lam_i``. ``inv_r``, ``inv_n``: per-bubble ``1 / r`` and ``1 / |NB|``."""
     for i in nb.prange(len(rad)):
         fx, fy, fz = gravity[0], gravity[1], gravity[2]
         l = 0.0
-        n_i = n_nb[i]
-        for k in range(c_start[i], c_start[i] + n_i):
+        for k in range(c_start[i], c_start[i] + n_nb[i]):
             j = c_index[k]
             m, d, ux, uy, uz, f, s = _contact(pos, rad, ids, i, j, k_r)
             if k_a != 0.0:
-                f -= attraction(k_a, n_i, n_nb[j], d, rad[i], rad[j])
-                s += k_a * (1.0 / n_i + 1.0 / n_nb[j]) / min(rad[i], rad[j])
+                inv_r_min = max(inv_r[i], inv_r[j])
+                f -= attraction(k_a, inv_n[i], inv_n[j], d, max(rad[i], rad[j]), inv_r_min)
+                s += k_a * (inv_n[i] + inv_n[j]) * inv_r_min
             fx += f * ux
             fy += f * uy
             fz += f * uz

@@ -267,10 +267,13 @@ class Simulator:
             self._phase("forces", t0)
             return n_nb, np.zeros(n + 1, np.int64), np.zeros(0, np.int32)
         c_index = np.empty(len(nl.index), np.int32)
-        forces.find_contacts(y, rad, nl.start, nl.index, n_nb, c_index,
+        inv_n = self._buffer("inv_n", (n,))
+        forces.find_contacts(y, rad, nl.start, nl.index, n_nb, inv_n, c_index,
                              n >= forces.BRANCHLESS_MIN)
         k_a = f.k_a if "attraction" in self._effects else 0.0
-        forces.contact_forces(y, rad, self._ids, nl.start, n_nb, c_index, f.k_r, k_a, g, F, lam)
+        inv_r = np.reciprocal(rad, out=self._buffer("inv_r", (n,)))
+        forces.contact_forces(y, rad, inv_r, self._ids, nl.start, n_nb, inv_n, c_index, f.k_r,
+                              k_a, g, F, lam)
         self._phase("forces", t0)
         return n_nb, nl.start, c_index
 
