@@ -117,6 +117,7 @@ def time_simulator(scene: Scene, repeats: int, steps: int, warmup_s: float = 0.0
               for p in st["phase_seconds"]}
     phases["other"] = wall_total * 1e3 / total_steps - sum(phases.values())
     return {"ms_step": statistics.median(per_step) * 1e3, "ms_step_min": min(per_step) * 1e3,
+            "ms_step_mean": wall_total * 1e3 / total_steps,
             "steps": statistics.mean(steps_taken), "rejected": statistics.mean(rejected),
             "rebuilds": (st["neighbour_rebuilds"] - b0) / total_steps,
             "phases": phases, "effects": list(st.get("effects", [])),
@@ -242,20 +243,24 @@ def section_steps(rep: Report, sizes, repeats):
             results[(n, level)] = res
             ns = res["ms_step"] * 1e6 / n
             ph = res["phases"]
-            rows.append([n, level, res["ms_step"], res["ms_step_min"], ns, res["steps"],
+            rows.append([n, level, res["ms_step"], res["ms_step_min"], res["ms_step_mean"], ns,
+                         res["steps"],
                          res["rejected"],
                          res["rebuilds"], ph.get("neighbours", 0.0),
                          ph.get("forces", 0.0) + ph.get("objects", 0.0), ph.get("velocity", 0.0)])
             res.pop("sim")
     rep.table("1. Per-step cost (foamlab)",
-              ["N", "level", "ms/step", "min ms/step", "ns/bubble-step", "steps/repeat",
+              ["N", "level", "ms/step", "min ms/step", "mean ms/step", "ns/bubble-step",
+               "steps/repeat",
                "rejected/repeat",
                "rebuilds/step", "neighbours ms", "forces+objects ms", "velocity ms"],
               rows, [f"Median over {repeats} repeats after a 0.05 s warm-up (every kernel loaded "
                      "beforehand); per step = wall / "
                      "accepted steps (rejected steps' cost included). Phases from "
                      "sim.stats['phase_seconds'], ms a step. min = the least disturbed repeat "
-                     "(other processes on the machine inflate the median)."])
+                     "(other processes on the machine inflate the median); mean = all repeats' "
+                     "wall over all their steps (neighbour builds amortised: a short repeat "
+                     "holds one or none)."])
     return results
 
 
