@@ -98,3 +98,16 @@ def test_overfilled_container_keeps_every_centre_inside():
     p = sim.state.positions
     assert np.all(np.isfinite(p)) and np.all(p >= 0) and np.all(p <= 4)
     assert sim.stats["kept_inside"] > 0  # the correction did act
+
+
+@pytest.mark.parametrize("k_a,k_v", [(0.0, 0.0), (0.0, 0.5), (0.5, 0.5), (0.5, 0.0)])
+def test_stable_step_of_an_overlapping_pair(k_a, k_v):
+    """The explicit stability limit the step control uses, ``2 / max_i (lam_i / drag_i)``: for two
+    touching bubbles of radius 1 the stiffness is ``2 k_r / R`` (repulsion) plus
+    ``k_a (1/|NB_i| + 1/|NB_j|) / min r`` (attraction), the drag ``k_air`` plus ``k_v`` (a
+    bubble with a neighbour, §4.4)."""
+    k_r, k_air = 2.0, 0.1
+    sim = Simulator(scene({"k_r": k_r, "k_a": k_a, "k_v": k_v, "k_air": k_air}), state=pair(1.5))
+    sim.evaluate()
+    lam = 2 * k_r / 2.0 + k_a * (1 + 1) / 1.0
+    assert sim.stats["stable_dt"] == pytest.approx(2.0 / (lam / (k_air + k_v)), rel=1e-12)
