@@ -173,7 +173,7 @@ class AccuracySettings(_Strict):
     integrator: Optional[Literal["euler", "heun", "rk23", "rk45"]] = None
     dt: Optional[Positive] = None
     tol: Optional[Positive] = None
-    solver: Optional[Literal["jacobi", "cg"]] = None
+    solver: Optional[Literal["jacobi", "cg", "chebyshev"]] = None
     solver_tol: Optional[Positive] = None
     jacobi_sweeps: Optional[Annotated[int, Meta(ge=1, le=1000)]] = None
     cg_max_iter: Optional[Annotated[int, Meta(ge=1, le=100000)]] = None
@@ -338,7 +338,7 @@ _CHOICES = {
     "accuracy": ("draft", "balanced", "accurate", "or an object of settings"),
     "level": ("draft", "balanced", "accurate"),
     "integrator": ("euler", "heun", "rk23", "rk45"),
-    "solver": ("jacobi", "cg"),
+    "solver": ("jacobi", "cg", "chebyshev"),
 }
 
 

@@ -5,7 +5,7 @@ Simulation study (§4.4 time integration of the massless velocities, §4.1-§4.3
 simulated time with
 
 - every integrator (``euler``, ``heun`` over step sizes ``dt``; ``rk23``, ``rk45`` over tolerances),
-- every velocity solver setting (Jacobi sweeps, CG tolerances) at one fixed integrator,
+- every velocity solver setting (Jacobi sweeps, CG and Chebyshev tolerances) at one fixed integrator,
 - several neighbour skins (the skin changes only the cost: the contacts found are exact),
 - the three named levels as they ship,
 
@@ -114,9 +114,10 @@ def settings(cfg) -> list[tuple[str, str, dict]]:
     for sw in cfg["sweeps"]:
         out.append(("jacobi", f"sweeps={sw}", {**BASE, **SOLVER_STEP, "solver": "jacobi",
                                                "jacobi_sweeps": sw}))
-    for tol in cfg["cg_tols"]:
-        out.append(("cg", f"solver_tol={tol:g}", {**BASE, **SOLVER_STEP, "solver": "cg",
-                                                  "solver_tol": tol}))
+    for solver in ("cg", "chebyshev"):
+        for tol in cfg["cg_tols"]:
+            out.append((solver, f"solver_tol={tol:g}", {**BASE, **SOLVER_STEP, "solver": solver,
+                                                        "solver_tol": tol}))
     for skin in cfg["skins"]:
         out.append(("skin", f"skin={skin:g}", {**BASE, **SOLVER_STEP, "skin": skin}))
     for level in ("draft", "balanced", "accurate"):
@@ -125,6 +126,7 @@ def settings(cfg) -> list[tuple[str, str, dict]]:
     for level, tols in (("balanced", (1e-3, 1e-2)), ("accurate", (1e-8, 1e-6))):
         for tol in tols:
             out.append(("level", f"{level}, CG {tol:g}", {"level": level, "solver_tol": tol}))
+    out.append(("level", "accurate, Chebyshev", {"level": "accurate", "solver": "chebyshev"}))
     return out
 
 
@@ -187,7 +189,7 @@ def measure(scene, accuracy, seconds, repeats):
 def warm_up(scene):
     """Compile every kernel path (each integrator and solver) before anything is timed."""
     for integ, extra in (("euler", {"dt": 0.01}), ("rk45", {"tol": 1e-2})):
-        for solver in ("jacobi", "cg"):
+        for solver in ("jacobi", "cg", "chebyshev"):
             run_once(scene, {**BASE, "integrator": integ, "solver": solver, **extra}, 0.02)
 
 
@@ -412,6 +414,9 @@ def write_markdown(path, cfg, results, refs, render_rows, render_info, orders, w
             [[r["method"], r["setting"], r["wall_s"], r["steps"], r["rejected"], r["rms_err"],
               r["residual"], r["overlap"], r["d_overlap"], r["contacts"], r["d_contacts"],
               "★" if r["pareto"] else ""] for r in rows]))
+    if not render_rows:  # --no-render
+        _atomic_text(path, "\n".join(parts))
+        return
     parts.append("## Renderer: samples per pixel and image size\n")
     ri = render_info
     parts.append(f"`slide` after 1 s ({ri['n']} bubbles). Reference: {ri['size']} at "
@@ -458,7 +463,7 @@ def write_charts(out, results, refs, render_rows) -> bool:
     names = list(refs)
     fig, axes = plt.subplots(1, len(names), figsize=(5.2 * len(names), 4.6), squeeze=False)
     markers = {"euler": "o", "heun": "s", "rk23": "^", "rk45": "v", "jacobi": "D", "cg": "P",
-               "skin": "x", "level": "*"}
+               "chebyshev": "h", "skin": "x", "level": "*"}
     for ax, name in zip(axes[0], names):
         rows = [r for r in results if r["scene"] == name and math.isfinite(r["rms_err"])
                 and r["rms_err"] > 0]
@@ -486,6 +491,8 @@ def write_charts(out, results, refs, render_rows) -> bool:
     fig.tight_layout()
     _atomic_savefig(fig, os.path.join(out, "img", "accuracy.png"))
     plt.close(fig)
+    if not render_rows:  # --no-render: no render chart (an empty one would say nothing)
+        return True
 
     fig, ax = plt.subplots(figsize=(6, 4.6))
     for size in dict.fromkeys(r["size"] for r in render_rows):
@@ -584,7 +591,8 @@ def run(argv: list[str]) -> int:
     write_markdown(os.path.join(a.out, "accuracy.md"), cfg_used, results, refs, render_rows,
                    render_info, orders, wall_total, (load0[0], load1[0]))
     if write_charts(a.out, results, refs, render_rows):
-        say(f"\nwrote {a.out}/accuracy.csv, accuracy.md, img/accuracy.png, img/accuracy-render.png")
+        say(f"\nwrote {a.out}/accuracy.csv, accuracy.md, img/accuracy.png"
+            + (", img/accuracy-render.png" if render_rows else ""))
     else:
         say(f"\nwrote {a.out}/accuracy.csv and accuracy.md; NOTE: matplotlib is not installed, so "
             "no chart was drawn (pip install 'foamlab[chart]' or matplotlib, then run again)")

@@ -292,7 +292,8 @@ class Simulator:
         return n_obj
 
     def _solve_velocities(self, b, D, contacts):
-        """§4.4: explicit when ``k_v = 0``, else Jacobi or CG warm-started from the last solution.
+        """§4.4: explicit when ``k_v = 0``, else Jacobi, CG or Chebyshev warm-started from the last
+        solution.
         Returns the velocities."""
         t0 = time.perf_counter()
         n_nb, c_start, c_index = contacts
@@ -303,6 +304,9 @@ class Simulator:
             acc = self.accuracy
             if acc.solver == "jacobi":
                 it, res = velocity.jacobi(b, D, n_nb, c_start, c_index, k_v, v, acc.jacobi_sweeps)
+            elif acc.solver == "chebyshev":
+                it, res = velocity.chebyshev(b, D, n_nb, c_start, c_index, k_v, v, acc.solver_tol,
+                                             acc.cg_max_iter)
             else:
                 it, res = velocity.cg(b, D, n_nb, c_start, c_index, k_v, v, acc.solver_tol,
                                       acc.cg_max_iter)

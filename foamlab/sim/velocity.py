@@ -11,6 +11,10 @@ positive definite; one ``A`` serves x, y and z. Solvers, from cheap to accurate:
 - ``explicit``: ``k_v = 0``, no system at all: ``v_i = b_i / D_i``.
 - ``jacobi``: a fixed number of Jacobi sweeps, warm-started from the last velocities.
 - ``cg``: Jacobi-preconditioned conjugate gradients to a relative residual ``solver_tol``.
+- ``chebyshev``: Jacobi-preconditioned Chebyshev iteration to the same residual, on the exact
+  spectral bounds of the Jacobi-scaled matrix (Gershgorin, below): one pass over the contacts an
+  iteration and no dot products between passes, against CG's two; CG needs fewer iterations at
+  loose tolerances, Chebyshev wins at tight ones (docs/performance.md).
 
 The contact graph is given as ``c_start`` (N,), ``n_nb`` (N,) and ``c_index``: the contacts of i are
 ``c_index[c_start[i] : c_start[i] + n_nb[i]]``.
@@ -198,3 +202,103 @@ def cg(b, D, n_nb, c_start, c_index, k_v, v, tol, max_iter):
     """Preconditioned CG from the velocities in ``v`` (updated in place); (iterations, residual)."""
     it, res = _cg(b, D, n_nb, c_start, c_index, k_v, v, tol, max_iter)
     return int(it), float(res)
+
+
+def _chebyshev_impl(b, D, n_nb, c_start, c_index, k_v, x, tol, max_iter):
+    """Jacobi-preconditioned Chebyshev iteration (Saad, Iterative Methods for Sparse Linear
+    Systems, 2nd ed., Algorithm 12.1) on the three columns at once.
+
+    Row i of ``M^-1 A`` has 1 on the diagonal and off-diagonal magnitudes summing to
+    ``q_i = k_v / (k_v + D_i)`` (rows with contacts; 0 without), so by Gershgorin its eigenvalues,
+    which are those of the symmetric ``M^-1/2 A M^-1/2``, lie in ``[1 - q, 1 + q]`` with
+    ``q = max_i q_i < 1``. With ``theta = 1``, ``delta = q``, ``sigma = 1 / q``:
+    ``x += d``, ``r -= A d``, ``rho' = 1 / (2 sigma - rho)``, ``d = rho' rho d + 2 rho' / delta
+    M^-1 r`` -- one pass, ``d`` double-buffered (the neighbours' old ``d`` is read while the new
+    one is written). Stops when every column's ``|r| <= tol |rhs|``, as :func:`cg`."""
+    n = len(D)
+    r = np.empty((n, 3))
+    d = np.empty((n, 3))
+    d_new = np.empty((n, 3))
+    diag = np.empty(n)
+    q = 0.0
+    for i in nb.prange(n):
+        if n_nb[i] > 0:
+            q = max(q, k_v / (k_v + D[i]))
+    b0, b1, b2, r0, r1, r2 = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    for i in nb.prange(n):  # r = rhs - A x, d = M^-1 r (theta = 1)
+        m = max(n_nb[i], 1)
+        dg = k_v * n_nb[i] + m * D[i]
+        diag[i] = dg
+        sx, sy, sz = 0.0, 0.0, 0.0
+        for k in range(c_start[i], c_start[i] + n_nb[i]):
+            j = c_index[k]
+            sx += x[j, 0]
+            sy += x[j, 1]
+            sz += x[j, 2]
+        h0, h1, h2 = m * b[i, 0], m * b[i, 1], m * b[i, 2]
+        e0 = h0 - dg * x[i, 0] + k_v * sx
+        e1 = h1 - dg * x[i, 1] + k_v * sy
+        e2 = h2 - dg * x[i, 2] + k_v * sz
+        r[i, 0], r[i, 1], r[i, 2] = e0, e1, e2
+        d[i, 0], d[i, 1], d[i, 2] = e0 / dg, e1 / dg, e2 / dg
+        b0 += h0 * h0
+        b1 += h1 * h1
+        b2 += h2 * h2
+        r0 += e0 * e0
+        r1 += e1 * e1
+        r2 += e2 * e2
+    tol2 = tol * tol
+    t0, t1, t2 = tol2 * b0, tol2 * b1, tol2 * b2
+    it = 0
+    if q <= 1e-12:  # no contacts: A is diagonal and one Jacobi step is exact
+        for i in nb.prange(n):
+            for a in range(3):
+                x[i, a] += d[i, a]
+        r0, r1, r2 = 0.0, 0.0, 0.0
+    sigma = 1.0 / max(q, 1e-12)
+    rho = q
+    while not (r0 <= t0 and r1 <= t1 and r2 <= t2) and it < max_iter:
+        rho_new = 1.0 / (2.0 * sigma - rho)
+        c_old = rho_new * rho
+        c_res = 2.0 * rho_new / q
+        r0, r1, r2 = 0.0, 0.0, 0.0
+        for i in nb.prange(n):
+            sx, sy, sz = 0.0, 0.0, 0.0
+            for k in range(c_start[i], c_start[i] + n_nb[i]):
+                j = c_index[k]
+                sx += d[j, 0]
+                sy += d[j, 1]
+                sz += d[j, 2]
+            dg = diag[i]
+            a0, a1, a2 = d[i, 0], d[i, 1], d[i, 2]
+            e0 = r[i, 0] - (dg * a0 - k_v * sx)
+            e1 = r[i, 1] - (dg * a1 - k_v * sy)
+            e2 = r[i, 2] - (dg * a2 - k_v * sz)
+            r[i, 0], r[i, 1], r[i, 2] = e0, e1, e2
+            x[i, 0] += a0
+            x[i, 1] += a1
+            x[i, 2] += a2
+            w = c_res / dg
+            d_new[i, 0] = c_old * a0 + w * e0
+            d_new[i, 1] = c_old * a1 + w * e1
+            d_new[i, 2] = c_old * a2 + w * e2
+            r0 += e0 * e0
+            r1 += e1 * e1
+            r2 += e2 * e2
+        d, d_new = d_new, d
+        rho = rho_new
+        it += 1
+    tot = b0 + b1 + b2
+    res = np.sqrt((r0 + r1 + r2) / tot) if tot > 0 else np.sqrt(r0 + r1 + r2)
+    return it, res
+
+
+_chebyshev = kernel(_chebyshev_impl)
+
+
+def chebyshev(b, D, n_nb, c_start, c_index, k_v, v, tol, max_iter):
+    """Chebyshev iteration from the velocities in ``v`` (updated in place); (iterations,
+    residual)."""
+    it, res = _chebyshev(b, D, n_nb, c_start, c_index, k_v, v, tol, max_iter)
+    return int(it), float(res)
+

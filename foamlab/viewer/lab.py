@@ -784,8 +784,9 @@ def cost_text(frame, scene) -> str:
              f"ms/frame **{frame.wall_ms:.1f}** · steps/frame **{frame.steps}** · "
              f"rejected **{frame.rejected}** · capped **{frame.capped}**"]
     if "viscosity" in s.get("effects", ()) and acc is not None:
-        if acc.solver == "cg":
-            lines.append(f"CG **{s.get('solver_iterations', 0)}** iterations, residual "
+        if acc.solver in ("cg", "chebyshev"):
+            name = "CG" if acc.solver == "cg" else "Chebyshev"
+            lines.append(f"{name} **{s.get('solver_iterations', 0)}** iterations, residual "
                          f"**{s.get('residual', 0.0):.2g}** (last solve, tol {acc.solver_tol:g})")
         else:
             lines.append(f"Jacobi {s.get('solver_iterations', 0)} sweeps, residual "

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from foamlab import Simulator
+from foamlab import FoamState, Simulator
 from foamlab.sim import reference
 
 from .helpers import random_foam, scene
@@ -70,7 +70,7 @@ def test_moving_objects_match_reference_at_later_time():
     np.testing.assert_allclose(got["velocities"], ref.velocities, atol=1e-8 * np.abs(ref.velocities).max())
 
 
-@pytest.mark.parametrize("solver,tol", [("jacobi", 2e-1), ("cg", 1e-5)])
+@pytest.mark.parametrize("solver,tol", [("jacobi", 2e-1), ("cg", 1e-5), ("chebyshev", 1e-5)])
 def test_cheap_solvers_report_their_residual(solver, tol):
     foam = random_foam(300, seed=3)
     acc = {"level": "balanced", "solver": solver, "solver_tol": 1e-6, "jacobi_sweeps": 6}
@@ -80,6 +80,30 @@ def test_cheap_solvers_report_their_residual(solver, tol):
     res = np.linalg.norm(ref.rhs - ref.A @ got["velocities"]) / np.linalg.norm(ref.rhs)
     assert got["residual"] == pytest.approx(res, rel=1e-6, abs=1e-12)
     assert res < tol
+
+
+CHEBYSHEV = dict(TIGHT, solver="chebyshev")
+
+
+@pytest.mark.parametrize("n,seed", [(300, 4), (2500, 12)])
+def test_chebyshev_velocities_match_reference(n, seed):
+    """The Chebyshev solver to 1e-12 (serial below PARALLEL_MIN, parallel above) gives the
+    reference's velocities, with friction in the drag (its Gershgorin bound uses D_i)."""
+    side = 6.0 * (n / 300) ** (1 / 3)
+    foam = random_foam(n, seed=seed, box=side, rmin=0.6, rmax=1.2)
+    objs = [{"kind": "box", "min": [-0.5] * 3, "max": [side + 0.5] * 3, "k_of": 0.7}]
+    sc = scene({"k_a": 0.3, "k_v": 3.0, "gravity": [0.0, 0.05, -0.3]}, objs, accuracy=CHEBYSHEV)
+    assert _matches_reference(sc, foam).sum() > n
+
+
+def test_chebyshev_without_contacts_is_the_explicit_solution():
+    """No bubble touches another: the system is diagonal and the solver returns b / D at once."""
+    foam = FoamState(np.array([[0.0, 0, 0], [5.0, 0, 0], [0, 7.0, 0]]), np.array([1.0, 1.2, 0.8]))
+    sc = scene({"k_v": 2.0, "k_air": 0.25, "gravity": [0.0, 0.0, -1.0]}, accuracy=CHEBYSHEV)
+    sim = Simulator(sc, state=foam)
+    got = sim.evaluate()
+    np.testing.assert_allclose(got["velocities"], [[0, 0, -4.0]] * 3, rtol=1e-14)
+    assert sim.stats["solver_iterations"] == 0
 
 
 def test_euler_step_matches_reference_step():
