@@ -30,6 +30,32 @@ import numpy as np
 from ._jit import kernel
 
 
+@nb.njit(cache=True, inline="always")
+def _neighbour_sum(u, n_nb, c_start, c_index, i):
+    """``sum_{j in NB_i} u_j``, three components."""
+    sx, sy, sz = 0.0, 0.0, 0.0
+    for k in range(c_start[i], c_start[i] + n_nb[i]):
+        j = c_index[k]
+        sx += u[j, 0]
+        sy += u[j, 1]
+        sz += u[j, 2]
+    return sx, sy, sz
+
+
+@nb.njit(cache=True, inline="always")
+def _row_residual(b, D, n_nb, c_start, c_index, k_v, x, i):
+    """Row i of the row-scaled system at ``x``: ``(diag_i, rhs_i, (rhs - A x)_i)``, the last two
+    as three components each."""
+    m = max(n_nb[i], 1)
+    diag = k_v * n_nb[i] + m * D[i]
+    sx, sy, sz = _neighbour_sum(x, n_nb, c_start, c_index, i)
+    h0, h1, h2 = m * b[i, 0], m * b[i, 1], m * b[i, 2]
+    e0 = h0 - diag * x[i, 0] + k_v * sx
+    e1 = h1 - diag * x[i, 1] + k_v * sy
+    e2 = h2 - diag * x[i, 2] + k_v * sz
+    return diag, h0, h1, h2, e0, e1, e2
+
+
 @kernel
 def explicit_velocities(b, D, v):
     """``k_v = 0``: ``v_i = b_i / D_i``."""
@@ -46,12 +72,7 @@ def _jacobi_sweep(b, D, n_nb, c_start, c_index, k_v, v_in, v_out):
             for a in range(3):
                 v_out[i, a] = b[i, a] / D[i]
             continue
-        sx, sy, sz = 0.0, 0.0, 0.0
-        for k in range(c_start[i], c_start[i] + n_nb[i]):
-            j = c_index[k]
-            sx += v_in[j, 0]
-            sy += v_in[j, 1]
-            sz += v_in[j, 2]
+        sx, sy, sz = _neighbour_sum(v_in, n_nb, c_start, c_index, i)
         w = k_v / n
         inv = 1.0 / (k_v + D[i])
         v_out[i, 0] = (b[i, 0] + w * sx) * inv
@@ -65,17 +86,9 @@ def residual(b, D, n_nb, c_start, c_index, k_v, v):
     rr = 0.0
     bb = 0.0
     for i in nb.prange(len(D)):
-        n = n_nb[i]
-        m = max(n, 1)
-        diag = k_v * n + m * D[i]
-        for a in range(3):
-            s = 0.0
-            for k in range(c_start[i], c_start[i] + n_nb[i]):
-                s += v[c_index[k], a]
-            rhs = m * b[i, a]
-            r = rhs - diag * v[i, a] + k_v * s
-            rr += r * r
-            bb += rhs * rhs
+        diag, h0, h1, h2, e0, e1, e2 = _row_residual(b, D, n_nb, c_start, c_index, k_v, v, i)
+        rr += e0 * e0 + e1 * e1 + e2 * e2
+        bb += h0 * h0 + h1 * h1 + h2 * h2
     return np.sqrt(rr / bb) if bb > 0 else np.sqrt(rr)
 
 
@@ -109,19 +122,8 @@ def _cg_impl(b, D, n_nb, c_start, c_index, k_v, x, tol, max_iter):
     rr = np.zeros(3)
     b0, b1, b2, z0s, z1s, z2s, r0s, r1s, r2s = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
     for i in nb.prange(n):
-        m = max(n_nb[i], 1)
-        diag = k_v * n_nb[i] + m * D[i]
+        diag, h0, h1, h2, e0, e1, e2 = _row_residual(b, D, n_nb, c_start, c_index, k_v, x, i)
         inv_diag[i] = 1.0 / diag
-        sx, sy, sz = 0.0, 0.0, 0.0
-        for k in range(c_start[i], c_start[i] + n_nb[i]):
-            j = c_index[k]
-            sx += x[j, 0]
-            sy += x[j, 1]
-            sz += x[j, 2]
-        h0, h1, h2 = m * b[i, 0], m * b[i, 1], m * b[i, 2]
-        e0 = h0 - diag * x[i, 0] + k_v * sx
-        e1 = h1 - diag * x[i, 1] + k_v * sy
-        e2 = h2 - diag * x[i, 2] + k_v * sz
         r[i, 0], r[i, 1], r[i, 2] = e0, e1, e2
         z[i, 0], z[i, 1], z[i, 2] = e0 / diag, e1 / diag, e2 / diag
         b0 += h0 * h0
@@ -226,19 +228,8 @@ def _chebyshev_impl(b, D, n_nb, c_start, c_index, k_v, x, tol, max_iter):
             q = max(q, k_v / (k_v + D[i]))
     b0, b1, b2, r0, r1, r2 = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
     for i in nb.prange(n):  # r = rhs - A x, d = M^-1 r (theta = 1)
-        m = max(n_nb[i], 1)
-        dg = k_v * n_nb[i] + m * D[i]
+        dg, h0, h1, h2, e0, e1, e2 = _row_residual(b, D, n_nb, c_start, c_index, k_v, x, i)
         diag[i] = dg
-        sx, sy, sz = 0.0, 0.0, 0.0
-        for k in range(c_start[i], c_start[i] + n_nb[i]):
-            j = c_index[k]
-            sx += x[j, 0]
-            sy += x[j, 1]
-            sz += x[j, 2]
-        h0, h1, h2 = m * b[i, 0], m * b[i, 1], m * b[i, 2]
-        e0 = h0 - dg * x[i, 0] + k_v * sx
-        e1 = h1 - dg * x[i, 1] + k_v * sy
-        e2 = h2 - dg * x[i, 2] + k_v * sz
         r[i, 0], r[i, 1], r[i, 2] = e0, e1, e2
         d[i, 0], d[i, 1], d[i, 2] = e0 / dg, e1 / dg, e2 / dg
         b0 += h0 * h0
@@ -263,12 +254,7 @@ def _chebyshev_impl(b, D, n_nb, c_start, c_index, k_v, x, tol, max_iter):
         c_res = 2.0 * rho_new / q
         r0, r1, r2 = 0.0, 0.0, 0.0
         for i in nb.prange(n):
-            sx, sy, sz = 0.0, 0.0, 0.0
-            for k in range(c_start[i], c_start[i] + n_nb[i]):
-                j = c_index[k]
-                sx += d[j, 0]
-                sy += d[j, 1]
-                sz += d[j, 2]
+            sx, sy, sz = _neighbour_sum(d, n_nb, c_start, c_index, i)
             dg = diag[i]
             a0, a1, a2 = d[i, 0], d[i, 1], d[i, 2]
             e0 = r[i, 0] - (dg * a0 - k_v * sx)
