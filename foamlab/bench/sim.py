@@ -319,21 +319,17 @@ EQUAL_RUNS = (  # (label, accuracy): the levels, the reference's own step, and s
 )
 
 
-def _rms_error(p, ref, mean_r):
-    return float(np.sqrt(((p - ref) ** 2).sum(axis=1).mean()) / mean_r)
-
-
 def section_equal_accuracy(rep: Report, n: int, repeats: int):
     """2b: the reference and foamlab runs over the same simulated time, each with its position
     error against a fine solution: what foamlab costs at the reference's accuracy."""
-    from .. import Simulator
+    from .. import FoamState, Simulator
     from ..sim import reference
+    from .accuracy import rms_error  # matched by id, over the mean radius
 
     scene = foam_scene(n, "balanced")
     sim = Simulator(scene, seed=0)
     sim.advance(0.05)  # the relaxed foam of sections 1 and 2
     st0 = sim.state
-    mean_r = float(st0.radii.mean())
 
     def foamlab_run(acc, reps):
         walls = []
@@ -342,11 +338,11 @@ def section_equal_accuracy(rep: Report, n: int, repeats: int):
             t0 = time.perf_counter()
             out = run.advance(EQUAL_T)
             walls.append(time.perf_counter() - t0)
-        return out.positions, statistics.median(walls), run.stats
+        return out, statistics.median(walls), run.stats
 
     fine, _, fine_stats = foamlab_run(FINE, 1)
     coarser, _, _ = foamlab_run(dict(FINE, dt=2 * FINE["dt"]), 1)
-    fine_bound = _rms_error(coarser, fine, mean_r)
+    fine_bound = rms_error(coarser, fine)
     steps = int(round(EQUAL_T / DT))
     walls = []
     for _ in range(max(1, min(repeats, 3))):
@@ -356,14 +352,14 @@ def section_equal_accuracy(rep: Report, n: int, repeats: int):
             p = reference.step(scene, p, st0.radii, st0.ids, st0.time + k * DT, dt=DT)
         walls.append(time.perf_counter() - t0)
     ref_wall = statistics.median(walls)
-    ref_err = _rms_error(p, fine, mean_r)
-    ref_p = p
+    ref_state = FoamState(p, st0.radii, ids=st0.ids, time=st0.time + EQUAL_T)
+    ref_err = rms_error(ref_state, fine)
     rows = [["numpy reference", "euler, dt 0.01, CG 1e-6", ref_wall * 1e3, ref_wall * 1e3 * DT / EQUAL_T,
              ref_err, 1.0, 1.0, "yes", steps]]
     best, errors, same_step = None, {}, math.nan
     for label, acc in EQUAL_RUNS:
-        p, wall, st = foamlab_run(acc, repeats)
-        err = _rms_error(p, fine, mean_r)
+        out, wall, st = foamlab_run(acc, repeats)
+        err = rms_error(out, fine)
         ok = err <= ref_err
         a = _accuracy_label(acc)
         rows.append([f"foamlab {label}", a, wall * 1e3, wall * 1e3 * DT / EQUAL_T, err, err / ref_err,
@@ -372,7 +368,7 @@ def section_equal_accuracy(rep: Report, n: int, repeats: int):
             best = (label, wall)
         errors[label] = err
         if acc is MATCHED:  # the same method as the reference: the same trajectory
-            same_step = _rms_error(p, ref_p, mean_r)
+            same_step = rms_error(out, ref_state)
     notes = [f"N = {n:,}, the relaxed foam of sections 1-2, advanced {EQUAL_T} s by each run; "
              f"error = RMS position error / mean radius against a fine solution (heun, dt "
              f"{FINE['dt']}, CG 1e-10), which differs by {fine_bound:.1e} from the same at twice "

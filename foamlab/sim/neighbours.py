@@ -295,20 +295,10 @@ def _mirror_starts(count, out, start):
         start[i + 1] = start[i] + count[i] + rc[i]
 
 
-@kernel
-def _mirror_fill(count, out, start, index):
-    """Each row of the full list: its own half-list entries, then (:func:`_mirror_reverse`) the
-    bubbles that listed it."""
-    for i in nb.prange(len(count)):
-        s = start[i]
-        for k in range(count[i]):
-            index[s + k] = out[i, k]
-
-
 @nb.njit(cache=True)
 def _mirror_reverse(count, out, start, index):
-    """Appends i to the row of every j that i lists, in the order of i (serial: rows are written
-    from anywhere; deterministic)."""
+    """Appends i to the row of every j that i lists, in the order of i, after the row's own
+    ``count[j]`` entries (serial: rows are written from anywhere; deterministic)."""
     n = len(count)
     fill = np.empty(n, np.int64)
     for i in range(n):
@@ -490,8 +480,8 @@ class NeighbourList:
         if mirror:
             _mirror_starts(count, out, start)
             index = np.empty(int(start[-1]), np.int32)
-            _mirror_fill(count, out, start, index)
-            _mirror_reverse(count, out, start, index)
+            _compact(count, out, start, index)  # each row's own entries first, then
+            _mirror_reverse(count, out, start, index)  # the bubbles that listed it
         else:
             np.cumsum(count, out=start[1:])
             index = np.empty(int(start[-1]), np.int32)

@@ -22,9 +22,9 @@ from ..errors import PresetError
 from ..scene import Scene
 from ..state import FoamState
 from . import accuracy as _accuracy
-from .allocator import keep_freed_memory
 from . import events, forces, velocity
 from ._jit import PARALLEL_MIN
+from .allocator import keep_freed_memory
 from .integrators import StepControl, advance, step_velocity
 from .neighbours import NeighbourList, spatial_order
 from .objects import compile_surfaces
@@ -236,6 +236,14 @@ class Simulator:
             buf = self._buffers[name] = np.empty(shape, dtype)
         return buf
 
+    def _inv_radii(self) -> np.ndarray:
+        """``1 / r`` per bubble, recomputed only when the radii array is replaced (events and
+        reordering replace it; nothing changes it in place)."""
+        if getattr(self, "_inv_r_of", None) is not self._rad:
+            self._inv_r = 1.0 / self._rad
+            self._inv_r_of = self._rad
+        return self._inv_r
+
     def _phase(self, name: str, t0: float) -> float:
         t1 = time.perf_counter()
         self.stats["phase_seconds"][name] += t1 - t0
@@ -271,9 +279,8 @@ class Simulator:
         forces.find_contacts(y, rad, nl.start, nl.index, n_nb, inv_n, c_index,
                              n >= forces.BRANCHLESS_MIN)
         k_a = f.k_a if "attraction" in self._effects else 0.0
-        inv_r = np.reciprocal(rad, out=self._buffer("inv_r", (n,)))
-        forces.contact_forces(y, rad, inv_r, self._ids, nl.start, n_nb, inv_n, c_index, f.k_r,
-                              k_a, g, F, lam)
+        forces.contact_forces(y, rad, self._inv_radii(), self._ids, nl.start, n_nb, inv_n,
+                              c_index, f.k_r, k_a, g, F, lam)
         self._phase("forces", t0)
         return n_nb, nl.start, c_index
 
@@ -293,8 +300,7 @@ class Simulator:
 
     def _solve_velocities(self, b, D, contacts):
         """§4.4: explicit when ``k_v = 0``, else Jacobi, CG or Chebyshev warm-started from the last
-        solution.
-        Returns the velocities."""
+        solution; returns the velocities."""
         t0 = time.perf_counter()
         n_nb, c_start, c_index = contacts
         n = len(D)
