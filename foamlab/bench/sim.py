@@ -83,18 +83,27 @@ def foam_scene(n: int, accuracy="balanced", *, k_a: float = 0.3, k_v: float = 1.
 # ------------------------------------------------------------------------------------- timing
 
 def _steps_for(n: int) -> int:
-    """Fixed steps per timed repeat: enough wall time to time, little at large N."""
+    """Steps per timed repeat: enough wall time to time, little at large N. At N = 10,000 that is
+    20 steps, about two neighbour-list builds' worth at `draft`: a repeat of a handful of steps holds
+    a build or none, and its median then lands on either side of the amortised cost."""
     return max(3, min(50, int(200_000 / max(n, 1))))
 
 
-def time_simulator(scene: Scene, repeats: int, steps: int, warmup_s: float = 0.05, state=None):
+def time_simulator(scene: Scene, repeats: int, steps: int, warmup_s: float = 0.05, state=None,
+                   unit: float | None = None):
     """Advance a fresh ``Simulator`` by ``warmup_s`` (compiles, relaxes the packing), then
-    ``repeats`` times by ``steps * DT`` seconds. Returns a dict: ``ms_step`` (median over repeats of
+    ``repeats`` times by ``steps * unit`` seconds; ``unit`` None: the accuracy's own fixed step
+    (``dt`` of euler and heun), or ``DT`` for the adaptive integrators, so that a repeat holds
+    about ``steps`` steps at every level. Returns a dict: ``ms_step`` (median over repeats of
     wall / accepted steps), ``steps`` and ``rejected`` (per repeat, mean), ``rebuilds`` (per step),
     ``phases`` (ms a step, from ``stats["phase_seconds"]``), ``effects``, ``n`` and the simulator."""
     from .. import Simulator
+    from ..sim.integrators import ADAPTIVE
 
     sim = Simulator(scene, seed=0, state=state)
+    if unit is None:
+        acc = sim.accuracy
+        unit = DT if acc.integrator in ADAPTIVE else acc.dt
     if warmup_s > 0:
         sim.advance(warmup_s)
     per_step, steps_taken, rejected = [], [], []
@@ -105,7 +114,7 @@ def time_simulator(scene: Scene, repeats: int, steps: int, warmup_s: float = 0.0
     for _ in range(repeats):
         a, rj = st["steps"], st["rejected_steps"]
         t0 = time.perf_counter()
-        sim.advance(steps * DT)
+        sim.advance(steps * unit)
         wall = time.perf_counter() - t0
         wall_total += wall
         k = st["steps"] - a
@@ -255,12 +264,12 @@ def section_steps(rep: Report, sizes, repeats):
                "rejected/repeat",
                "rebuilds/step", "neighbours ms", "forces+objects ms", "velocity ms"],
               rows, [f"Median over {repeats} repeats after a 0.05 s warm-up (every kernel loaded "
-                     "beforehand); per step = wall / "
+                     "beforehand), each repeat max(3, min(50, 200,000 / N)) of the level's own "
+                     "steps (20 at N = 10,000; accurate: that many times 0.01 s); per step = wall / "
                      "accepted steps (rejected steps' cost included). Phases from "
                      "sim.stats['phase_seconds'], ms a step. min = the least disturbed repeat "
                      "(other processes on the machine inflate the median); mean = all repeats' "
-                     "wall over all their steps (neighbour builds amortised: a short repeat "
-                     "holds one or none)."])
+                     "wall over all their steps."])
     return results
 
 
@@ -645,7 +654,7 @@ def section_lammps(rep: Report, sizes, repeats, enabled: bool):
             # LAMMPS's window: from the packing (after the first step, as LAMMPS's timed run
             # starts after its setup run), the same simulated time, a fresh simulator each time
             scene = foam_scene(n, acc, k_a=0.0, k_v=0.0, objects=False, gravity=(0.0, 0.0, 0.0))
-            res = time_simulator(scene, 1, steps, warmup_s=DT)
+            res = time_simulator(scene, 1, steps, warmup_s=DT, unit=DT)
             return res["ms_step"], res["rebuilds"] * res["steps"], res["sim"]
 
         lam1 = lammps_run(1)["ms_step"]
