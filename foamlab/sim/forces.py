@@ -12,7 +12,7 @@ import numpy as np
 
 from ._jit import kernel
 
-from .objects import SPHERE, surface_distance
+from .objects import HALFSPACE, SPHERE, surface_distance
 
 # ---------------------------------------------------------------------------------- the terms
 
@@ -210,7 +210,7 @@ def object_forces(pos, rad, n_nb, kind, geom, coef, svel, F, D, n_obj, lam):
         x, y, z, r = pos[i, 0], pos[i, 1], pos[i, 2], rad[i]
         touching = 0
         for k in range(len(kind)):
-            s, nx, ny, nz = surface_distance(kind[k], geom[k], x, y, z)
+            s, nx, ny, nz = surface_distance(kind, geom, k, x, y, z)
             if s < r:
                 touching += 1
         n_obj[i] = touching
@@ -220,7 +220,7 @@ def object_forces(pos, rad, n_nb, kind, geom, coef, svel, F, D, n_obj, lam):
         fx, fy, fz = 0.0, 0.0, 0.0
         ko, gx, gy, gz, l = 0.0, 0.0, 0.0, 0.0, 0.0
         for k in range(len(kind)):
-            s, nx, ny, nz = surface_distance(kind[k], geom[k], x, y, z)
+            s, nx, ny, nz = surface_distance(kind, geom, k, x, y, z)
             if s >= r:
                 continue
             f = object_repulsion(coef[k, 0], s, r)
@@ -255,27 +255,27 @@ def keep_free(pos, kind, geom):
     for k in range(m):
         spheres += kind[k] == SPHERE
     for i in nb.prange(len(pos)):
-        hit = False
+        x, y, z = pos[i, 0], pos[i, 1], pos[i, 2]
+        hit = 0
         for sweep in range(3):
             clean = True
-            for first in (True, False):  # spheres, then half-spaces
-                if first and spheres == 0:
-                    continue
+            for first in range(1 if spheres == 0 else 0, 2):  # spheres (0), then half-spaces
+                want = SPHERE if first == 0 else HALFSPACE
                 for k in range(m):
-                    if (kind[k] == SPHERE) != first:
+                    if kind[k] != want:
                         continue
-                    s, nx, ny, nz = surface_distance(kind[k], geom[k], pos[i, 0], pos[i, 1],
-                                                     pos[i, 2])
+                    s, nx, ny, nz = surface_distance(kind, geom, k, x, y, z)
                     if s < 0.0:
-                        pos[i, 0] -= s * nx
-                        pos[i, 1] -= s * ny
-                        pos[i, 2] -= s * nz
+                        x -= s * nx
+                        y -= s * ny
+                        z -= s * nz
                         clean = False
-                        hit = True
+                        hit = 1
             if clean:
                 break
         if hit:
-            moved += 1
+            pos[i, 0], pos[i, 1], pos[i, 2] = x, y, z
+        moved += hit
     return moved
 
 
@@ -305,7 +305,7 @@ def object_energy(pos, rad, kind, geom, coef):
     e = 0.0
     for i in nb.prange(len(rad)):
         for k in range(len(kind)):
-            s, nx, ny, nz = surface_distance(kind[k], geom[k], pos[i, 0], pos[i, 1], pos[i, 2])
+            s, nx, ny, nz = surface_distance(kind, geom, k, pos[i, 0], pos[i, 1], pos[i, 2])
             if s < rad[i]:
                 e += 0.5 * coef[k, 0] * rad[i] * (1.0 - s / rad[i]) ** 2
     return e

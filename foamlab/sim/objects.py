@@ -72,12 +72,15 @@ def compile_surfaces(objects, k_r: float, k_a: float) -> Surfaces:
 
 
 @nb.njit(cache=True, inline="always")
-def surface_distance(kind, g, x, y, z):
-    """(s, nx, ny, nz): signed distance to the surface and the unit normal into the free side."""
-    if kind == HALFSPACE:
-        return g[0] * x + g[1] * y + g[2] * z - g[3], g[0], g[1], g[2]
-    dx, dy, dz = x - g[0], y - g[1], z - g[2]
+def surface_distance(kind, geom, k, x, y, z):
+    """(s, nx, ny, nz) of surface ``k`` (``kind[k]``, ``geom[k]``): the signed distance from
+    (x, y, z) and the unit normal into the free side. Takes the whole arrays and the index, not
+    a row: a row view made per bubble and surface cost the kernels a third of their time."""
+    if kind[k] == HALFSPACE:
+        return (geom[k, 0] * x + geom[k, 1] * y + geom[k, 2] * z - geom[k, 3], geom[k, 0],
+                geom[k, 1], geom[k, 2])
+    dx, dy, dz = x - geom[k, 0], y - geom[k, 1], z - geom[k, 2]
     d = np.sqrt(dx * dx + dy * dy + dz * dz)
     if d <= 1e-300:
-        return -g[3], 0.0, 0.0, 1.0
-    return d - g[3], dx / d, dy / d, dz / d
+        return -geom[k, 3], 0.0, 0.0, 1.0
+    return d - geom[k, 3], dx / d, dy / d, dz / d

@@ -114,7 +114,7 @@ def _cg_impl(b, D, n_nb, c_start, c_index, k_v, x, tol, max_iter):
     inv_diag = np.empty(n)
     r = np.empty((n, 3))
     z = np.empty((n, 3))
-    p = np.zeros((n, 3))
+    p = np.empty((n, 3))  # zeroed in the first pass
     q = np.empty((n, 3))
     Ap = np.empty((n, 3))
     bb = np.zeros(3)
@@ -126,6 +126,7 @@ def _cg_impl(b, D, n_nb, c_start, c_index, k_v, x, tol, max_iter):
         inv_diag[i] = 1.0 / diag
         r[i, 0], r[i, 1], r[i, 2] = e0, e1, e2
         z[i, 0], z[i, 1], z[i, 2] = e0 / diag, e1 / diag, e2 / diag
+        p[i, 0], p[i, 1], p[i, 2] = 0.0, 0.0, 0.0
         b0 += h0 * h0
         b1 += h1 * h1
         b2 += h2 * h2
