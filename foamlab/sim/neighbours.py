@@ -203,49 +203,47 @@ def _sort_by_cell(pos, rad, origin, inv_h, dims, cell_start, s_idx, s_pos, s_cel
 
 
 @kernel(fastmath=True)
-def _query_uniform(s_idx, s_pos, s_cell, cell_start, dims, h, rmax, skin, slack, half, out,
-                   count):
-    """For each sorted entry a (bubble i = s_idx[a]), the entries within ``r_i + r_j + skin`` in
-    the cells (side ``h >= 2 r_max + skin``) within ``r_i + r_max + skin`` of its centre: at most
-    27, and each row of them along x one contiguous run of entries. With ``half`` only the
-    entries after a in sorted order (the rows above its own, and the rest of its own row): each
-    pair once. The test is branch-free (every
-    candidate is written, the count advances on a hit). Float32 with a margin, as in
-    :func:`_query` (1e-5 relative, which also covers fastmath's reassociation, plus ``slack`` for
-    the rounding of the centres): a superset of the exact list."""
+def _query_uniform(s_idx, s_pos, s_cell, cell_start, dims, h, rmax, skin, slack, out, count):
+    """A half list (each pair once): for each sorted entry a (bubble i = s_idx[a]), the entries
+    after a in sorted order within ``r_i + r_j + skin``, in the cells (side ``h >= 2 r_max + skin``)
+    within ``r_i + r_max + skin`` of its centre: the rest of its own row of cells along x and the
+    rows above it, as LAMMPS's half stencil; each row one contiguous run of entries. The test is
+    branch-free (every candidate is written, the count advances on a hit). Float32 with a margin,
+    as in :func:`_query` (1e-5 relative, which also covers fastmath's reassociation and the
+    rounding of ``* (1 / h)``, plus ``slack`` for the rounding of the centres): a superset of the
+    exact list."""
     n = len(s_idx)
     cap = out.shape[1]
     nx, ny, nz = dims[0], dims[1], dims[2]
     pad = np.float32(1.0 + 1e-5)
+    inv_h = 1.0 / h
     for a in nb.prange(n):
         i = s_idx[a]
+        row_out = out[i]
         xi, yi, zi = s_pos[a, 0], s_pos[a, 1], s_pos[a, 2]
         ri = np.float32(s_pos[a, 3] + skin) * pad + np.float32(1e-6 * skin + slack)
         cx, cy, cz = s_cell[a, 0], s_cell[a, 1], s_cell[a, 2]
         # the cells within c_i = r_i + r_max + skin of the centre: 2 or 3 along each axis
         ci = (ri + rmax) * pad + slack
-        x0 = min(max(int(np.floor((xi - ci) / h)), 0), cx)
-        x1 = max(min(int(np.floor((xi + ci) / h)), nx - 1), cx)
+        x0 = min(max(int(np.floor((xi - ci) * inv_h)), 0), cx)
+        x1 = max(min(int(np.floor((xi + ci) * inv_h)), nx - 1), cx)
+        y0 = min(max(int(np.floor((yi - ci) * inv_h)), 0), cy)
+        y1 = max(min(int(np.floor((yi + ci) * inv_h)), ny - 1), cy)
+        z1 = max(min(int(np.floor((zi + ci) * inv_h)), nz - 1), cz)
         k = 0
-        for z in range(min(max(int(np.floor((zi - ci) / h)), 0), cz),
-                       max(min(int(np.floor((zi + ci) / h)), nz - 1), cz) + 1):
-            if half and z < cz:
-                continue
-            for y in range(min(max(int(np.floor((yi - ci) / h)), 0), cy),
-                           max(min(int(np.floor((yi + ci) / h)), ny - 1), cy) + 1):
-                if half and z == cz and y < cy:
-                    continue
+        for z in range(cz, z1 + 1):
+            for y in range(cy if z == cz else y0, y1 + 1):
                 row = nx * (y + ny * z)
                 e0, e1 = cell_start[row + x0], cell_start[row + x1 + 1]
-                if half and z == cz and y == cy:
-                    e0 = a + 1
+                if z == cz and y == cy:
+                    e0 = a + 1  # own row: only the entries after a
                 for e in range(e0, e1):
                     dx = xi - s_pos[e, 0]
                     dyy = yi - s_pos[e, 1]
                     dzz = zi - s_pos[e, 2]
                     cut = ri + s_pos[e, 3] * pad
-                    out[i, min(k, cap - 1)] = s_idx[e]
-                    k += (dx * dx + dyy * dyy + dzz * dzz < cut * cut) & (e != a)
+                    row_out[min(k, cap - 1)] = s_idx[e]
+                    k += dx * dx + dyy * dyy + dzz * dzz < cut * cut
         count[i] = k
 
 
@@ -281,33 +279,48 @@ def _compact(count, out, start, index):
             index[s + k] = out[i, k]
 
 
+@kernel
+def _mirror_counts(count, out, chunks):
+    """``rc[c, j]``: how many rows of the c-th run of rows (of ``chunks``) list bubble j."""
+    n = len(count)
+    rc = np.zeros((chunks, n), np.int64)
+    size = (n + chunks - 1) // chunks
+    for c in nb.prange(chunks):
+        for i in range(c * size, min(n, (c + 1) * size)):
+            for k in range(count[i]):
+                rc[c, out[i, k]] += 1
+    return rc
+
+
 @nb.njit(cache=True)
-def _mirror_starts(count, out, start):
+def _mirror_starts(count, rc, start):
     """``start`` of the full list whose rows are a half list's (each pair once) plus every bubble
-    that listed the row's bubble."""
+    that listed the row's bubble; ``rc`` becomes where each run's entries for a row begin."""
     n = len(count)
-    rc = np.zeros(n, np.int64)
-    for i in range(n):
-        for k in range(count[i]):
-            rc[out[i, k]] += 1
     start[0] = 0
-    for i in range(n):
-        start[i + 1] = start[i] + count[i] + rc[i]
+    for j in range(n):
+        fill = start[j] + count[j]
+        for c in range(rc.shape[0]):
+            m = rc[c, j]
+            rc[c, j] = fill
+            fill += m
+        start[j + 1] = fill
 
 
-@nb.njit(cache=True)
-def _mirror_reverse(count, out, start, index):
-    """Appends i to the row of every j that i lists, in the order of i, after the row's own
-    ``count[j]`` entries (serial: rows are written from anywhere; deterministic)."""
+@kernel
+def _mirror_reverse(count, out, fill, index):
+    """Appends i to the row of every j that i lists, after the row's own ``count[j]`` entries;
+    each run of rows (one per row of ``fill``, from :func:`_mirror_starts`) writes its own slots,
+    so every row's mirrored entries come in the order of i, as a serial pass would write them."""
     n = len(count)
-    fill = np.empty(n, np.int64)
-    for i in range(n):
-        fill[i] = start[i] + count[i]
-    for i in range(n):
-        for k in range(count[i]):
-            j = out[i, k]
-            index[fill[j]] = i
-            fill[j] += 1
+    chunks = fill.shape[0]
+    size = (n + chunks - 1) // chunks
+    for c in nb.prange(chunks):
+        for i in range(c * size, min(n, (c + 1) * size)):
+            for k in range(count[i]):
+                j = out[i, k]
+                index[fill[c, j]] = i
+                fill[c, j] += 1
 
 
 @kernel
@@ -459,8 +472,8 @@ class NeighbourList:
         slack = _rounding_slack(extent + float(np.max(dims)) * h)  # |centre - origin| bound
         # a full list is the half list mirrored: the half query visits half the cells
         self._finish(n, lambda out, count: _query_uniform(
-            s_idx, s_pos, s_cell, cell_start, dims, h, rmax, self.skin, slack, True, out,
-            count), mirror=not self.half)
+            s_idx, s_pos, s_cell, cell_start, dims, h, rmax, self.skin, slack, out, count),
+            mirror=not self.half)
 
     def _finish(self, n, query, mirror=False):
         """Run ``query(out, count)`` with room for ``self._cap - 1`` neighbours a bubble (again
@@ -478,10 +491,12 @@ class NeighbourList:
             self._cap = most + 8
         start = np.zeros(n + 1, np.int64)
         if mirror:
-            _mirror_starts(count, out, start)
+            chunks = nb.get_num_threads() if n >= PARALLEL_MIN else 1
+            fill = _mirror_counts(count, out, chunks)
+            _mirror_starts(count, fill, start)
             index = np.empty(int(start[-1]), np.int32)
             _compact(count, out, start, index)  # each row's own entries first, then
-            _mirror_reverse(count, out, start, index)  # the bubbles that listed it
+            _mirror_reverse(count, out, fill, index)  # the bubbles that listed it
         else:
             np.cumsum(count, out=start[1:])
             index = np.empty(int(start[-1]), np.int32)

@@ -123,16 +123,17 @@ def _cg_impl(b, D, n_nb, c_start, c_index, k_v, x, tol, max_iter):
     b0, b1, b2, z0s, z1s, z2s, r0s, r1s, r2s = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
     for i in nb.prange(n):
         diag, h0, h1, h2, e0, e1, e2 = _row_residual(b, D, n_nb, c_start, c_index, k_v, x, i)
-        inv_diag[i] = 1.0 / diag
+        w = 1.0 / diag
+        inv_diag[i] = w
         r[i, 0], r[i, 1], r[i, 2] = e0, e1, e2
-        z[i, 0], z[i, 1], z[i, 2] = e0 / diag, e1 / diag, e2 / diag
+        z[i, 0], z[i, 1], z[i, 2] = e0 * w, e1 * w, e2 * w
         p[i, 0], p[i, 1], p[i, 2] = 0.0, 0.0, 0.0
         b0 += h0 * h0
         b1 += h1 * h1
         b2 += h2 * h2
-        z0s += e0 * e0 / diag
-        z1s += e1 * e1 / diag
-        z2s += e2 * e2 / diag
+        z0s += e0 * e0 * w
+        z1s += e1 * e1 * w
+        z2s += e2 * e2 * w
         r0s += e0 * e0
         r1s += e1 * e1
         r2s += e2 * e2
