@@ -31,3 +31,21 @@ def test_errors_order_as_the_methods_promise(equal_accuracy):
     assert 1.5 < ratio < 3.0
     # a looser solve adds error at the same step
     assert e["euler 0.01, CG 1e-2"] > e["euler 0.01, CG 1e-3"]
+
+
+@pytest.mark.parametrize("level, dt", [("draft", 0.04), ("balanced", 0.02)])
+def test_a_timed_repeat_takes_the_asked_number_of_the_levels_own_steps(level, dt):
+    """Section 1 times each level over the same number of its own steps (not the same simulated
+    time), so that a repeat at every level holds neighbour builds in proportion."""
+    res = bench.time_simulator(bench.foam_scene(300, level), repeats=2, steps=12, warmup_s=0.0)
+    assert res["sim"].accuracy.dt == dt
+    assert res["steps"] == 12
+    assert res["sim"].time == pytest.approx(2 * 12 * dt)
+
+
+def test_the_window_against_lammps_keeps_simulated_time():
+    """Given a unit, a repeat covers steps * unit seconds whatever the level's own step."""
+    res = bench.time_simulator(bench.foam_scene(300, "draft"), repeats=1, steps=8, warmup_s=0.0,
+                               unit=bench.DT)
+    assert res["sim"].time == pytest.approx(8 * bench.DT)
+    assert res["steps"] == 2  # 0.08 s at draft's 0.04 s step
