@@ -74,8 +74,8 @@ def compile_surfaces(objects, k_r: float, k_a: float) -> Surfaces:
 @nb.njit(cache=True, inline="always")
 def surface_distance(kind, geom, k, x, y, z):
     """(s, nx, ny, nz) of surface ``k`` (``kind[k]``, ``geom[k]``): the signed distance from
-    (x, y, z) and the unit normal into the free side. Takes the whole arrays and the index, not
-    a row: a row view made per bubble and surface cost the kernels a third of their time."""
+    (x, y, z) and the unit normal into the free side. Takes the whole arrays and the index rather
+    than a row view made per bubble and surface."""
     if kind[k] == HALFSPACE:
         return (geom[k, 0] * x + geom[k, 1] * y + geom[k, 2] * z - geom[k, 3], geom[k, 0],
                 geom[k, 1], geom[k, 2])
