@@ -174,3 +174,27 @@ def test_a_steadily_drifting_foam_keeps_its_list_until_one_bubble_moves_apart(ap
         assert rebuilt
     elif not rebuilt:
         assert brute(moved, rad, 0.0) <= before  # kept: still every contact
+
+
+@pytest.mark.parametrize("half", [False, True])
+def test_the_parallel_build_lists_what_the_serial_one_does_in_the_same_order(half, monkeypatch):
+    """Above PARALLEL_MIN bubbles the kernels run in parallel and the half list is mirrored in
+    runs of rows; the full list must hold every pair (brute force) and come out entry for entry
+    as the serial build writes it (the order the simulator's results depend on)."""
+    from foamlab.sim import _jit, neighbours
+
+    rng = np.random.default_rng(11)
+    n = 3000
+    side = (n * 4.19 / 0.6) ** (1 / 3)
+    rad = np.clip(rng.normal(1.0, 0.12, n), 0.64, 1.36)
+    pos = rng.uniform(0, side, (n, 3))
+    assert n >= _jit.PARALLEL_MIN
+    par = NeighbourList(skin=0.5, half=half, method="uniform")
+    par.build(pos, rad)
+    assert exact(par, pos, rad, 0.5)
+    monkeypatch.setattr(_jit, "PARALLEL_MIN", 10 ** 9)  # every kernel serial
+    monkeypatch.setattr(neighbours, "PARALLEL_MIN", 10 ** 9)  # one run of rows in the mirror
+    ser = NeighbourList(skin=0.5, half=half, method="uniform")
+    ser.build(pos, rad)
+    assert np.array_equal(par.start, ser.start)
+    assert np.array_equal(par.index, ser.index)
