@@ -33,6 +33,9 @@ class Surfaces:
     velocity: np.ndarray
     owner: np.ndarray
 
+    def __post_init__(self):
+        self.moving = bool(self.velocity.any())  # asked twice a step: worked out once
+
     @property
     def count(self) -> int:
         return len(self.kind)
@@ -40,7 +43,7 @@ class Surfaces:
     def at(self, t: float) -> np.ndarray:
         """The geometry at time t: half-space offsets move by ``m . w t``, sphere centres by ``w t``.
         Static surfaces return ``geom`` itself (read-only for the kernels)."""
-        if not self.velocity.any():
+        if not self.moving:
             return self.geom
         g = self.geom.copy()
         if t != 0 and self.count:
