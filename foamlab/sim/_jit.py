@@ -32,6 +32,13 @@ class Kernel:
         return (self.par if len(args[0]) >= PARALLEL_MIN else self.ser)(*args)
 
 
+def runs(n: int) -> int:
+    """How many runs of rows a kernel that splits its rows over threads (per-run buffers, counts)
+    should use for ``n`` rows: one per thread where :class:`Kernel` runs the parallel build, else
+    one."""
+    return nb.get_num_threads() if n >= PARALLEL_MIN else 1
+
+
 def kernel(fn=None, **opts):
     """Decorator: a :class:`Kernel` (parallel and serial builds) of ``fn``."""
     if fn is None:

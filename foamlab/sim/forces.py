@@ -259,8 +259,8 @@ def keep_free(pos, kind, geom):
         hit = 0
         for sweep in range(3):
             clean = True
-            for first in range(1 if spheres == 0 else 0, 2):  # spheres (0), then half-spaces
-                want = SPHERE if first == 0 else HALFSPACE
+            for group in range(1 if spheres == 0 else 0, 2):  # spheres, then half-spaces
+                want = SPHERE if group == 0 else HALFSPACE
                 for k in range(m):
                     if kind[k] != want:
                         continue

@@ -26,7 +26,7 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
-from ._jit import PARALLEL_MIN, kernel
+from ._jit import kernel, runs
 
 _P1, _P2, _P3 = 73856093, 19349663, 83492791
 METHODS = ("auto", "uniform", "cells")
@@ -491,7 +491,7 @@ class NeighbourList:
             self._cap = most + 8
         start = np.zeros(n + 1, np.int64)
         if mirror:
-            chunks = nb.get_num_threads() if n >= PARALLEL_MIN else 1
+            chunks = runs(n)
             fill = _mirror_counts(count, out, chunks)
             _mirror_starts(count, fill, start)
             index = np.empty(int(start[-1]), np.int32)
@@ -529,7 +529,7 @@ class NeighbourList:
         e_key = np.empty(total, np.int64)
         e_flags = np.empty(total, np.int8)
         e_pos = np.empty((total, 4), np.float32)
-        chunks = nb.get_num_threads() if n >= PARALLEL_MIN else 1
+        chunks = runs(n)
         _fill_table(pos, rad, lo, hi, grid, nbk, chunks, bucket_start, e_idx, e_key, e_flags,
                     e_pos)
         slack = _rounding_slack(float(np.abs(pos).max()))  # absolute centres, in float32

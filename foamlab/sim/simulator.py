@@ -15,7 +15,6 @@ import threading
 import time
 
 import msgspec
-import numba as nb
 import numpy as np
 
 from ..errors import PresetError
@@ -23,7 +22,7 @@ from ..scene import Scene
 from ..state import FoamState
 from . import accuracy as _accuracy
 from . import events, forces, velocity
-from ._jit import PARALLEL_MIN
+from ._jit import runs
 from .allocator import keep_freed_memory
 from .integrators import StepControl, advance, step_velocity
 from .neighbours import NeighbourList, spatial_order
@@ -265,7 +264,7 @@ class Simulator:
         t0 = self._phase("neighbours", t0)
         nl = self._nl
         if nl.half:
-            chunks = nb.get_num_threads() if n >= PARALLEL_MIN else 1
+            chunks = runs(n)
             Fb = self._buffer("Fb", (chunks, n, 3))
             lb = self._buffer("lb", (chunks, n))
             cb = self._buffer("cb", (chunks, n), np.int32)

@@ -181,7 +181,7 @@ def test_the_parallel_build_lists_what_the_serial_one_does_in_the_same_order(hal
     """Above PARALLEL_MIN bubbles the kernels run in parallel and the half list is mirrored in
     runs of rows; the full list must hold every pair (brute force) and come out entry for entry
     as the serial build writes it (the order the simulator's results depend on)."""
-    from foamlab.sim import _jit, neighbours
+    from foamlab.sim import _jit
 
     rng = np.random.default_rng(11)
     n = 3000
@@ -192,8 +192,7 @@ def test_the_parallel_build_lists_what_the_serial_one_does_in_the_same_order(hal
     par = NeighbourList(skin=0.5, half=half, method="uniform")
     par.build(pos, rad)
     assert exact(par, pos, rad, 0.5)
-    monkeypatch.setattr(_jit, "PARALLEL_MIN", 10 ** 9)  # every kernel serial
-    monkeypatch.setattr(neighbours, "PARALLEL_MIN", 10 ** 9)  # one run of rows in the mirror
+    monkeypatch.setattr(_jit, "PARALLEL_MIN", 10 ** 9)  # every kernel serial, one run of rows
     ser = NeighbourList(skin=0.5, half=half, method="uniform")
     ser.build(pos, rad)
     assert np.array_equal(par.start, ser.start)
