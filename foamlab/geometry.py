@@ -165,12 +165,17 @@ def _object_constraints(scene, time):
 
 # ------------------------------------------------------------------------------ small geometry
 
+def _cross(a, b):
+    """The cross product of two 3-vectors (np.cross costs ~20 us a call on small arrays)."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+
+
 def _basis(e):
     """Two unit vectors completing ``e`` to a right-handed frame (e1, e2, e)."""
     a = np.array([1.0, 0.0, 0.0]) if abs(e[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    e1 = np.cross(e, a)
-    e1 /= np.linalg.norm(e1)
-    return e1, np.cross(e, e1)
+    e1 = _cross(e, a)
+    e1 /= math.sqrt(e1[0] * e1[0] + e1[1] * e1[1] + e1[2] * e1[2])
+    return e1, _cross(e, e1)
 
 
 def _angle(x, y):
@@ -180,7 +185,7 @@ def _angle(x, y):
 def _tri_area(a, b, c):
     """Signed area of the geodesic triangle a, b, c on the unit sphere (Van Oosterom and Strackee
     1983): positive when a, b, c run counter-clockwise seen from outside."""
-    num = float(np.dot(a, np.cross(b, c)))
+    num = float(np.dot(a, _cross(b, c)))
     den = 1.0 + float(np.dot(a, b) + np.dot(b, c) + np.dot(c, a))
     return 2.0 * math.atan2(num, den)
 
