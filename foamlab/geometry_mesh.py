@@ -172,62 +172,60 @@ def _polylines(films, resolution):
     return out
 
 
-def _tube(pts, radius, sides):
-    """Triangles (K, 3, 3) and vertex normals of a closed tube along the polyline ``pts``."""
-    pts = np.asarray(pts, float)
-    seg = np.diff(pts, axis=0)
-    keep = np.linalg.norm(seg, axis=1) > 1e-12 * max(radius, 1e-300)
-    if not keep.any():
-        return None
-    pts = np.concatenate([pts[:1], pts[1:][keep]])
-    n = len(pts)
-    tang = np.empty((n, 3))
-    d = np.diff(pts, axis=0)
-    d /= np.linalg.norm(d, axis=1)[:, None]
-    tang[0], tang[-1] = d[0], d[-1]
+def _tubes(pts, radius, sides):
+    """Triangles (K, 3, 3) and vertex normals of closed tubes along ``pts`` (B, n, 3): B polylines
+    of n points each, framed by parallel transport, capped at both ends."""
+    B, n, _ = pts.shape
+    d = np.diff(pts, axis=1)
+    d /= np.linalg.norm(d, axis=2, keepdims=True)
+    tang = np.empty_like(pts)
+    tang[:, 0], tang[:, -1] = d[:, 0], d[:, -1]
     if n > 2:
-        mid = d[:-1] + d[1:]
-        ln = np.linalg.norm(mid, axis=1)
-        mid[ln > 1e-12] /= ln[ln > 1e-12, None]
-        mid[ln <= 1e-12] = d[:-1][ln <= 1e-12]
-        tang[1:-1] = mid
-    ref = np.array([1.0, 0.0, 0.0]) if abs(tang[0, 0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    N = np.empty((n, 3))
-    v = np.cross(tang[0], ref)
+        mid = d[:, :-1] + d[:, 1:]
+        ln = np.linalg.norm(mid, axis=2, keepdims=True)
+        tang[:, 1:-1] = np.where(ln > 1e-12, mid / np.maximum(ln, 1e-300), d[:, :-1])
+    ref = np.where(np.abs(tang[:, :1, 0:1]) < 0.9, [[[1.0, 0.0, 0.0]]], [[[0.0, 1.0, 0.0]]])[:, 0]
+    N = np.empty_like(pts)
+    v = np.cross(tang[:, 0], ref)
     for k in range(n):  # parallel transport of the frame
-        v = v - (v @ tang[k]) * tang[k]
-        v /= np.linalg.norm(v)
-        N[k] = v
-    B = np.cross(tang, N)
+        v = v - np.sum(v * tang[:, k], axis=1, keepdims=True) * tang[:, k]
+        v /= np.linalg.norm(v, axis=1, keepdims=True)
+        N[:, k] = v
+    Bn = np.cross(tang, N)
     phi = np.linspace(0, 2 * np.pi, sides, endpoint=False)
-    dirs = np.cos(phi)[None, :, None] * N[:, None] + np.sin(phi)[None, :, None] * B[:, None]  # (n, s, 3)
-    ring = pts[:, None] + radius * dirs
-    a0, a1 = ring[:-1], np.roll(ring[:-1], -1, axis=1)
-    b0, b1 = ring[1:], np.roll(ring[1:], -1, axis=1)
-    n0, n1 = dirs[:-1], np.roll(dirs[:-1], -1, axis=1)
-    m0, m1 = dirs[1:], np.roll(dirs[1:], -1, axis=1)
-    tri = np.concatenate([np.stack([a0, a1, b1], 2).reshape(-1, 3, 3), np.stack([a0, b1, b0], 2).reshape(-1, 3, 3)])
-    nrm = np.concatenate([np.stack([n0, n1, m1], 2).reshape(-1, 3, 3), np.stack([n0, m1, m0], 2).reshape(-1, 3, 3)])
-    caps, cap_n = [], []
+    dirs = np.cos(phi)[None, None, :, None] * N[:, :, None] + np.sin(phi)[None, None, :, None] * Bn[:, :, None]
+    ring = pts[:, :, None] + radius * dirs  # (B, n, s, 3)
+    a0, a1 = ring[:, :-1], np.roll(ring[:, :-1], -1, axis=2)
+    b0, b1 = ring[:, 1:], np.roll(ring[:, 1:], -1, axis=2)
+    n0, n1 = dirs[:, :-1], np.roll(dirs[:, :-1], -1, axis=2)
+    m0, m1 = dirs[:, 1:], np.roll(dirs[:, 1:], -1, axis=2)
+    tri = [np.stack([a0, a1, b1], 3).reshape(-1, 3, 3), np.stack([a0, b1, b0], 3).reshape(-1, 3, 3)]
+    nrm = [np.stack([n0, n1, m1], 3).reshape(-1, 3, 3), np.stack([n0, m1, m0], 3).reshape(-1, 3, 3)]
     for end, sign in ((0, -1.0), (n - 1, 1.0)):
-        r0 = ring[end]
-        r1 = np.roll(r0, -1, axis=0)
-        c = np.repeat(pts[end][None], sides, 0)
-        t = np.stack([c, r1, r0] if sign < 0 else [c, r0, r1], axis=1)
-        caps.append(t)
-        cap_n.append(np.broadcast_to(sign * tang[end], t.shape))
-    return np.concatenate([tri] + caps), np.concatenate([nrm] + cap_n)
+        r0 = ring[:, end]
+        r1 = np.roll(r0, -1, axis=1)
+        c = np.broadcast_to(pts[:, end, None], r0.shape)
+        t = np.stack([c, r1, r0] if sign < 0 else [c, r0, r1], axis=2).reshape(-1, 3, 3)
+        tri.append(t)
+        nrm.append(np.broadcast_to(sign * tang[:, end, None, None], (B, sides, 3, 3)).reshape(-1, 3, 3))
+    return np.concatenate(tri), np.concatenate(nrm)
 
 
 def _borders(films, width, resolution, sides):
     tris, norms = [], []
     if not width > 0:
         return tris, norms
+    groups: dict = {}
     for pts in _polylines(films, resolution):
-        t = _tube(pts, width / 2, sides)
-        if t is not None:
-            tris.append(t[0])
-            norms.append(t[1])
+        pts = np.asarray(pts, float)
+        keep = np.concatenate([[True], np.linalg.norm(np.diff(pts, axis=0), axis=1) > 1e-12 * width])
+        pts = pts[keep]
+        if len(pts) >= 2:
+            groups.setdefault(len(pts), []).append(pts)
+    for _n, group in sorted(groups.items()):
+        t, nrm = _tubes(np.array(group), width / 2, sides)
+        tris.append(t)
+        norms.append(nrm)
     return tris, norms
 
 
