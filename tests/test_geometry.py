@@ -169,7 +169,7 @@ def test_film_areas_monte_carlo():
     f = films_of(p, r)
     assert len(f.pairs) > 20
     rng = np.random.default_rng(3)
-    from foamlab.geometry import _basis
+    from foamlab.geometry.films import _basis
 
     for (i, j), area in list(zip(f.pairs, f.film_area))[:25]:
         d = np.linalg.norm(p[j] - p[i])
@@ -276,7 +276,7 @@ def test_sphere_obstacle_and_plane_monte_carlo():
         est, se = s * (1 - cov.mean()), s * math.sqrt(cov.mean() * (1 - cov.mean()) / M)
         assert abs(est - f.outer_area[i]) <= 4.5 * se + 1e-12, i
     # films with a hole cut by the obstacle: Monte Carlo on their discs
-    from foamlab.geometry import _basis
+    from foamlab.geometry.films import _basis
 
     holed = [(ij, a) for ij, a in zip(f.pairs, f.film_area)
              if any(np.linalg.norm(p[q] - [2.5, 2.5, 0]) < r[q] + 1.5 for q in ij)]

@@ -23,7 +23,7 @@ import numpy as np
 from numba import njit
 
 from ..scene import Plane, Sphere
-from .accel import object_halfspaces, sphere_obstacle_at
+from ..geometry.flatten import object_halfspaces, sphere_obstacle_at
 
 OBJ_PLANE = 0
 OBJ_SPHERE = 1

@@ -16,7 +16,8 @@ import numpy as np
 from numba import njit, prange
 
 from ..errors import PresetError
-from .accel import FoamGeometry, Grid, build_grid, flatten_spheres
+from ..geometry.flatten import FoamGeometry, flatten_spheres
+from .accel import Grid, build_grid
 from .camera import camera_array, camera_ray
 from .lights import pack_environment, pack_lights
 from .objects import pack_objects

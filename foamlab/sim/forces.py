@@ -12,7 +12,7 @@ import numpy as np
 
 from ._jit import kernel
 
-from .objects import HALFSPACE, SPHERE, surface_distance
+from ..geometry.surfaces import HALFSPACE, SPHERE, surface_distance
 
 # ---------------------------------------------------------------------------------- the terms
 

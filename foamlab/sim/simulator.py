@@ -26,7 +26,7 @@ from ._jit import runs
 from .allocator import keep_freed_memory
 from .integrators import StepControl, advance, step_velocity
 from .neighbours import NeighbourList, spatial_order
-from .objects import compile_surfaces
+from ..geometry.surfaces import compile_surfaces
 
 # Bubbles are kept in spatial order (cells of the neighbour grid) for memory locality: a foam in
 # random order steps 1.25 x (10,000 bubbles), 1.5 x (30,000) to 1.75 x (100,000) slower. Below

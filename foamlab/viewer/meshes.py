@@ -1,6 +1,6 @@
 """Triangle meshes for the 3D view: the bubble template, the scene objects, and bubble colours.
 
-Drawing only; the physics of the objects lives in foamlab/sim/objects.py. A plane is a large quad,
+Drawing only; the objects as surfaces live in foamlab/geometry/surfaces.py. A plane is a large quad,
 a sphere obstacle an icosphere, and every container (box, prism, convex) is built the same way from
 its half-spaces ``m . p >= o``: their intersection's corners (scipy's HalfspaceIntersection), then the
 convex hull of those corners.

@@ -1,4 +1,5 @@
-"""Scene objects as contact surfaces (§4.2, §6; conventions in docs/model.md).
+"""Scene objects as surfaces: the contact surfaces of the simulation (§4.2, §6; conventions in
+docs/model.md), which the renderer's flattening (flatten.py) and the exact films (films.py) clip by.
 
 Every object becomes one or more surfaces, each with a signed distance ``s`` from a bubble centre
 (positive on the free side) and a unit normal ``n`` into the free side:

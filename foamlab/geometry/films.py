@@ -44,7 +44,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .errors import PresetError
+from ..errors import PresetError
 
 MESH_KINDS = ("outer", "film", "border")
 
@@ -126,9 +126,9 @@ class FoamFilms:
         segments, the rims and the contact lines with objects) are closed tubes of diameter
         ``border_width`` (default: :func:`default_plateau_width`, the render section's default
         ``plateau_width``) with ``border_sides`` sides."""
-        from . import geometry_mesh
+        from . import mesh
 
-        return geometry_mesh.build(self, kinds, border_width, resolution, border_sides)
+        return mesh.build(self, kinds, border_width, resolution, border_sides)
 
 
 # ------------------------------------------------------------------------------ input
@@ -152,7 +152,7 @@ def _object_constraints(scene, time):
     """(half-spaces (H, 4) rows m, o with free side m . x >= o (unit m), obstacles (S, 4) c, R)."""
     if scene is None or not scene.objects:
         return np.zeros((0, 4)), np.zeros((0, 4))
-    from .sim.objects import HALFSPACE, compile_surfaces
+    from .surfaces import HALFSPACE, compile_surfaces
 
     s = compile_surfaces(scene.objects, 1.0, 0.0)
     g = np.asarray(s.at(float(time)), float)

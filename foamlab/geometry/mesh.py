@@ -21,7 +21,7 @@ import math
 import numba as nb
 import numpy as np
 
-from .geometry import MESH_KINDS, Arc, default_plateau_width
+from .films import MESH_KINDS, Arc, default_plateau_width
 
 
 @nb.njit(cache=True)
