@@ -266,9 +266,9 @@ class Scene(_Strict):
         for i, o in enumerate(self.objects):
             _check_object(o, f"objects[{i}]")
         if self.render:
-            from .render import params as render_params  # the renderer owns its section
+            from . import render_schema
 
-            render_params.validate_render(self.render, "render")
+            render_schema.validate_render(self.render, "render")
 
 
 # --------------------------------------------------------------------------------- validation

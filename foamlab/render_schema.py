@@ -1,0 +1,199 @@
+"""The preset's ``render`` section: keys, defaults and validation (``validate_render``).
+
+Part of the preset's schema (scene.py validates a scene's render section with it when the scene is
+loaded); the renderer resolves a validated section for one frame in foamlab/render/params.py.
+Every key is optional. Errors are :class:`foamlab.errors.PresetError` with the field path
+(``render.camera.fov``) and what is allowed. The table of keys, defaults and ranges is in
+docs/render.md and in :data:`SCHEMA_DOC`.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from .errors import PresetError
+
+TONEMAPS = ("clamp", "reinhard", "aces")
+MAX_SIZE = 16384
+MAX_SAMPLES = 4096
+
+DEFAULT_LIGHTS = [
+    {"kind": "directional", "direction": [0.3, 0.5, -1.0], "color": [1.0, 0.97, 0.92], "intensity": 0.8},
+    {"kind": "directional", "direction": [-0.6, -0.3, -0.4], "color": [0.75, 0.85, 1.0], "intensity": 0.25},
+]
+DEFAULT_ENVIRONMENT = {"kind": "sky", "zenith": [0.06, 0.09, 0.16], "horizon": [0.22, 0.24, 0.28],
+                       "ground": [0.05, 0.05, 0.05], "up": [0.0, 0.0, 1.0], "intensity": 1.0}
+
+# key: (default, description of what is allowed) -- for docs and messages
+SCHEMA_DOC = {
+    "camera": (None, "an object {position, look_at, up, fov}; leave it out to frame the foam"),
+    "width": (800, f"an integer from 1 to {MAX_SIZE}"),
+    "height": (630, f"an integer from 1 to {MAX_SIZE}"),
+    "samples": (1, f"samples per pixel, an integer from 1 to {MAX_SAMPLES} (stratified, jittered)"),
+    "seed": (0, "an integer >= 0"),
+    "lights": (DEFAULT_LIGHTS, "a list of {kind: point|directional, position|direction, color, intensity}"),
+    "environment": (DEFAULT_ENVIRONMENT, "{kind: sky, zenith, horizon, ground, up, intensity} or "
+                                          "{kind: constant, color, intensity}"),
+    "plateau_width": (None, "the largest Plateau border width w (§5), a number > 0 in scene units; "
+                            "null or left out: 0.5 times the mean bubble radius"),
+    "diffusion": (0.8, "a number from 0 to 100: weight of the summed light intensities (§5.2)"),
+    "cos_power": (8.0, "n in cos^n(theta), a number from 0 to 10000 (§5.2)"),
+    "plateau_opacity": (0.5, "a number from 0 to 1: the alpha of a Plateau border"),
+    "ior": (1.33, "the liquid's index of refraction, a number from 1 to 3 (§5.1)"),
+    "glass_ior": (1.5, "the index of refraction of glass walls, a number from 1 to 3"),
+    "highlight_power": (300.0, "the exponent of the lights' highlight on films and glass, 1 to 1e6"),
+    "exposure": (0.0, "in stops: the image is multiplied by 2^exposure, a number from -20 to 20"),
+    "tonemap": ("aces", "one of " + ", ".join(TONEMAPS)),
+    "min_transmittance": (1e-3, "a number from 0 to 0.5: the walk along a ray stops below it"),
+}
+
+
+def _num(v, path, lo=-math.inf, hi=math.inf, lo_open=False, hi_open=False, what=None):
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        raise PresetError(path, f"must be a number ({what or _range(lo, hi, lo_open, hi_open)}), "
+                          f"got {type(v).__name__}")
+    x = float(v)
+    if not math.isfinite(x):
+        raise PresetError(path, f"must be a finite number, got {v}")
+    if x < lo or x > hi or (lo_open and x == lo) or (hi_open and x == hi):
+        raise PresetError(path, f"must be {what or _range(lo, hi, lo_open, hi_open)}, got {v}")
+    return x
+
+
+def _range(lo, hi, lo_open, hi_open):
+    parts = []
+    if lo > -math.inf:
+        parts.append(("> " if lo_open else ">= ") + f"{lo:g}")
+    if hi < math.inf:
+        parts.append(("< " if hi_open else "<= ") + f"{hi:g}")
+    return "a number " + " and ".join(parts) if parts else "a finite number"
+
+
+def _int(v, path, lo, hi):
+    if isinstance(v, bool) or not isinstance(v, (int, np.integer)) and not (
+            isinstance(v, float) and v.is_integer()):
+        raise PresetError(path, f"must be an integer from {lo} to {hi}, got {v!r}")
+    x = int(v)
+    if x < lo or x > hi:
+        raise PresetError(path, f"must be an integer from {lo} to {hi}, got {x}")
+    return x
+
+
+def _vec3(v, path, nonzero=False, lo=-math.inf):
+    if not isinstance(v, (list, tuple, np.ndarray)) or len(v) != 3:
+        raise PresetError(path, f"must be a list of 3 numbers, got {v!r}")
+    out = [_num(x, f"{path}[{i}]", lo=lo) for i, x in enumerate(v)]
+    if nonzero and not math.hypot(*out) > 0:
+        raise PresetError(path, "must be a non-zero vector")
+    return out
+
+
+def _obj(d, path, allowed):
+    if not isinstance(d, dict):
+        raise PresetError(path, f"must be an object, got {type(d).__name__}")
+    for k in d:
+        if k not in allowed:
+            raise PresetError(f"{path}.{k}", f"unknown field; allowed: {', '.join(allowed)}")
+    return d
+
+
+def _camera(d, path):
+    _obj(d, path, ("position", "look_at", "up", "fov"))
+    out = {"fov": 40.0}
+    if "fov" in d:
+        out["fov"] = _num(d["fov"], path + ".fov", 0, 180, True, True,
+                          "a vertical field of view in degrees, > 0 and < 180")
+    if "up" in d:
+        out["up"] = _vec3(d["up"], path + ".up", nonzero=True)
+    has_p, has_l = "position" in d, "look_at" in d
+    if has_p != has_l:
+        raise PresetError(path, "position and look_at go together (leave both out to frame the foam)")
+    if has_p:
+        out["position"] = _vec3(d["position"], path + ".position")
+        out["look_at"] = _vec3(d["look_at"], path + ".look_at")
+        f = np.subtract(out["look_at"], out["position"])
+        if not np.linalg.norm(f) > 0:
+            raise PresetError(path + ".look_at", "must differ from position")
+        up = out.setdefault("up", [0.0, 0.0, 1.0])
+        if np.linalg.norm(np.cross(f / np.linalg.norm(f), up)) < 1e-6 * np.linalg.norm(up):
+            raise PresetError(path + ".up", "must not be parallel to the viewing direction")
+    return out
+
+
+def _light(d, path):
+    if not isinstance(d, dict):
+        raise PresetError(path, f"must be an object, got {type(d).__name__}")
+    kind = d.get("kind")
+    if kind not in ("point", "directional"):
+        raise PresetError(path + ".kind", f"must be 'point' or 'directional', got {kind!r}")
+    key = "position" if kind == "point" else "direction"
+    _obj(d, path, ("kind", key, "color", "intensity"))
+    if key not in d:
+        raise PresetError(f"{path}.{key}", f"required for a {kind} light")
+    out = {"kind": kind, key: _vec3(d[key], f"{path}.{key}", nonzero=(kind == "directional"))}
+    out["color"] = _vec3(d.get("color", [1.0, 1.0, 1.0]), path + ".color", lo=0.0)
+    out["intensity"] = _num(d.get("intensity", 1.0), path + ".intensity", 0, 1e6)
+    return out
+
+
+def _environment(d, path):
+    if not isinstance(d, dict):
+        raise PresetError(path, f"must be an object, got {type(d).__name__}")
+    kind = d.get("kind", "sky")
+    if kind == "constant":
+        _obj(d, path, ("kind", "color", "intensity"))
+        out = {"kind": "constant", "color": _vec3(d.get("color", [0.5, 0.5, 0.5]), path + ".color", lo=0.0)}
+    elif kind == "sky":
+        _obj(d, path, ("kind", "zenith", "horizon", "ground", "up", "intensity"))
+        out = {"kind": "sky"}
+        for k in ("zenith", "horizon", "ground"):
+            out[k] = _vec3(d.get(k, DEFAULT_ENVIRONMENT[k]), f"{path}.{k}", lo=0.0)
+        out["up"] = _vec3(d.get("up", [0.0, 0.0, 1.0]), path + ".up", nonzero=True)
+    else:
+        raise PresetError(path + ".kind", f"must be 'sky' or 'constant', got {kind!r}")
+    out["intensity"] = _num(d.get("intensity", 1.0), path + ".intensity", 0, 1e6)
+    return out
+
+
+def validate_render(d: Any, path: str = "render") -> dict:
+    """Check a ``render`` section; return it normalised (defaults filled in). Raises PresetError."""
+    if d is None:
+        d = {}
+    if not isinstance(d, dict):
+        raise PresetError(path, f"must be an object, got {type(d).__name__}")
+    for k in d:
+        if k not in SCHEMA_DOC:
+            raise PresetError(f"{path}.{k}", f"unknown field; allowed: {', '.join(SCHEMA_DOC)}")
+    p = lambda k: f"{path}.{k}"  # noqa: E731
+    out: dict = {}
+    out["camera"] = _camera(d["camera"], p("camera")) if d.get("camera") is not None else None
+    out["width"] = _int(d.get("width", 800), p("width"), 1, MAX_SIZE)
+    out["height"] = _int(d.get("height", 630), p("height"), 1, MAX_SIZE)
+    out["samples"] = _int(d.get("samples", 1), p("samples"), 1, MAX_SAMPLES)
+    out["seed"] = _int(d.get("seed", 0), p("seed"), 0, 2**63 - 1)
+    lights = d.get("lights", DEFAULT_LIGHTS)
+    if not isinstance(lights, list):
+        raise PresetError(p("lights"), f"must be a list of lights, got {type(lights).__name__}")
+    if len(lights) > 64:
+        raise PresetError(p("lights"), f"at most 64 lights, got {len(lights)}")
+    out["lights"] = [_light(li, f"{path}.lights[{i}]") for i, li in enumerate(lights)]
+    out["environment"] = _environment(d.get("environment", DEFAULT_ENVIRONMENT), p("environment"))
+    w = d.get("plateau_width")
+    out["plateau_width"] = None if w is None else _num(w, p("plateau_width"), 0, 1e12, True, False,
+                                                       "a width > 0 in scene units")
+    out["diffusion"] = _num(d.get("diffusion", 0.8), p("diffusion"), 0, 100)
+    out["cos_power"] = _num(d.get("cos_power", 8.0), p("cos_power"), 0, 10000)
+    out["plateau_opacity"] = _num(d.get("plateau_opacity", 0.5), p("plateau_opacity"), 0, 1)
+    out["ior"] = _num(d.get("ior", 1.33), p("ior"), 1, 3)
+    out["glass_ior"] = _num(d.get("glass_ior", 1.5), p("glass_ior"), 1, 3)
+    out["highlight_power"] = _num(d.get("highlight_power", 300.0), p("highlight_power"), 1, 1e6)
+    out["exposure"] = _num(d.get("exposure", 0.0), p("exposure"), -20, 20)
+    tm = d.get("tonemap", "aces")
+    if tm not in TONEMAPS:
+        raise PresetError(p("tonemap"), f"must be one of {', '.join(TONEMAPS)}, got {tm!r}")
+    out["tonemap"] = tm
+    out["min_transmittance"] = _num(d.get("min_transmittance", 1e-3), p("min_transmittance"), 0, 0.5)
+    return out
