@@ -1,5 +1,10 @@
 """``python -m foamlab render PRESET [--state FILE.npz --frame K | --seconds S] --out IMAGE.png
-[--width W --height H --samples S --seed N]``: render one frame to a PNG with its metadata.
+[--width W --height H --samples S --seed N] [--reference [--max-depth N] [--variant V]]``: render one
+frame to a PNG with its metadata.
+
+``--reference`` writes Mitsuba 3's path-traced reference (foamlab/reference.py) instead of the §5
+render, with the same parameters, tone mapping and metadata, plus a ``reference`` entry (variant,
+maximum depth); it needs the ``reference`` extra, and without it prints one line naming the extra.
 
 The state is frame ``K`` (default 0) of a frames file written by ``foamlab simulate``, or the
 preset's foam after ``S`` simulated seconds, or (neither given) the preset's initial foam. Bad
@@ -30,6 +35,13 @@ def _parser() -> Parser:
     p.add_argument("--height", type=int, metavar="H")
     p.add_argument("--samples", type=int, metavar="S", help="samples per pixel")
     p.add_argument("--seed", type=int, metavar="N", help="sampling seed (default: the preset's, 0)")
+    p.add_argument("--reference", action="store_true",
+                   help="write Mitsuba 3's path-traced reference instead (needs the 'reference' extra)")
+    p.add_argument("--max-depth", type=int, metavar="N",
+                   help="with --reference: the path tracer's maximum depth (default 128)")
+    p.add_argument("--variant", metavar="V",
+                   help="with --reference: the Mitsuba variant (default llvm_ad_rgb if it works, "
+                        "else scalar_rgb)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     return p
 
@@ -77,6 +89,12 @@ def run(argv: list[str]) -> int:
                 raise UsageError(f"--{name}: must be a positive integer, got {v}")
         if args.seed is not None and args.seed < 0:
             raise UsageError(f"--seed: must be an integer >= 0, got {args.seed}")
+        if not args.reference:
+            for flag, v in (("--max-depth", args.max_depth), ("--variant", args.variant)):
+                if v is not None:
+                    raise UsageError(f"{flag} needs --reference")
+        elif args.max_depth is not None and args.max_depth < 1:
+            raise UsageError(f"--max-depth: must be a positive integer, got {args.max_depth}")
         out_dir = os.path.dirname(os.path.abspath(args.out))
         if not os.path.isdir(out_dir):
             raise UsageError(f"--out: folder does not exist: {out_dir}")
@@ -92,6 +110,8 @@ def run(argv: list[str]) -> int:
         over = {"seed": args.seed} if args.seed is not None else None
         params = resolve(scene, state, width=args.width, height=args.height, samples=args.samples,
                          overrides=over)
+        if args.reference:
+            return _reference(args, scene, state, params)
         frame = renderer.prepare(scene, state, params)
         bar = None
         if not args.quiet:
@@ -128,6 +148,31 @@ def run(argv: list[str]) -> int:
     except SimulationError as e:
         print(f"{PROG}: error: simulation failed: {e}", file=sys.stderr)
         return 2
+
+
+def _reference(args, scene, state, params) -> int:
+    """The ``--reference`` path: Mitsuba's image, written like the §5 render."""
+    from .. import reference
+    from .image import save_png
+
+    try:
+        img, info = reference.render_reference_resolved(scene, state, params, max_depth=args.max_depth,
+                                                        variant=args.variant)
+    except reference.ReferenceUnavailable as e:
+        print(f"{PROG}: error: {e}", file=sys.stderr)
+        return 2
+    meta = {"scene": scene.to_dict(), "render": params.to_dict(), "state_time": state.time,
+            "bubbles": int(state.count), "seconds": info.seconds, "reference": info.to_dict()}
+    try:
+        save_png(args.out, img, meta, params.tonemap)
+    except OSError as e:
+        raise UsageError(f"--out: cannot write {args.out}: {e.strerror or e}") from None
+    if not args.quiet:
+        print(f"{args.out}: Mitsuba reference ({info.variant}, max depth {info.max_depth}), "
+              f"{params.width}x{params.height}, {params.samples} spp, {state.count} bubbles, "
+              f"{info.seconds:.2f} s (mesh {info.mesh_seconds:.2f}, scene {info.scene_seconds:.2f}, "
+              f"render {info.render_seconds:.2f})", file=sys.stderr)
+    return 0
 
 
 def main() -> None:  # pragma: no cover
