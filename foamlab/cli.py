@@ -72,7 +72,7 @@ def simulate(argv: list[str]) -> int:
 
 def bench(argv: list[str]) -> int:
     p = Parser(prog="foamlab bench", description="Benchmarks that print tables.", add_help=False)
-    p.add_argument("what", choices=["sim", "render", "app", "accuracy", "soak"])
+    p.add_argument("what", choices=["sim", "render", "app", "accuracy", "soak", "look", "geometry"])
     a, rest = p.parse_known_args(argv)
     if a.what == "sim":
         from .bench import sim as mod
@@ -82,6 +82,10 @@ def bench(argv: list[str]) -> int:
         from .viewer import bench as mod
     elif a.what == "soak":
         from .bench import soak as mod
+    elif a.what == "look":
+        from .bench import look as mod
+    elif a.what == "geometry":
+        from .bench import geometry as mod
     else:
         from .bench import accuracy as mod
     return mod.run(rest)
@@ -101,8 +105,8 @@ def main(argv: list[str] | None = None) -> int:
     if not argv or argv[0] in ("-h", "--help"):
         print("usage: python -m foamlab {simulate,render,bench} ...\n"
               "  simulate PRESET --seconds S [--accuracy LEVEL] [--out FILE.npz]\n"
-              "  render PRESET [--state FILE.npz --frame K | --seconds S] --out IMAGE.png\n"
-              "  bench {sim,render,app,accuracy,soak} [--quick]")
+              "  render PRESET [--state FILE.npz --frame K | --seconds S] --out IMAGE.png [--reference]\n"
+              "  bench {sim,render,app,accuracy,soak,look,geometry} [--quick]")
         return 0 if argv else 2
     cmd = COMMANDS.get(argv[0])
     try:

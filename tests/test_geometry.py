@@ -371,3 +371,11 @@ def test_preset_foam_cost_and_consistency():
     assert len(f.pairs) > 500
     assert np.all(f.film_area > 0) and np.all(f.outer_area >= 0)
     assert f.border_length > 0 and np.isfinite(f.border_length)
+
+
+def test_bench_geometry_measures_the_films_it_reports():
+    from foamlab.bench.geometry import measure
+
+    (row,) = measure([60], repeats=1, mesh=True)
+    n, films, t_f, t_m, faces = row
+    assert n == 60 and films > 0 and t_f > 0 and t_m > 0 and faces > 0

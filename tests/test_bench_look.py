@@ -1,0 +1,216 @@
+"""bench look: FLIP and SSIM as used, the side-by-side picture, the quick run with a stand-in
+reference (no Mitsuba needed), and the one-line message when the reference extra is missing."""
+
+import importlib.util
+import os
+import sys
+
+import numpy as np
+import pytest
+
+from foamlab import cli
+from foamlab.bench import look
+
+
+def _have(name):
+    return importlib.util.find_spec(name) is not None
+
+
+needs_flip = pytest.mark.skipif(not _have("flip_evaluator"),
+                                reason="flip-evaluator not installed (pip install -e '.[reference]')")
+needs_ssim = pytest.mark.skipif(not _have("skimage"),
+                                reason="scikit-image not installed (pip install -e '.[reference]')")
+needs_pil = pytest.mark.skipif(not _have("PIL"), reason="pillow not installed")
+
+
+def _picture(h=64, w=80, seed=0):
+    """A smooth picture with some structure (sRGB floats in [0, 1])."""
+    y, x = np.mgrid[0:h, 0:w] / np.array([h, w])[:, None, None]
+    rng = np.random.default_rng(seed)
+    img = np.stack([0.2 + 0.6 * x, 0.3 + 0.4 * y, 0.5 + 0.3 * np.sin(6 * x) * y], axis=-1)
+    img += 0.02 * rng.standard_normal(img.shape)
+    return np.clip(img, 0, 1).astype(np.float32)
+
+
+# ----------------------------------------------------------------------------- the metrics
+
+@needs_flip
+def test_flip_of_identical_images_is_zero():
+    a = _picture()
+    mean, p95, err = look.flip_stats(a, a.copy())
+    assert mean == 0.0 and p95 == 0.0
+    assert err.shape == a.shape[:2] and np.all(err == 0)
+
+
+@needs_flip
+def test_flip_of_very_different_images_is_large():
+    a = _picture()
+    inverted = 1.0 - a
+    mean, p95, _ = look.flip_stats(a, inverted)
+    assert mean > 0.5 and p95 > 0.5
+    small, _, _ = look.flip_stats(a, np.clip(a + 0.01, 0, 1))
+    assert small < 0.1 * mean  # a slight change scores far lower
+
+
+@needs_flip
+def test_flip_p95_is_the_95th_percentile_and_at_least_the_mean():
+    a = _picture()
+    b = a.copy()
+    b[10:30, 20:50] = 1.0 - b[10:30, 20:50]  # a local difference: a skewed error map
+    mean, p95, err = look.flip_stats(a, b)
+    assert p95 >= mean > 0
+    assert p95 == pytest.approx(float(np.percentile(err, 95)))
+    assert mean == pytest.approx(float(err.mean()), rel=1e-4)
+
+
+@needs_ssim
+def test_ssim_of_identical_images_is_one_and_of_different_ones_less():
+    a = _picture()
+    assert look.ssim(a, a.copy()) == pytest.approx(1.0, abs=1e-12)
+    assert look.ssim(a, _picture(seed=1)) < 0.999
+    assert look.ssim(a, 1.0 - a) < 0.5
+
+
+def test_to_srgb_uses_the_presets_tone_map_and_the_srgb_curve():
+    from foamlab.render.image import to_srgb8
+
+    lin = np.linspace(0, 4, 60).reshape(4, 5, 3)
+    for kind in ("aces", "reinhard", "clamp"):
+        s = look.to_srgb(lin, kind)
+        assert s.dtype == np.float32 and s.min() >= 0 and s.max() <= 1
+        assert np.array_equal(look.to_uint8(s), to_srgb8(lin, kind))
+    assert not np.allclose(look.to_srgb(lin, "aces"), look.to_srgb(lin, "reinhard"))
+
+
+# ---------------------------------------------------------------------------- the picture
+
+@needs_pil
+def test_side_by_side_has_three_panels_of_the_right_size_in_order():
+    h, w = 50, 70
+    foam = np.full((h, w, 3), 0.2, np.float32)
+    ref = np.full((h, w, 3), 0.8, np.float32)
+    err = np.tile(np.linspace(0, 1, w, dtype=np.float32), (h, 1))
+    img = look.side_by_side(foam, ref, err, caption="caption")
+    assert img.dtype == np.uint8
+    assert img.shape == (look.LABEL_H + h + look.BAR_H, 3 * w + 2 * look.GAP, 3)
+    for i, expect in enumerate((look.to_uint8(foam), look.to_uint8(ref), look.magma(err))):
+        x0, y0, x1, y1 = look.panel_box(i, w, h)
+        assert (x1 - x0, y1 - y0) == (w, h)
+        assert np.array_equal(img[y0:y1, x0:x1], expect), f"panel {i}"
+    assert look.magma(np.array([0.0]))[0].tolist() != look.magma(np.array([1.0]))[0].tolist()
+
+
+# ------------------------------------------------------------------------- the quick bench
+
+def test_look_table_puts_each_figure_under_its_heading():
+    row = {"preset": "slide", "seconds": 2.0, "bubbles": 700, "samples": 16, "ref_samples": 64,
+           "flip": 0.25, "flip_p95": 0.75, "ssim": 0.5, "foam_s": 2.0, "ref_s": 50.0}
+    head, _, line = look.look_table([row]).splitlines()
+    cells = dict(zip([c.strip() for c in head.strip("|").split("|")],
+                     [c.strip() for c in line.strip("|").split("|")]))
+    assert cells == {"preset": "slide", "frame s": "2", "bubbles": "700", "foamlab spp": "16",
+                     "ref spp": "64", "FLIP mean": "0.25", "FLIP p95": "0.75", "SSIM": "0.5",
+                     "foamlab s": "2", "reference s": "50.0", "ref / foamlab": "25.0"}
+
+
+def test_reference_seed_goes_in_as_keyword_or_as_the_scenes_render_seed():
+    from foamlab import Scene
+
+    seen = []
+
+    def no_seed(scene, state, width, height, samples, max_depth=None):
+        seen.append(scene.render.get("seed", 0))
+        return np.zeros((height, width, 3))
+
+    def with_seed(scene, state, width, height, samples, max_depth=None, seed=0):
+        seen.append(seed)
+        return np.zeros((height, width, 3))
+
+    scene = Scene.from_dict({"name": "x"})
+    for fn in (no_seed, with_seed):
+        look.call_reference(fn, scene, None, 4, 3, 1, None, seed=1)
+    assert seen == [1, 1]
+    with pytest.raises(ValueError, match="shape"):
+        look.call_reference(lambda *a, **k: np.zeros((2, 2, 3)), scene, None, 4, 3, 1, None)
+
+
+@needs_flip
+@needs_ssim
+@needs_pil
+def test_quick_bench_with_a_stand_in_reference_writes_the_table_and_images(tmp_path, monkeypatch, capsys):
+    from foamlab.render.params import resolve
+
+    calls = []
+
+    def stand_in(scene, state, width, height, samples, max_depth=None, seed=0):
+        calls.append((width, height, samples, seed, scene.render.get("camera"), scene, state))
+        rng = np.random.default_rng(seed)
+        y = np.linspace(0.1, 0.9, height)[:, None, None]
+        return np.broadcast_to(y, (height, width, 3)) + 0.05 * rng.random((height, width, 3))
+
+    monkeypatch.setattr(look, "default_reference", lambda: stand_in)
+    assert cli.main(["bench", "look", "--quick", "--out", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    w, h = look.QUICK["width"], look.QUICK["height"]
+    presets = look.QUICK["presets"]
+
+    md = (tmp_path / "look.md").read_text()
+    assert "| preset | frame s | bubbles |" in md and "stand-in stand_in" in md
+    assert f"size {w}x{h}" in md
+    for name in presets:
+        row = next(line for line in md.splitlines() if line.startswith(f"| {name} | "))
+        flip_mean, p95, s = (float(c) for c in row.split("|")[6:9])
+        assert 0 < flip_mean <= p95 <= 1 and -1 <= s < 1
+        assert f"| {name} | " in out  # the printed table
+        from PIL import Image
+
+        with Image.open(tmp_path / "img" / f"look-{name}.png") as im:
+            assert im.size == (3 * w + 2 * look.GAP, look.LABEL_H + h + look.BAR_H)
+    assert "reference, seed 1 vs 0" in md
+    assert not any(f.startswith(".tmp") for f in os.listdir(tmp_path))
+
+    # the reference was asked for the bench's size and an explicit camera, the one foamlab used
+    big = [c for c in calls if (c[0], c[1]) == (w, h)]
+    assert {c[2] for c in big} == {look.QUICK["ref_samples"]}
+    assert {c[3] for c in big} == {0, 1}
+    for width, height, _, _, cam, scene, state in big:
+        assert cam is not None and "position" in cam
+        assert resolve(scene, state, width=width, height=height).camera["position"] == cam["position"]
+
+
+# ------------------------------------------------------------------------ without the extra
+
+@pytest.mark.parametrize("module", ["flip_evaluator", "skimage", "mitsuba"])
+def test_missing_extra_one_line_and_exit_2(module, monkeypatch, capsys):
+    monkeypatch.setitem(sys.modules, module, None)  # import now raises ImportError
+    assert cli.main(["bench", "look", "--quick"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1
+    assert "pip install -e '.[reference]'" in err
+    others = {"flip_evaluator", "skimage"} - {module}
+    if all(_have(o) for o in others):
+        assert module in err
+
+
+def test_bad_option_one_line_and_exit_2(capsys):
+    assert cli.main(["bench", "look", "--presets", "nope"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "nope" in err
+
+
+@needs_flip
+@needs_ssim
+@needs_pil
+@pytest.mark.skipif(not _have("mitsuba"), reason="Mitsuba not installed (pip install -e '.[reference]')")
+def test_quick_bench_with_the_real_reference_on_a_tiny_image(tmp_path):
+    """The bench with Mitsuba itself (one preset, 48x36, no sweep): the reference is found, its
+    variant and depth are recorded, and it differs from foamlab's picture but not wildly in size."""
+    argv = ["bench", "look", "--quick", "--presets", "dry", "--sweep-presets", "", "--width", "48",
+            "--height", "36", "--out", str(tmp_path)]
+    assert cli.main(argv) == 0
+    md = (tmp_path / "look.md").read_text()
+    assert "reference: Mitsuba" in md and "variant" in md and "stand-in" not in md
+    row = next(line for line in md.splitlines() if line.startswith("| dry | "))
+    flip_mean, p95, s = (float(c) for c in row.split("|")[6:9])
+    assert 0 < flip_mean <= p95 <= 1 and -1 <= s < 1
+    assert (tmp_path / "img" / "look-dry.png").is_file()
