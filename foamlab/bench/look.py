@@ -35,6 +35,8 @@ import sys
 import tempfile
 import time
 
+import types
+
 import numpy as np
 
 from ..cliutil import Parser, UsageError
@@ -153,6 +155,10 @@ def magma(values) -> np.ndarray:
     """Values in [0, 1] -> uint8 RGB through matplotlib's magma (FLIP's own map); grey without it."""
     v = np.clip(np.asarray(values, dtype=np.float64), 0.0, 1.0)
     try:
+        import matplotlib
+
+        if not isinstance(matplotlib, types.ModuleType):  # colour-science mocks an absent matplotlib
+            raise ImportError("matplotlib is a stand-in")
         from matplotlib import colormaps
 
         return np.round(colormaps["magma"](v)[..., :3] * 255.0).astype(np.uint8)
