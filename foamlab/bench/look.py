@@ -34,7 +34,6 @@ import statistics
 import sys
 import tempfile
 import time
-
 import types
 
 import numpy as np
