@@ -46,6 +46,41 @@ def lens_on_sphere(qj, cj, qk, ck):
     return integrate.quad(width, 0, rho, limit=200, epsabs=1e-13, epsrel=1e-12)[0]
 
 
+def mc_outer_area(p, r, i, rng, free=None, samples=20000):
+    """Monte Carlo estimate (area, standard error) of bubble i's outer film: points of its sphere
+    inside no other ball (and where ``free(x)`` holds, for objects)."""
+    u = rng.normal(size=(samples, 3))
+    x = p[i] + r[i] * u / np.linalg.norm(u, axis=1)[:, None]
+    cov = np.zeros(samples, bool) if free is None else ~free(x)
+    for k in range(len(r)):
+        if k != i:
+            cov |= np.sum((x - p[k]) ** 2, axis=1) < r[k] ** 2
+    s = 4 * math.pi * r[i] ** 2
+    return s * (1 - cov.mean()), s * math.sqrt(cov.mean() * (1 - cov.mean()) / samples)
+
+
+def mc_film_area(p, r, i, j, rng, free=None, samples=30000):
+    """Monte Carlo estimate (area, standard error) of film ij: points of its disc where no other
+    bubble has less power (and ``free(x)`` holds, for objects)."""
+    from foamlab.geometry.films import _basis
+
+    d = np.linalg.norm(p[j] - p[i])
+    e = (p[j] - p[i]) / d
+    x0 = (d * d + r[i] ** 2 - r[j] ** 2) / (2 * d)
+    a = math.sqrt(r[i] ** 2 - x0 * x0)
+    e1, e2 = _basis(e)
+    uv = rng.uniform(-a, a, (samples, 2))
+    uv = uv[(uv ** 2).sum(1) < a * a]
+    x = p[i] + x0 * e + uv[:, :1] * e1 + uv[:, 1:] * e2
+    pw_i = np.sum((x - p[i]) ** 2, axis=1) - r[i] ** 2
+    ok = np.ones(len(x), bool) if free is None else free(x)
+    for k in range(len(r)):
+        if k not in (i, j):
+            ok &= np.sum((x - p[k]) ** 2, axis=1) - r[k] ** 2 >= pw_i
+    s = math.pi * a * a
+    return s * ok.mean(), s * math.sqrt(ok.mean() * (1 - ok.mean()) / len(x))
+
+
 # ------------------------------------------------------------------------------ two spheres
 
 @pytest.mark.parametrize("r1,r2,d", [(1.0, 1.0, 1.5), (1.0, 0.7, 1.2), (1.0, 0.1, 1.05), (1.0, 0.1, 0.95),
@@ -146,17 +181,9 @@ def test_outer_areas_monte_carlo_polydisperse():
     p, r = random_foam(30, 1)
     f = films_of(p, r)
     rng = np.random.default_rng(11)
-    M = 20000
     total, var = 0.0, 0.0
     for i in range(len(r)):
-        u = rng.normal(size=(M, 3))
-        x = p[i] + r[i] * u / np.linalg.norm(u, axis=1)[:, None]
-        cov = np.zeros(M, bool)
-        for k in range(len(r)):
-            if k != i:
-                cov |= np.sum((x - p[k]) ** 2, axis=1) < r[k] ** 2
-        s = 4 * math.pi * r[i] ** 2
-        est, se = s * (1 - cov.mean()), s * math.sqrt(cov.mean() * (1 - cov.mean()) / M)
+        est, se = mc_outer_area(p, r, i, rng)
         assert abs(est - f.outer_area[i]) <= 4.5 * se + 1e-12, i
         total += est
         var += se * se
@@ -169,24 +196,8 @@ def test_film_areas_monte_carlo():
     f = films_of(p, r)
     assert len(f.pairs) > 20
     rng = np.random.default_rng(3)
-    from foamlab.geometry.films import _basis
-
     for (i, j), area in list(zip(f.pairs, f.film_area))[:25]:
-        d = np.linalg.norm(p[j] - p[i])
-        e = (p[j] - p[i]) / d
-        x0 = (d * d + r[i] ** 2 - r[j] ** 2) / (2 * d)
-        a = math.sqrt(r[i] ** 2 - x0 * x0)
-        e1, e2 = _basis(e)
-        uv = rng.uniform(-a, a, (30000, 2))
-        uv = uv[(uv ** 2).sum(1) < a * a]
-        x = p[i] + x0 * e + uv[:, :1] * e1 + uv[:, 1:] * e2
-        pw_i = np.sum((x - p[i]) ** 2, axis=1) - r[i] ** 2
-        ok = np.ones(len(x), bool)
-        for k in range(len(r)):
-            if k not in (i, j):
-                ok &= np.sum((x - p[k]) ** 2, axis=1) - r[k] ** 2 >= pw_i
-        s = math.pi * a * a
-        est, se = s * ok.mean(), s * math.sqrt(ok.mean() * (1 - ok.mean()) / len(x))
+        est, se = mc_film_area(p, r, i, j, rng)
         assert abs(est - area) <= 4.5 * se + 1e-12, (i, j)
 
 
@@ -264,39 +275,16 @@ def test_sphere_obstacle_and_plane_monte_carlo():
     p = np.column_stack([rng.uniform(0, 5, 40), rng.uniform(0, 5, 40), rng.uniform(-0.2, 2, 40)])
     r = rng.uniform(0.5, 1.0, 40)
     f = films_of(p, r, sc)
-    M = 20000
+    free = lambda x: (x[:, 2] >= 0) & (np.sum((x - [2.5, 2.5, 0]) ** 2, axis=1) >= 1.5 ** 2)  # noqa: E731
     for i in range(len(r)):
-        u = rng.normal(size=(M, 3))
-        x = p[i] + r[i] * u / np.linalg.norm(u, axis=1)[:, None]
-        cov = (x[:, 2] < 0) | (np.sum((x - [2.5, 2.5, 0]) ** 2, axis=1) < 1.5 ** 2)
-        for k in range(len(r)):
-            if k != i:
-                cov |= np.sum((x - p[k]) ** 2, axis=1) < r[k] ** 2
-        s = 4 * math.pi * r[i] ** 2
-        est, se = s * (1 - cov.mean()), s * math.sqrt(cov.mean() * (1 - cov.mean()) / M)
+        est, se = mc_outer_area(p, r, i, rng, free)
         assert abs(est - f.outer_area[i]) <= 4.5 * se + 1e-12, i
     # films with a hole cut by the obstacle: Monte Carlo on their discs
-    from foamlab.geometry.films import _basis
-
     holed = [(ij, a) for ij, a in zip(f.pairs, f.film_area)
              if any(np.linalg.norm(p[q] - [2.5, 2.5, 0]) < r[q] + 1.5 for q in ij)]
     assert holed
     for (i, j), area in holed[:10]:
-        d = np.linalg.norm(p[j] - p[i])
-        e = (p[j] - p[i]) / d
-        x0 = (d * d + r[i] ** 2 - r[j] ** 2) / (2 * d)
-        a = math.sqrt(r[i] ** 2 - x0 * x0)
-        e1, e2 = _basis(e)
-        uv = rng.uniform(-a, a, (30000, 2))
-        uv = uv[(uv ** 2).sum(1) < a * a]
-        x = p[i] + x0 * e + uv[:, :1] * e1 + uv[:, 1:] * e2
-        pw_i = np.sum((x - p[i]) ** 2, axis=1) - r[i] ** 2
-        ok = (x[:, 2] >= 0) & (np.sum((x - [2.5, 2.5, 0]) ** 2, axis=1) >= 1.5 ** 2)
-        for k in range(len(r)):
-            if k not in (i, j):
-                ok &= np.sum((x - p[k]) ** 2, axis=1) - r[k] ** 2 >= pw_i
-        s = math.pi * a * a
-        est, se = s * ok.mean(), s * math.sqrt(ok.mean() * (1 - ok.mean()) / len(x))
+        est, se = mc_film_area(p, r, i, j, rng, free)
         assert abs(est - area) <= 4.5 * se + 1e-12, (i, j)
 
 

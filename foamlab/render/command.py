@@ -104,7 +104,6 @@ def run(argv: list[str]) -> int:
         state = _load_state(args, scene)
 
         from . import renderer
-        from .image import save_png
         from .params import resolve
 
         over = {"seed": args.seed} if args.seed is not None else None
@@ -134,10 +133,7 @@ def run(argv: list[str]) -> int:
         dt = time.perf_counter() - t0
         meta = {"scene": scene.to_dict(), "render": params.to_dict(), "state_time": state.time,
                 "bubbles": int(state.count), "seconds": dt}
-        try:
-            save_png(args.out, img, meta, params.tonemap)
-        except OSError as e:
-            raise UsageError(f"--out: cannot write {args.out}: {e.strerror or e}") from None
+        _write(args.out, img, meta, params)
         if not args.quiet:
             print(f"{args.out}: {params.width}x{params.height}, {params.samples} spp, "
                   f"{state.count} bubbles, {dt:.2f} s", file=sys.stderr)
@@ -150,10 +146,19 @@ def run(argv: list[str]) -> int:
         return 2
 
 
+def _write(path, img, meta, params) -> None:
+    """The PNG (tone-mapped sRGB with its metadata), written atomically; a failure names ``--out``."""
+    from .image import save_png
+
+    try:
+        save_png(path, img, meta, params.tonemap)
+    except OSError as e:
+        raise UsageError(f"--out: cannot write {path}: {e.strerror or e}") from None
+
+
 def _reference(args, scene, state, params) -> int:
     """The ``--reference`` path: Mitsuba's image, written like the §5 render."""
     from .. import reference
-    from .image import save_png
 
     try:
         img, info = reference.render_reference_resolved(scene, state, params, max_depth=args.max_depth,
@@ -163,10 +168,7 @@ def _reference(args, scene, state, params) -> int:
         return 2
     meta = {"scene": scene.to_dict(), "render": params.to_dict(), "state_time": state.time,
             "bubbles": int(state.count), "seconds": info.seconds, "reference": info.to_dict()}
-    try:
-        save_png(args.out, img, meta, params.tonemap)
-    except OSError as e:
-        raise UsageError(f"--out: cannot write {args.out}: {e.strerror or e}") from None
+    _write(args.out, img, meta, params)
     if not args.quiet:
         print(f"{args.out}: Mitsuba reference ({info.variant}, max depth {info.max_depth}), "
               f"{params.width}x{params.height}, {params.samples} spp, {state.count} bubbles, "
