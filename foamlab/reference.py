@@ -42,7 +42,8 @@ What the Mitsuba scene holds
   light to the foam's centre (the bounding box of the bubbles; the camera's look-at point when there
   are none): the two agree at the foam's centre, Mitsuba's is brighter nearer the light and darker
   farther away.
-- The environment: ``constant`` -> ``constant`` with radiance ``color * intensity``; ``sky`` ->
+- The environment: ``map`` -> ``envmap`` with the map's own pixels in the same orientation (see
+  ``emitters``); ``constant`` -> ``constant`` with radiance ``color * intensity``; ``sky`` ->
   ``envmap`` whose bitmap holds foamlab's own :func:`foamlab.render.lights.environment` evaluated at
   each texel's direction in Mitsuba's latitude-longitude convention (row ``j`` of ``H`` at polar angle
   ``pi j / (H - 1)`` from the map's +y, column ``i`` of ``W`` at azimuth ``2 pi (i + 0.5) / W``), with the
@@ -524,6 +525,15 @@ def emitters(mi, params, centre: np.ndarray, size: float = 1.0) -> dict:
         c = np.asarray(env["color"], float) * s
         if np.any(c > 0):
             out["environment"] = {"type": "constant", "radiance": _rgb(c)}
+    elif env["kind"] == "map":  # the very texture and frame foamlab samples (lights.map_texel)
+        from .render.lights import environment_map
+
+        tex, frame = environment_map(env)
+        if np.any(tex > 0):
+            m = np.eye(4)
+            m[:3, :3] = frame.T  # map frame -> world
+            out["environment"] = {"type": "envmap", "bitmap": mi.Bitmap(np.ascontiguousarray(tex)),
+                                  "to_world": mi.ScalarTransform4f(m.tolist())}
     else:
         bmp, rot = sky_envmap(env)
         if np.any(bmp > 0):

@@ -10,6 +10,7 @@ docs/render.md and in :data:`SCHEMA_DOC`.
 from __future__ import annotations
 
 import math
+import os
 from typing import Any
 
 import numpy as np
@@ -35,8 +36,9 @@ SCHEMA_DOC = {
     "samples": (1, f"samples per pixel, an integer from 1 to {MAX_SAMPLES} (stratified, jittered)"),
     "seed": (0, "an integer >= 0"),
     "lights": (DEFAULT_LIGHTS, "a list of {kind: point|directional, position|direction, color, intensity}"),
-    "environment": (DEFAULT_ENVIRONMENT, "{kind: sky, zenith, horizon, ground, up, intensity} or "
-                                          "{kind: constant, color, intensity}"),
+    "environment": (DEFAULT_ENVIRONMENT, "{kind: sky, zenith, horizon, ground, up, intensity}, "
+                                          "{kind: constant, color, intensity} or "
+                                          "{kind: map, path (.hdr or .exr), rotation, up, intensity}"),
     "plateau_width": (None, "the largest Plateau border width w (§5), a number > 0 in scene units; "
                             "null or left out: 0.5 times the mean bubble radius"),
     "diffusion": (0.8, "a number from 0 to 100: weight of the summed light intensities (§5.2)"),
@@ -152,10 +154,34 @@ def _environment(d, path):
         for k in ("zenith", "horizon", "ground"):
             out[k] = _vec3(d.get(k, DEFAULT_ENVIRONMENT[k]), f"{path}.{k}", lo=0.0)
         out["up"] = _vec3(d.get("up", [0.0, 0.0, 1.0]), path + ".up", nonzero=True)
+    elif kind == "map":
+        _obj(d, path, ("kind", "path", "rotation", "up", "intensity"))
+        out = {"kind": "map", "path": _map_path(d.get("path"), path + ".path")}
+        out["rotation"] = _num(d.get("rotation", 0.0), path + ".rotation", -1e6, 1e6,
+                               what="an angle in degrees about up, from -1e6 to 1e6")
+        out["up"] = _vec3(d.get("up", [0.0, 0.0, 1.0]), path + ".up", nonzero=True)
     else:
-        raise PresetError(path + ".kind", f"must be 'sky' or 'constant', got {kind!r}")
+        raise PresetError(path + ".kind", f"must be 'sky', 'constant' or 'map', got {kind!r}")
     out["intensity"] = _num(d.get("intensity", 1.0), path + ".intensity", 0, 1e6)
     return out
+
+
+MAP_EXTENSIONS = (".hdr", ".exr")
+
+
+def _map_path(v, path):
+    """A map's file: a non-empty string ending in .hdr or .exr that names an existing file (a
+    relative path from the current directory; ``Scene.load`` makes it the preset's folder). Reading it waits for the frame (lights.read_map)."""
+    if not isinstance(v, str) or not v.strip():
+        raise PresetError(path, "required: the name of an equirectangular .hdr (Radiance RGBE) or "
+                          f".exr (OpenEXR) image, got {v!r}")
+    if os.path.splitext(v)[1].lower() not in MAP_EXTENSIONS:
+        raise PresetError(path, f"must name a .hdr (Radiance RGBE) or .exr (OpenEXR) file, got {v!r}")
+    f = os.path.abspath(os.path.expanduser(v))
+    if not os.path.isfile(f):
+        raise PresetError(path, f"no such file: {f} (a relative path is taken from the current "
+                          "directory)")
+    return v
 
 
 def validate_render(d: Any, path: str = "render") -> dict:

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import re
 from typing import Annotated, Any, Literal, Optional, Union
 
@@ -222,7 +223,7 @@ class Scene(_Strict):
             d = json.loads(raw)
         except (ValueError, UnicodeDecodeError) as e:
             raise PresetError("", f"{path} is not valid JSON: {e}") from None
-        return cls.from_dict(d)
+        return cls.from_dict(_paths_from(d, os.path.dirname(os.path.abspath(path))))
 
     @classmethod
     def from_json(cls, text: str) -> "Scene":
@@ -272,6 +273,18 @@ class Scene(_Strict):
 
 
 # --------------------------------------------------------------------------------- validation
+
+def _paths_from(d, folder: str):
+    """The preset ``d`` with a relative environment-map ``path`` taken from the preset's ``folder``
+    (made absolute), as a user who keeps a map beside the preset expects."""
+    env = d.get("render", {}).get("environment") if isinstance(d, dict) and isinstance(
+        d.get("render"), dict) else None
+    if isinstance(env, dict) and env.get("kind") == "map" and isinstance(env.get("path"), str):
+        p = os.path.expanduser(env["path"])
+        if p.strip() and not os.path.isabs(p):
+            d = {**d, "render": {**d["render"], "environment": {**env, "path": os.path.join(folder, p)}}}
+    return d
+
 
 def _plain(x):
     """numpy arrays and scalars -> lists and Python numbers (the API accepts both)."""

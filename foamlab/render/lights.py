@@ -7,20 +7,37 @@ the light travels); each has ``color`` (RGB) and ``intensity``; its RGB power is
 
 Environment (``render.environment``): ``sky``, a gradient over ``u = dir . up``: from ``horizon``
 (u = 0) to ``zenith`` (u = 1) as ``sqrt(u)``, and from ``horizon`` to ``ground`` (u = -1) as
-``sqrt(-u)``; or ``constant`` (``color``). Both are scaled by ``intensity``.
+``sqrt(-u)``; or ``constant`` (``color``); or ``map`` (``path``, ``rotation``, ``up``): an
+equirectangular (latitude-longitude) HDR image, Radiance RGBE ``.hdr`` (read here, see
+:func:`read_rgbe`) or OpenEXR ``.exr`` (read with the ``openexr`` package), sampled bilinearly in
+Mitsuba's convention so that the reference renderer sees the same environment: in the map's frame
+(``y`` along ``up``) row ``j`` of ``H`` lies at polar angle ``pi j / (H - 1)`` from ``up``, column
+``i`` of ``W`` at azimuth ``phi = 2 pi (i + 0.5) / W``, the direction
+``(sin phi sin theta, cos theta, -cos phi sin theta)``; the azimuth wraps around, rows clamp at the
+poles. With ``rotation`` 0 the image's centre column (``phi = pi``, the map's ``+z``) faces the
+world ``x`` axis made perpendicular to ``up`` (world ``y`` when ``up`` is along ``x``) and its
+quarter column (``phi = pi / 2``) faces ``up x`` that; ``rotation`` turns the map about ``up``,
+in degrees, right-handed. All three are scaled by ``intensity``.
 """
 
 from __future__ import annotations
 
 import math
+import os
+import threading
 
 import numpy as np
 from numba import njit
+
+from ..errors import PresetError
+from ..render_schema import MAP_EXTENSIONS
 
 LIGHT_POINT = 0
 LIGHT_DIRECTIONAL = 1
 ENV_SKY = 0
 ENV_CONSTANT = 1
+ENV_MAP = 2
+MAP_PATH = "render.environment.path"
 
 
 def pack_lights(lights: list[dict]):
@@ -72,6 +89,255 @@ def environment(env_kind, env_cols, env_up, dx, dy, dz, out):
         w = math.sqrt(min(-u, 1.0))
         for c in range(3):
             out[c] = env_cols[1, c] + w * (env_cols[2, c] - env_cols[1, c])
+
+
+def environment_tuple(env: dict):
+    """The walk's ``env`` tuple: ``(kind (1,) int64, cols (3, 3), up (3,), texture (H, W, 3)
+    float32)``. Sky and constant: :func:`pack_environment` and a 1x1 black texture that is never
+    read. Map: ``cols`` holds the map's frame (rows: its x, y = up, z axes in world coordinates) and
+    the texture is the image times ``intensity`` (read here; errors are PresetError at
+    ``render.environment.path``)."""
+    if env["kind"] != "map":
+        return (*pack_environment(env), np.zeros((1, 1, 3), np.float32))
+    tex, frame = environment_map(env)
+    return np.array([ENV_MAP], dtype=np.int64), frame, np.ascontiguousarray(frame[1]), tex
+
+
+def map_frame(up, rotation_deg: float = 0.0) -> np.ndarray:
+    """(3, 3): rows are the map's x, y (= ``up``, unit) and z axes in world coordinates (a rotation:
+    ``local = frame @ world``); see the module's docstring for the orientation."""
+    y = np.asarray(up, float)
+    y = y / np.linalg.norm(y)
+    e = np.array([0.0, 1.0, 0.0]) if abs(y[0]) > 0.9 else np.array([1.0, 0.0, 0.0])
+    z = e - (e @ y) * y
+    z /= np.linalg.norm(z)
+    x = np.cross(y, z)
+    a = math.radians(float(rotation_deg))
+    c, s = math.cos(a), math.sin(a)
+    # turn x and z about y by a (right-handed): the map turns with them
+    x, z = c * x + s * np.cross(y, x), c * z + s * np.cross(y, z)
+    return np.ascontiguousarray(np.stack([x, y, z]))
+
+
+def environment_map(env: dict):
+    """(texture (H, W, 3) float32 times ``intensity``, frame (3, 3) as :func:`map_frame`) of a
+    validated ``map`` environment."""
+    # a fresh, writable copy: the kernel's array type stays one (the cached pixels are read-only)
+    tex = np.multiply(read_map(env["path"]), np.float32(env.get("intensity", 1.0)), dtype=np.float32)
+    return tex, map_frame(env.get("up", (0.0, 0.0, 1.0)), env.get("rotation", 0.0))
+
+
+# ------------------------------------------------------------------------------ map files
+
+_CACHE: dict = {}
+_CACHE_LOCK = threading.Lock()
+_CACHE_SIZE = 4
+
+
+def map_file(path: str) -> str:
+    """The absolute file a map's ``path`` names: ``~`` expanded, a relative path taken from the
+    current directory (``Scene.load`` has already made a preset's relative path absolute, from the
+    preset's folder)."""
+    return os.path.abspath(os.path.expanduser(str(path)))
+
+
+def read_map(path: str) -> np.ndarray:
+    """The linear RGB pixels (H, W, 3) float32, read-only, of a ``.hdr`` or ``.exr`` file; kept in
+    a small cache keyed by the file's name, size and modification time. Negative values (some EXR
+    filters leave them) become 0; a non-finite pixel, a missing, unreadable or malformed file is a
+    PresetError at ``render.environment.path``."""
+    f = map_file(path)
+    ext = os.path.splitext(f)[1].lower()
+    if ext not in MAP_EXTENSIONS:
+        raise PresetError(MAP_PATH, f"must be a .hdr (Radiance RGBE) or .exr (OpenEXR) file, got {path!r}")
+    try:
+        st = os.stat(f)
+    except OSError as e:
+        raise PresetError(MAP_PATH, f"cannot read {f}: {e.strerror or e}") from None
+    key = (f, st.st_size, st.st_mtime_ns)
+    with _CACHE_LOCK:
+        hit = _CACHE.get(key)
+    if hit is not None:
+        return hit
+    pix = read_rgbe(f) if ext == ".hdr" else read_exr(f)
+    bad = ~np.isfinite(pix)
+    if bad.any():
+        r, c, _ = np.argwhere(bad)[0]
+        raise PresetError(MAP_PATH, f"{f} has {int(bad.any(axis=2).sum())} non-finite pixel(s) (the "
+                          f"first at row {r}, column {c}); every pixel must be a finite number")
+    pix = np.ascontiguousarray(np.maximum(pix, 0.0), dtype=np.float32)
+    pix.setflags(write=False)
+    with _CACHE_LOCK:
+        while len(_CACHE) >= _CACHE_SIZE:
+            _CACHE.pop(next(iter(_CACHE)))
+        _CACHE[key] = pix
+    return pix
+
+
+def read_exr(path: str) -> np.ndarray:
+    """(H, W, 3) float32 from an OpenEXR file's R, G, B channels (or Y, grey), with the ``openexr``
+    package."""
+    try:
+        import OpenEXR
+    except ImportError:
+        raise PresetError(MAP_PATH, "reading .exr needs the openexr package (pip install openexr); "
+                          "or give a .hdr file") from None
+    try:
+        with OpenEXR.File(path, separate_channels=True) as f:
+            ch = {k: np.asarray(v.pixels) for k, v in f.channels().items()}
+    except Exception as e:  # the binding raises RuntimeError (and others) on bad files
+        raise PresetError(MAP_PATH, f"cannot read {path} as OpenEXR: {e}") from None
+    names = ("R", "G", "B") if all(k in ch for k in "RGB") else ("Y",) * 3 if "Y" in ch else None
+    if names is None or ch[names[0]].ndim != 2:
+        raise PresetError(MAP_PATH, f"{path} must hold R, G and B (or Y) channels of one scanline or "
+                          f"tiled image, found {', '.join(sorted(ch)) or 'none'}")
+    return np.stack([ch[k].astype(np.float32) for k in names], axis=-1)
+
+
+def read_rgbe(path: str) -> np.ndarray:
+    """(H, W, 3) float32 from a Radiance RGBE (``.hdr``) file: flat, old run-length or new
+    run-length scanlines, ``-Y H +X W`` (or ``+Y``, flipped) orientation; a pixel is
+    ``m 2^(e - 136)`` as in Greg Ward's and Bruce Walter's readers; ``EXPOSURE`` is ignored, as
+    they do."""
+    try:
+        with open(path, "rb") as fh:
+            data = fh.read()
+    except OSError as e:
+        raise PresetError(MAP_PATH, f"cannot read {path}: {e.strerror or e}") from None
+
+    def bad(why):
+        return PresetError(MAP_PATH, f"{path} is not a Radiance RGBE file: {why}")
+
+    if not data.startswith(b"#?"):
+        raise bad("it does not start with '#?'")
+    pos, fmt = 0, None
+    while True:
+        end = data.find(b"\n", pos)
+        if end < 0:
+            raise bad("the header does not end")
+        line = data[pos:end].strip()
+        pos = end + 1
+        if not line:
+            break
+        if line.startswith(b"FORMAT="):
+            fmt = line[7:].strip()
+    if fmt not in (None, b"32-bit_rle_rgbe"):
+        raise bad(f"FORMAT={fmt.decode(errors='replace')} (only 32-bit_rle_rgbe is read)")
+    end = data.find(b"\n", pos)
+    parts = data[pos:end if end >= 0 else len(data)].split()
+    if len(parts) != 4 or parts[0] not in (b"-Y", b"+Y") or parts[2] != b"+X" or \
+            not (parts[1].isdigit() and parts[3].isdigit()):
+        raise bad("the resolution line must be '-Y H +X W' (or '+Y H +X W')")
+    h, w = int(parts[1]), int(parts[3])
+    if not (0 < h <= 65536 and 0 < w <= 65536):
+        raise bad(f"its size {w} x {h} is not 1 to 65536 on each side")
+    out = np.zeros((h, w, 4), np.uint8)
+    if _rgbe_scanlines(np.frombuffer(data, np.uint8), end + 1, out) < 0:
+        raise bad("its pixel data is truncated or malformed")
+    if parts[0] == b"+Y":
+        out = out[::-1]
+    e = out[..., 3].astype(np.int32)
+    scale = np.where(e > 0, np.ldexp(np.float32(1.0), e - 136), 0.0).astype(np.float32)
+    return out[..., :3].astype(np.float32) * scale[..., None]
+
+
+@njit(cache=True)
+def _rgbe_scanlines(data, pos, out):
+    """Decode the scanlines at ``data[pos:]`` into ``out`` (H, W, 4) uint8; the position after
+    them, or -1 if the data end early or a run is malformed."""
+    h, w = out.shape[0], out.shape[1]
+    n = len(data)
+    for y in range(h):
+        if pos + 4 <= n and 8 <= w <= 32767 and data[pos] == 2 and data[pos + 1] == 2 \
+                and data[pos + 2] < 128:
+            if (int(data[pos + 2]) << 8 | int(data[pos + 3])) != w:
+                return -1
+            pos += 4
+            for c in range(4):  # new run-length: each component on its own
+                x = 0
+                while x < w:
+                    if pos >= n:
+                        return -1
+                    k = int(data[pos])
+                    pos += 1
+                    if k > 128:
+                        k -= 128
+                        if x + k > w or pos >= n:
+                            return -1
+                        v = data[pos]
+                        pos += 1
+                        for i in range(k):
+                            out[y, x + i, c] = v
+                    else:
+                        if k == 0 or x + k > w or pos + k > n:
+                            return -1
+                        for i in range(k):
+                            out[y, x + i, c] = data[pos + i]
+                        pos += k
+                    x += k
+            continue
+        x = 0
+        shift = 0
+        while x < w:  # flat pixels, with the old run-length repeats (1, 1, 1, count)
+            if pos + 4 > n:
+                return -1
+            if data[pos] == 1 and data[pos + 1] == 1 and data[pos + 2] == 1:
+                if x == 0:
+                    return -1
+                k = int(data[pos + 3]) << shift
+                if x + k > w:
+                    return -1
+                for i in range(k):
+                    for c in range(4):
+                        out[y, x + i, c] = out[y, x - 1, c]
+                x += k
+                shift += 8
+            else:
+                for c in range(4):
+                    out[y, x, c] = data[pos + c]
+                x += 1
+                shift = 0
+            pos += 4
+    return pos
+
+
+# --------------------------------------------------------------------------------- lookups
+
+@njit(cache=True, _nrt=False)
+def environment_lookup(env_kind, env_cols, env_up, env_tex, dx, dy, dz, out):
+    """Radiance of the environment (the walk's ``env`` tuple) in direction d (unit) into
+    ``out[0:3]``: a map's bilinear texel, else :func:`environment`."""
+    if env_kind[0] == ENV_MAP:
+        map_texel(env_cols, env_tex, dx, dy, dz, out)
+    else:
+        environment(env_kind, env_cols, env_up, dx, dy, dz, out)
+
+
+@njit(cache=True, _nrt=False)
+def map_texel(frame, tex, dx, dy, dz, out):
+    """Bilinear lookup of the lat-long texture ``tex`` (H, W, 3) in world direction d (unit):
+    ``frame @ d`` in the map's frame, texel centres as in the module's docstring."""
+    vx = frame[0, 0] * dx + frame[0, 1] * dy + frame[0, 2] * dz
+    vy = frame[1, 0] * dx + frame[1, 1] * dy + frame[1, 2] * dz
+    vz = frame[2, 0] * dx + frame[2, 1] * dy + frame[2, 2] * dz
+    h, w = tex.shape[0], tex.shape[1]
+    theta = math.acos(max(-1.0, min(1.0, vy)))
+    phi = math.atan2(vx, -vz)
+    u = phi * (0.5 / math.pi)
+    u -= math.floor(u)
+    fx = u * w - 0.5
+    x0 = math.floor(fx)
+    ax = fx - x0
+    i0 = int(x0) % w
+    i1 = (i0 + 1) % w
+    fy = theta * (1.0 / math.pi) * (h - 1)
+    j0 = min(int(fy), max(h - 2, 0))
+    ay = fy - j0
+    j1 = min(j0 + 1, h - 1)
+    for c in range(3):
+        top = tex[j0, i0, c] + ax * (tex[j0, i1, c] - tex[j0, i0, c])
+        bot = tex[j1, i0, c] + ax * (tex[j1, i1, c] - tex[j1, i0, c])
+        out[c] = top + ay * (bot - top)
 
 
 @njit(cache=True, _nrt=False)

@@ -19,7 +19,7 @@ from ..errors import PresetError
 from ..geometry.flatten import FoamGeometry, flatten_spheres
 from .accel import Grid, build_grid
 from .camera import camera_array, camera_ray
-from .lights import pack_environment, pack_lights
+from .lights import environment_tuple, pack_lights
 from .objects import pack_objects
 from .params import RenderParams, kernel_params, resolve
 from .shading import EVENT_CAP, GLASS_CAP, INSIDE_CAP, KIND_NAMES, make_record, make_work, walk_ray
@@ -67,7 +67,7 @@ def prepare(scene, state, params: RenderParams) -> Frame:
     grid = build_grid(geo)
     objs = pack_objects(scene, t)
     lights = pack_lights(params.lights)
-    env = pack_environment(params.environment)
+    env = environment_tuple(params.environment)  # reads a map's file (cached)
     ext = [np.ptp(state.positions, axis=0).max() + 2 * state.radii.max()] if len(state.radii) else [1.0]
     scale = max(float(ext[0]), float(np.linalg.norm(params.camera["position"])), 1.0)
     prm = kernel_params(params, scale)

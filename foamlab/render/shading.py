@@ -33,7 +33,7 @@ import numpy as np
 from numba import njit
 
 from .accel import clipped_interval, ray_box
-from .lights import environment, light_travel
+from .lights import environment_lookup, light_travel
 from .objects import object_hits, occluded
 
 # kinds of shading points (``shading_points`` names them)
@@ -229,13 +229,13 @@ def cos_power(theta, n):
 def _reflective(px, py, pz, nx, ny, nz, dx, dy, dz, ior, lights, env, prm, tmp):
     """Film or glass pane: ``R (E(r) + sum_l I_l max(0, r . -l)^h)``, ``r`` the mirror direction."""
     light_kind, light_vec, light_rgb = lights
-    env_kind, env_cols, env_up = env
+    env_kind, env_cols, env_up, env_tex = env
     dn = dx * nx + dy * ny + dz * nz
     R = film_R(dn, ior)
     rx = dx - 2.0 * dn * nx
     ry = dy - 2.0 * dn * ny
     rz = dz - 2.0 * dn * nz
-    environment(env_kind, env_cols, env_up, rx, ry, rz, tmp[8:11])
+    environment_lookup(env_kind, env_cols, env_up, env_tex, rx, ry, rz, tmp[8:11])
     cr, cg, cb = tmp[8], tmp[9], tmp[10]
     h = prm[P_HIGHLIGHT]
     for k in range(len(light_kind)):
@@ -271,9 +271,9 @@ def _plateau(px, py, pz, ddx, ddy, ddz, dx, dy, dz, lights, prm):
 def _diffuse(k_obj, px, py, pz, nx, ny, nz, objs, lights, env, prm, tmp):
     """Opaque object: ``albedo (E(n) + sum_l I_l max(0, n . -l) V_l)``, V from shadow rays."""
     light_kind, light_vec, light_rgb = lights
-    env_kind, env_cols, env_up = env
+    env_kind, env_cols, env_up, env_tex = env
     col = objs[2]
-    environment(env_kind, env_cols, env_up, nx, ny, nz, tmp[8:11])
+    environment_lookup(env_kind, env_cols, env_up, env_tex, nx, ny, nz, tmp[8:11])
     cr, cg, cb = tmp[8], tmp[9], tmp[10]
     eps = prm[P_EPS]
     for k in range(len(light_kind)):
@@ -309,8 +309,8 @@ def _emit(kind, rule, t, ox, oy, oz, dx, dy, dz, nx, ny, nz, qx, qy, qz, s0, s1,
             nx, ny, nz = -nx, -ny, -nz
         cr, cg, cb, a = _diffuse(k_obj, px, py, pz, nx, ny, nz, objs, lights, env, prm, tmp)
     else:
-        env_kind, env_cols, env_up = env
-        environment(env_kind, env_cols, env_up, dx, dy, dz, tmp[8:11])
+        env_kind, env_cols, env_up, env_tex = env
+        environment_lookup(env_kind, env_cols, env_up, env_tex, dx, dy, dz, tmp[8:11])
         cr, cg, cb, a = tmp[8], tmp[9], tmp[10], 1.0
     T = acc[3]
     acc[0] += T * cr
