@@ -82,6 +82,7 @@ What differs from foamlab's §5 shader (by design, not tuned away)
   (a delta BSDF): a path tracer never sees a delta light in a mirror, so films, panes and borders show
   the lights only as they light the diffuse objects. foamlab's ``cos^highlight_power`` highlight has no
   counterpart.
+- Interference colours (``film_thickness``) are not rendered: Mitsuba's thin films are incoherent.
 - Plateau borders are refracting water tubes, not §5.2's empirical ``diffusion`` + ``cos^n`` term with
   ``plateau_opacity``; ``diffusion``, ``cos_power``, ``plateau_opacity``, ``highlight_power`` and
   ``min_transmittance`` are not used.

@@ -50,6 +50,10 @@ SCHEMA_DOC = {
     "exposure": (0.0, "in stops: the image is multiplied by 2^exposure, a number from -20 to 20"),
     "tonemap": ("aces", "one of " + ", ".join(TONEMAPS)),
     "min_transmittance": (1e-3, "a number from 0 to 0.5: the walk along a ray stops below it"),
+    "film_thickness": (None, "null (films reflect incoherently, §5.1) or {top_nm, bottom_nm, jitter}: "
+                             "interference colours, films thinning from bottom_nm at the foam's "
+                             "bottom to top_nm at its top (0 to 5000 nm), each bubble's "
+                             "varied by +- jitter (0 to 1) of it"),
 }
 
 
@@ -222,4 +226,14 @@ def validate_render(d: Any, path: str = "render") -> dict:
         raise PresetError(p("tonemap"), f"must be one of {', '.join(TONEMAPS)}, got {tm!r}")
     out["tonemap"] = tm
     out["min_transmittance"] = _num(d.get("min_transmittance", 1e-3), p("min_transmittance"), 0, 0.5)
+    ft = d.get("film_thickness")
+    if ft is not None:
+        _obj(ft, p("film_thickness"), ("top_nm", "bottom_nm", "jitter"))
+        for k in ("top_nm", "bottom_nm"):
+            if k not in ft:
+                raise PresetError(f"{p('film_thickness')}.{k}", "required: a thickness in nm from 0 to 5000")
+        ft = {"top_nm": _num(ft["top_nm"], p("film_thickness") + ".top_nm", 0, 5000),
+              "bottom_nm": _num(ft["bottom_nm"], p("film_thickness") + ".bottom_nm", 0, 5000),
+              "jitter": _num(ft.get("jitter", 0.0), p("film_thickness") + ".jitter", 0, 1)}
+    out["film_thickness"] = ft
     return out

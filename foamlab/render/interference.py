@@ -417,3 +417,41 @@ def film_color_lookup(table: FilmColorTable, t_nm, cos_theta) -> np.ndarray:
     fy = (y - j)[..., None]
     return ((1.0 - fx) * (1.0 - fy) * rgb[i, j] + (1.0 - fx) * fy * rgb[i, j + 1]
             + fx * (1.0 - fy) * rgb[i + 1, j] + fx * fy * rgb[i + 1, j + 1])
+
+
+# ------------------------------------------------------------------------------ film thickness
+
+def film_thicknesses(spec: dict, positions, ids, up) -> np.ndarray:
+    """Each bubble's film thickness in nm under the render section's ``film_thickness`` rule.
+
+    Gravity drains a foam's films downward (§3.4), so films thin with height: a bubble at the
+    relative height ``f`` in the foam along ``up`` (0 at the lowest centre, 1 at the highest; 0.5
+    when all are level) has ``bottom_nm + (top_nm - bottom_nm) f``, times ``1 + jitter (2 u - 1)``
+    with ``u`` in [0, 1) a hash of the bubble's stable id: bubbles of one height differ, as films
+    of different age do, and a bubble keeps its thickness from frame to frame."""
+    p = np.asarray(positions, float).reshape(-1, 3)
+    if not len(p):
+        return np.zeros(0)
+    h = p @ np.asarray(up, float)
+    span = float(h.max() - h.min())
+    f = (h - h.min()) / span if span > 0 else np.full(len(h), 0.5)
+    t = spec["bottom_nm"] + (spec["top_nm"] - spec["bottom_nm"]) * f
+    z = np.asarray(ids, dtype=np.uint64) * np.uint64(0x9E3779B97F4A7C15)
+    z = (z ^ (z >> np.uint64(31))) * np.uint64(0xBF58476D1CE4E5B9)
+    z ^= z >> np.uint64(29)
+    u = (z >> np.uint64(11)).astype(np.float64) / float(2 ** 53)
+    return np.maximum(t * (1.0 + spec["jitter"] * (2.0 * u - 1.0)), 0.0)
+
+
+_TABLES: dict = {}
+
+
+def shader_table(ior: float, t_max_nm: float) -> FilmColorTable:
+    """The colour table the shader reads (1,024 thicknesses x 64 cosines, about 0.3 s to build),
+    kept per (ior, t_max) for the process."""
+    key = (float(ior), float(t_max_nm))
+    if key not in _TABLES:
+        if len(_TABLES) >= 8:
+            _TABLES.clear()
+        _TABLES[key] = film_color_table(1024, 64, t_max_nm, ior)
+    return _TABLES[key]

@@ -38,6 +38,7 @@ class RenderParams:
     exposure: float
     tonemap: str
     min_transmittance: float
+    film_thickness: dict | None
     extra: dict = field(default_factory=dict)
 
     def to_dict(self) -> dict:
@@ -86,5 +87,6 @@ def kernel_params(p: RenderParams, scale: float) -> np.ndarray:
     a[S.P_GLASS_IOR] = p.glass_ior
     a[S.P_HIGHLIGHT] = p.highlight_power
     a[S.P_MIN_T] = p.min_transmittance
+    a[S.P_FILM_TMAX] = 1.0
     a[S.P_EPS] = 1e-7 * max(scale, 1e-12)
     return a

@@ -18,11 +18,13 @@ from numba import njit, prange
 from ..errors import PresetError
 from ..geometry.flatten import FoamGeometry, flatten_spheres
 from .accel import Grid, build_grid
-from .camera import camera_array, camera_ray
+from .camera import camera_array, camera_ray, scene_up
+from .interference import film_thicknesses, shader_table
 from .lights import environment_tuple, pack_lights
 from .objects import pack_objects
 from .params import RenderParams, kernel_params, resolve
-from .shading import EVENT_CAP, GLASS_CAP, INSIDE_CAP, KIND_NAMES, make_record, make_work, walk_ray
+from .shading import (EVENT_CAP, GLASS_CAP, INSIDE_CAP, KIND_NAMES, P_FILM_TMAX, make_record, make_work,
+                      walk_ray)
 
 
 class RenderCancelled(Exception):
@@ -41,10 +43,13 @@ class Frame:
     env: tuple
     prm: np.ndarray
     cam: np.ndarray
+    film_nm: np.ndarray  # per flattened sphere (empty: incoherent films)
+    film_rgb: np.ndarray  # the colour table (thickness x cos x 3)
 
     def kernel_args(self):
         g = self.geometry
-        return ((g.centers, g.radii, g.clip_start, g.clip_planes), self.grid.as_tuple(), self.objs,
+        return ((g.centers, g.radii, g.clip_start, g.clip_planes, self.film_nm, self.film_rgb),
+                self.grid.as_tuple(), self.objs,
                 self.lights, self.env, self.prm)
 
 
@@ -72,7 +77,14 @@ def prepare(scene, state, params: RenderParams) -> Frame:
     scale = max(float(ext[0]), float(np.linalg.norm(params.camera["position"])), 1.0)
     prm = kernel_params(params, scale)
     cam = camera_array(params.camera, params.width, params.height)
-    return Frame(params, geo, grid, objs, lights, env, prm, cam)
+    film_nm, film_rgb = np.zeros(0), np.zeros((2, 2, 3))
+    if params.film_thickness is not None and len(geo.index):
+        t = film_thicknesses(params.film_thickness, state.positions, state.ids, scene_up(scene))
+        film_nm = np.ascontiguousarray(t[geo.index])
+        t_max = max(100.0, 100.0 * math.ceil(float(film_nm.max()) / 100.0))
+        table = shader_table(params.ior, t_max)
+        film_rgb, prm[P_FILM_TMAX] = table.rgb, table.t_max_nm
+    return Frame(params, geo, grid, objs, lights, env, prm, cam, film_nm, film_rgb)
 
 
 # ------------------------------------------------------------------------------------ sampling

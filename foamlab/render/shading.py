@@ -23,6 +23,12 @@ Every other intersection shades nothing. Compositing, front to back: each shadin
 ``T c`` to the pixel and multiplies the transmittance ``T`` (1 at the camera) by ``1 - a``, with
 ``a = R_film`` for films and glass, ``a = plateau_opacity`` for Plateau borders; an opaque object
 or the environment ends the ray (``a = 1``); the walk stops once ``T < min_transmittance``.
+
+Interference colours (render key ``film_thickness``; off by default): a film then reflects the RGB
+``R_rgb = film_color(thickness, cos)`` (foamlab/render/interference.py: the coherent Airy
+reflectance under D65 through the CIE 1931 observer), looked up in a table, with the bubble's
+thickness (a separating film: the mean of its two bubbles'), and ``a`` is that colour's luminance
+(Rec. 709 weights), since one transmittance carries all three channels.
 """
 
 from __future__ import annotations
@@ -33,6 +39,7 @@ import numpy as np
 from numba import njit
 
 from .accel import clipped_interval, ray_box
+from .interference import lookup_rgb
 from .lights import environment_lookup, light_travel
 from .objects import object_hits, occluded
 
@@ -58,7 +65,8 @@ P_GLASS_IOR = 5
 P_HIGHLIGHT = 6
 P_MIN_T = 7
 P_EPS = 8
-N_PARAMS = 9
+P_FILM_TMAX = 9  # the film colour table's largest thickness, nm
+N_PARAMS = 10
 
 EVENT_CAP = 1024  # intersections known but not yet processed, per ray
 INSIDE_CAP = 64  # spheres the ray is inside at once
@@ -250,6 +258,32 @@ def _reflective(px, py, pz, nx, ny, nz, dx, dy, dz, ior, lights, env, prm, tmp):
 
 
 @njit(cache=True, _nrt=False)
+def _iridescent(px, py, pz, nx, ny, nz, dx, dy, dz, t_nm, film_rgb, lights, env, prm, tmp):
+    """A film of thickness ``t_nm`` with interference colours: ``R_rgb (E(r) + sum_l I_l
+    max(0, r . -l)^h)`` per channel, ``a`` the luminance of ``R_rgb`` (see the module docstring)."""
+    light_kind, light_vec, light_rgb = lights
+    env_kind, env_cols, env_up, env_tex = env
+    dn = dx * nx + dy * ny + dz * nz
+    rr, rg, rb = lookup_rgb(film_rgb, prm[P_FILM_TMAX], t_nm, dn)
+    rx = dx - 2.0 * dn * nx
+    ry = dy - 2.0 * dn * ny
+    rz = dz - 2.0 * dn * nz
+    environment_lookup(env_kind, env_cols, env_up, env_tex, rx, ry, rz, tmp[8:11])
+    cr, cg, cb = tmp[8], tmp[9], tmp[10]
+    h = prm[P_HIGHLIGHT]
+    for k in range(len(light_kind)):
+        lx, ly, lz, dist = light_travel(light_kind, light_vec, k, px, py, pz)
+        c = -(rx * lx + ry * ly + rz * lz)
+        if c > 0.0:
+            s = c ** h
+            cr += s * light_rgb[k, 0]
+            cg += s * light_rgb[k, 1]
+            cb += s * light_rgb[k, 2]
+    a = min(max(0.2126 * rr + 0.7152 * rg + 0.0722 * rb, 0.0), 1.0)
+    return rr * cr, rg * cg, rb * cb, a
+
+
+@njit(cache=True, _nrt=False)
 def _plateau(px, py, pz, ddx, ddy, ddz, dx, dy, dz, lights, prm):
     """§5.2: ``diffusion * sum_l I_l + sum_l I_l cos^n(theta_l)``."""
     light_kind, light_vec, light_rgb = lights
@@ -289,7 +323,7 @@ def _diffuse(k_obj, px, py, pz, nx, ny, nz, objs, lights, env, prm, tmp):
 
 @njit(cache=True, _nrt=False)
 def _emit(kind, rule, t, ox, oy, oz, dx, dy, dz, nx, ny, nz, qx, qy, qz, s0, s1, s2, k_obj,
-          objs, lights, env, prm, tmp, acc, rec, rec_on, nrec):
+          objs, films, lights, env, prm, tmp, acc, rec, rec_on, nrec):
     """Shade one shading point, composite it front to back (``L += T c``, ``T *= 1 - a``) and
     record it when asked. ``n`` is the surface normal, ``q`` a Plateau border's principal
     direction. Returns the new record count."""
@@ -297,7 +331,11 @@ def _emit(kind, rule, t, ox, oy, oz, dx, dy, dz, nx, ny, nz, qx, qy, qz, s0, s1,
         px, py, pz = np.inf, np.inf, np.inf
     else:
         px, py, pz = ox + t * dx, oy + t * dy, oz + t * dz
-    if kind == FILM or kind == SEPARATING_FILM:
+    if (kind == FILM or kind == SEPARATING_FILM) and len(films[0]) > 0:
+        t_nm = films[0][s0] if kind == FILM else 0.5 * (films[0][s0] + films[0][s1])
+        cr, cg, cb, a = _iridescent(px, py, pz, nx, ny, nz, dx, dy, dz, t_nm, films[1], lights, env,
+                                    prm, tmp)
+    elif kind == FILM or kind == SEPARATING_FILM:
         cr, cg, cb, a = _reflective(px, py, pz, nx, ny, nz, dx, dy, dz, prm[P_IOR], lights, env, prm, tmp)
     elif kind == PLATEAU_BORDER:
         cr, cg, cb, a = _plateau(px, py, pz, qx, qy, qz, dx, dy, dz, lights, prm)
@@ -332,13 +370,13 @@ def _emit(kind, rule, t, ox, oy, oz, dx, dy, dz, nx, ny, nz, qx, qy, qz, s0, s1,
 
 
 @njit(cache=True, _nrt=False)
-def _flush_glass(t_limit, gh, ng, ox, oy, oz, dx, dy, dz, objs, lights, env, prm, work, rec, rec_on,
+def _flush_glass(t_limit, gh, ng, ox, oy, oz, dx, dy, dz, objs, films, lights, env, prm, work, rec, rec_on,
                  nrec):
     """Composite the glass panes in front of ``t_limit``; returns (next pane, record count)."""
     g_t, g_n, g_obj, tmp, acc = work[7], work[8], work[9], work[10], work[11]
     while gh < ng and g_t[gh] < t_limit and acc[3] >= prm[P_MIN_T]:
         nrec = _emit(OBJECT, RULE_GLASS, g_t[gh], ox, oy, oz, dx, dy, dz, g_n[gh, 0], g_n[gh, 1],
-                     g_n[gh, 2], 0.0, 0.0, 0.0, g_obj[gh], -1, -1, g_obj[gh], objs, lights, env, prm,
+                     g_n[gh, 2], 0.0, 0.0, 0.0, g_obj[gh], -1, -1, g_obj[gh], objs, films, lights, env, prm,
                      tmp, acc, rec, rec_on, nrec)
         gh += 1
     return gh, nrec
@@ -359,7 +397,8 @@ def walk_ray(ox, oy, oz, dx, dy, dz, tmin, geo, grid, objs, lights, env, prm, wo
     """Trace one unit ray from ``tmin``: the §5 rules over its sphere intersections in order, object
     hits, compositing. Leaves the radiance in ``work[11][0:3]`` (``[3]`` is the transmittance
     left) and returns the number of recorded shading points (when ``rec_on``)."""
-    centers, radii, clip_start, clip_planes = geo
+    centers, radii, clip_start, clip_planes, film_nm, film_rgb = geo
+    films = (film_nm, film_rgb)
     g_lo, g_cell, g_dims, c_start, c_items = grid
     ev_t, ev_s, ev_e, ev_n, in_s, in_t, in_n, g_t, g_n, g_obj, tmp, acc, _m = work
     acc[0] = 0.0
@@ -520,24 +559,24 @@ def walk_ray(ox, oy, oz, dx, dy, dz, tmin, geo, grid, objs, lights, env, prm, wo
         if pend:  # rule 4's look-ahead: is this intersection a gap-case Plateau border?
             pend = False
             if not (entry and n_in == 0 and have_prev and prev_s != s and t - prev_t < w):
-                gh, nrec = _flush_glass(pend_t, gh, ng, ox, oy, oz, dx, dy, dz, objs, lights, env, prm,
+                gh, nrec = _flush_glass(pend_t, gh, ng, ox, oy, oz, dx, dy, dz, objs, films, lights, env, prm,
                                         work, rec, rec_on, nrec)
                 nrec = _emit(FILM, 4, pend_t, ox, oy, oz, dx, dy, dz, qnx, qny, qnz, 0.0, 0.0, 0.0,
-                             pend_s, -1, -1, -1, objs, lights, env, prm, tmp, acc, rec, rec_on, nrec)
+                             pend_s, -1, -1, -1, objs, films, lights, env, prm, tmp, acc, rec, rec_on, nrec)
                 if acc[3] < min_t:
                     return nrec
 
         if entry:
             if n_in == 0 and t >= tmin:
-                gh, nrec = _flush_glass(t, gh, ng, ox, oy, oz, dx, dy, dz, objs, lights, env, prm,
+                gh, nrec = _flush_glass(t, gh, ng, ox, oy, oz, dx, dy, dz, objs, films, lights, env, prm,
                                         work, rec, rec_on, nrec)
                 if have_prev and prev_s != s and t - prev_t < w:  # rule 1, gap case
                     qx, qy, qz = principal_direction2(pnx, pny, pnz, nx, ny, nz, dx, dy, dz)
                     nrec = _emit(PLATEAU_BORDER, 1, t, ox, oy, oz, dx, dy, dz, nx, ny, nz, qx, qy, qz,
-                                 prev_s, s, -1, -1, objs, lights, env, prm, tmp, acc, rec, rec_on, nrec)
+                                 prev_s, s, -1, -1, objs, films, lights, env, prm, tmp, acc, rec, rec_on, nrec)
                 else:  # rule 3, film entering
                     nrec = _emit(FILM, 3, t, ox, oy, oz, dx, dy, dz, nx, ny, nz, 0.0, 0.0, 0.0,
-                                 s, -1, -1, -1, objs, lights, env, prm, tmp, acc, rec, rec_on, nrec)
+                                 s, -1, -1, -1, objs, films, lights, env, prm, tmp, acc, rec, rec_on, nrec)
                 if acc[3] < min_t:
                     return nrec
             if n_in < INSIDE_CAP:
@@ -554,7 +593,7 @@ def walk_ray(ox, oy, oz, dx, dy, dz, tmin, geo, grid, objs, lights, env, prm, wo
             if k >= 0:
                 if n_in == 3 and k == 0:  # rule 2, triple case
                     if t >= tmin:
-                        gh, nrec = _flush_glass(t, gh, ng, ox, oy, oz, dx, dy, dz, objs, lights, env,
+                        gh, nrec = _flush_glass(t, gh, ng, ox, oy, oz, dx, dy, dz, objs, films, lights, env,
                                                 prm, work, rec, rec_on, nrec)
                         mat = work[12]
                         mat[:, :] = 0.0
@@ -575,14 +614,14 @@ def walk_ray(ox, oy, oz, dx, dy, dz, tmin, geo, grid, objs, lights, env, prm, wo
                         mat[2, 1] = mat[1, 2]
                         qx, qy, qz = smallest_eigenvector(mat)
                         nrec = _emit(PLATEAU_BORDER, 2, t, ox, oy, oz, dx, dy, dz, nx, ny, nz, qx, qy,
-                                     qz, in_s[0], in_s[1], in_s[2], -1, objs, lights, env, prm, tmp,
+                                     qz, in_s[0], in_s[1], in_s[2], -1, objs, films, lights, env, prm, tmp,
                                      acc, rec, rec_on, nrec)
                         if acc[3] < min_t:
                             return nrec
                 elif n_in == 2 and k == 0:  # rule 5, separating film
                     ta = 0.5 * (in_t[1] + t)
                     if ta >= tmin:
-                        gh, nrec = _flush_glass(ta, gh, ng, ox, oy, oz, dx, dy, dz, objs, lights, env,
+                        gh, nrec = _flush_glass(ta, gh, ng, ox, oy, oz, dx, dy, dz, objs, films, lights, env,
                                                 prm, work, rec, rec_on, nrec)
                         ax, ay, az = _facing(in_n[1, 0], in_n[1, 1], in_n[1, 2], dx, dy, dz)
                         bx, by, bz = _facing(nx, ny, nz, dx, dy, dz)
@@ -590,7 +629,7 @@ def walk_ray(ox, oy, oz, dx, dy, dz, tmin, geo, grid, objs, lights, env, prm, wo
                         if mn == 0.0:
                             mx, my, mz = -dx, -dy, -dz
                         nrec = _emit(SEPARATING_FILM, 5, ta, ox, oy, oz, dx, dy, dz, mx, my, mz, 0.0,
-                                     0.0, 0.0, in_s[0], in_s[1], -1, -1, objs, lights, env, prm, tmp,
+                                     0.0, 0.0, in_s[0], in_s[1], -1, -1, objs, films, lights, env, prm, tmp,
                                      acc, rec, rec_on, nrec)
                         if acc[3] < min_t:
                             return nrec
@@ -610,22 +649,22 @@ def walk_ray(ox, oy, oz, dx, dy, dz, tmin, geo, grid, objs, lights, env, prm, wo
         pnx, pny, pnz = nx, ny, nz
 
     if pend:  # no next intersection: rule 4 holds
-        gh, nrec = _flush_glass(pend_t, gh, ng, ox, oy, oz, dx, dy, dz, objs, lights, env, prm, work,
+        gh, nrec = _flush_glass(pend_t, gh, ng, ox, oy, oz, dx, dy, dz, objs, films, lights, env, prm, work,
                                 rec, rec_on, nrec)
         nrec = _emit(FILM, 4, pend_t, ox, oy, oz, dx, dy, dz, qnx, qny, qnz, 0.0, 0.0, 0.0, pend_s, -1,
-                     -1, -1, objs, lights, env, prm, tmp, acc, rec, rec_on, nrec)
+                     -1, -1, objs, films, lights, env, prm, tmp, acc, rec, rec_on, nrec)
         if acc[3] < min_t:
             return nrec
-    gh, nrec = _flush_glass(tmax, gh, ng, ox, oy, oz, dx, dy, dz, objs, lights, env, prm, work, rec,
+    gh, nrec = _flush_glass(tmax, gh, ng, ox, oy, oz, dx, dy, dz, objs, films, lights, env, prm, work, rec,
                             rec_on, nrec)
     if acc[3] < min_t:
         return nrec
     if k_op >= 0:
         nrec = _emit(OBJECT, RULE_OPAQUE, t_op, ox, oy, oz, dx, dy, dz, opx, opy, opz, 0.0, 0.0, 0.0,
-                     k_op, -1, -1, k_op, objs, lights, env, prm, tmp, acc, rec, rec_on, nrec)
+                     k_op, -1, -1, k_op, objs, films, lights, env, prm, tmp, acc, rec, rec_on, nrec)
     else:
         nrec = _emit(BACKGROUND, RULE_BACKGROUND, np.inf, ox, oy, oz, dx, dy, dz, 0.0, 0.0, 0.0, 0.0,
-                     0.0, 0.0, -1, -1, -1, -1, objs, lights, env, prm, tmp, acc, rec, rec_on, nrec)
+                     0.0, 0.0, -1, -1, -1, -1, objs, films, lights, env, prm, tmp, acc, rec, rec_on, nrec)
     return nrec
 
 

@@ -283,3 +283,63 @@ def test_numba_kernel_equals_numpy_lookup(table):
     # clamped beyond t_max, NaN counts as 0 (black)
     np.testing.assert_allclose(got[-2], table.rgb[-1, 0], rtol=0, atol=1e-14)
     assert got[-1].tolist() == [0.0, 0.0, 0.0]
+
+
+# ------------------------------------------------------------------------------ in the §5 shader
+
+def _one_bubble_scene(film_thickness):
+    import foamlab
+
+    render = {"lights": [], "environment": {"kind": "constant", "color": [1.0, 1.0, 1.0]},
+              "film_thickness": film_thickness}
+    return foamlab.Scene.from_dict({"version": 1, "foam": {"k_r": 1, "k_a": 0, "k_v": 0, "k_air": 1},
+                                    "render": render})
+
+
+def test_shaded_film_reflects_its_interference_colour():
+    """A ray straight through one bubble: its entering film reflects film_color(t, 1) of the white
+    environment, and lets 1 - luminance through."""
+    from foamlab.render import shading_points
+    from foamlab.state import FoamState
+
+    t = 420.0
+    sc = _one_bubble_scene({"top_nm": t, "bottom_nm": t, "jitter": 0.0})
+    st = FoamState([[0.0, 0.0, 0.0]], [1.0])
+    pts = shading_points(sc, st, [0.0, 0.0, -5.0], [0.0, 0.0, 1.0])
+    films = [p for p in pts if p.kind == "film"]
+    assert len(films) == 2
+    want = fi.film_color(t, 1.0)
+    np.testing.assert_allclose(films[0].color, want, atol=2e-3)
+    lum = 0.2126 * want[0] + 0.7152 * want[1] + 0.0722 * want[2]
+    assert films[0].alpha == pytest.approx(lum, abs=2e-3)
+    assert np.ptp(films[0].color) > 0.01  # a colour, not the incoherent grey
+    off = shading_points(_one_bubble_scene(None), st, [0.0, 0.0, -5.0], [0.0, 0.0, 1.0])
+    grey = [p for p in off if p.kind == "film"][0].color
+    assert np.ptp(grey) < 1e-12
+
+
+def test_film_thickness_rule():
+    spec = {"top_nm": 200.0, "bottom_nm": 800.0, "jitter": 0.0}
+    p = np.array([[0, 0, 0.0], [0, 0, 1.0], [0, 0, 2.0]])
+    t = fi.film_thicknesses(spec, p, [0, 1, 2], [0, 0, 1])
+    np.testing.assert_allclose(t, [800.0, 500.0, 200.0])
+    assert fi.film_thicknesses(spec, p[:1], [7], [0, 0, 1]) == pytest.approx([500.0])
+    jit = dict(spec, jitter=0.25)
+    a = fi.film_thicknesses(jit, np.zeros((200, 3)), np.arange(200), [0, 0, 1])
+    b = fi.film_thicknesses(jit, np.zeros((200, 3)), np.arange(200), [0, 0, 1])
+    np.testing.assert_array_equal(a, b)  # the same bubble keeps its thickness
+    assert a.min() >= 500 * 0.75 and a.max() <= 500 * 1.25 and a.std() > 30
+
+
+@pytest.mark.parametrize("value,field", [({"top_nm": 100}, "render.film_thickness.bottom_nm"),
+                                         ({"top_nm": 100, "bottom_nm": -1}, "render.film_thickness.bottom_nm"),
+                                         ({"top_nm": 9000, "bottom_nm": 1}, "render.film_thickness.top_nm"),
+                                         ({"top_nm": 1, "bottom_nm": 1, "jitter": 2}, "render.film_thickness.jitter"),
+                                         ({"top_nm": 1, "bottom_nm": 1, "age": 2}, "render.film_thickness.age"),
+                                         ("thin", "render.film_thickness")])
+def test_film_thickness_validation(value, field):
+    from foamlab.errors import PresetError
+
+    with pytest.raises(PresetError) as e:
+        _one_bubble_scene(value)
+    assert e.value.path == field
