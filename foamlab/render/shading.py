@@ -234,12 +234,12 @@ def cos_power(theta, n):
 # --------------------------------------------------------------------------- local shading
 
 @njit(cache=True, _nrt=False)
-def _reflective(px, py, pz, nx, ny, nz, dx, dy, dz, ior, lights, env, prm, tmp):
-    """Film or glass pane: ``R (E(r) + sum_l I_l max(0, r . -l)^h)``, ``r`` the mirror direction."""
+def _mirrored(px, py, pz, nx, ny, nz, dx, dy, dz, lights, env, prm, tmp):
+    """What a mirror-like surface at p with normal n shows along d: ``E(r) + sum_l I_l max(0,
+    r . -l)^h`` (the highlight), ``r`` the mirror direction. Returns (r, g, b)."""
     light_kind, light_vec, light_rgb = lights
     env_kind, env_cols, env_up, env_tex = env
     dn = dx * nx + dy * ny + dz * nz
-    R = film_R(dn, ior)
     rx = dx - 2.0 * dn * nx
     ry = dy - 2.0 * dn * ny
     rz = dz - 2.0 * dn * nz
@@ -254,6 +254,14 @@ def _reflective(px, py, pz, nx, ny, nz, dx, dy, dz, ior, lights, env, prm, tmp):
             cr += s * light_rgb[k, 0]
             cg += s * light_rgb[k, 1]
             cb += s * light_rgb[k, 2]
+    return cr, cg, cb
+
+
+@njit(cache=True, _nrt=False)
+def _reflective(px, py, pz, nx, ny, nz, dx, dy, dz, ior, lights, env, prm, tmp):
+    """Film or glass pane: ``R (E(r) + sum_l I_l max(0, r . -l)^h)``, ``r`` the mirror direction."""
+    R = film_R(dx * nx + dy * ny + dz * nz, ior)
+    cr, cg, cb = _mirrored(px, py, pz, nx, ny, nz, dx, dy, dz, lights, env, prm, tmp)
     return R * cr, R * cg, R * cb, R
 
 
@@ -261,24 +269,8 @@ def _reflective(px, py, pz, nx, ny, nz, dx, dy, dz, ior, lights, env, prm, tmp):
 def _iridescent(px, py, pz, nx, ny, nz, dx, dy, dz, t_nm, film_rgb, lights, env, prm, tmp):
     """A film of thickness ``t_nm`` with interference colours: ``R_rgb (E(r) + sum_l I_l
     max(0, r . -l)^h)`` per channel, ``a`` the luminance of ``R_rgb`` (see the module docstring)."""
-    light_kind, light_vec, light_rgb = lights
-    env_kind, env_cols, env_up, env_tex = env
-    dn = dx * nx + dy * ny + dz * nz
-    rr, rg, rb = lookup_rgb(film_rgb, prm[P_FILM_TMAX], t_nm, dn)
-    rx = dx - 2.0 * dn * nx
-    ry = dy - 2.0 * dn * ny
-    rz = dz - 2.0 * dn * nz
-    environment_lookup(env_kind, env_cols, env_up, env_tex, rx, ry, rz, tmp[8:11])
-    cr, cg, cb = tmp[8], tmp[9], tmp[10]
-    h = prm[P_HIGHLIGHT]
-    for k in range(len(light_kind)):
-        lx, ly, lz, dist = light_travel(light_kind, light_vec, k, px, py, pz)
-        c = -(rx * lx + ry * ly + rz * lz)
-        if c > 0.0:
-            s = c ** h
-            cr += s * light_rgb[k, 0]
-            cg += s * light_rgb[k, 1]
-            cb += s * light_rgb[k, 2]
+    rr, rg, rb = lookup_rgb(film_rgb, prm[P_FILM_TMAX], t_nm, dx * nx + dy * ny + dz * nz)
+    cr, cg, cb = _mirrored(px, py, pz, nx, ny, nz, dx, dy, dz, lights, env, prm, tmp)
     a = min(max(0.2126 * rr + 0.7152 * rg + 0.0722 * rb, 0.0), 1.0)
     return rr * cr, rg * cg, rb * cb, a
 
