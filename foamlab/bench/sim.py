@@ -2,7 +2,7 @@
 
 Every figure is a median over repeats, and every comparison is a ratio against a baseline timed in
 the same run on the same machine (figures vary by up to 25% between runs; see
-``/work/shared/notes/anchors.md``). Nothing here asserts a time. Sections:
+``shared/notes/anchors.md`` beside the repository). Nothing here asserts a time. Sections:
 
 1. per-step cost (ms a step, ns a bubble-step) at each accuracy level, for a foam like anchors.md's;
 2. the same foam stepped by the plain numpy/scipy reference (``foamlab.sim.reference.step``, explicit
