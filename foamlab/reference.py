@@ -128,6 +128,7 @@ import numpy as np
 from numba import njit
 
 from .errors import PresetError
+from .geometry.films import basis
 from .render.lights import environment as _environment
 
 EXTRA = "pip install -e '.[reference]'"
@@ -391,13 +392,6 @@ def _clip_polygon(poly: np.ndarray, m: np.ndarray, o: float) -> np.ndarray:
     return np.array(out).reshape(-1, 3)
 
 
-def _basis(n: np.ndarray):
-    a = np.array([1.0, 0.0, 0.0]) if abs(n[0]) < 0.6 else np.array([0.0, 1.0, 0.0])
-    u = np.cross(n, a)
-    u /= np.linalg.norm(u)
-    return u, np.cross(n, u)
-
-
 def convex_faces(hs: np.ndarray, centre: np.ndarray, half: float) -> list[tuple[int, np.ndarray]]:
     """The faces of the region ``hs[k, :3] . p >= hs[k, 3]`` (all k) as ``(k, polygon (n, 3))``: face
     k is a square of half-size ``half`` on its plane, centred at ``centre``'s projection, clipped by
@@ -408,7 +402,7 @@ def convex_faces(hs: np.ndarray, centre: np.ndarray, half: float) -> list[tuple[
         m = m / np.linalg.norm(m)
         o = float(hs[k, 3]) / float(np.linalg.norm(hs[k, :3]))
         c = centre - (centre @ m - o) * m
-        u, w = _basis(m)
+        u, w = basis(m)
         poly = np.array([c + half * (su * u + sw * w) for su, sw in ((-1, -1), (1, -1), (1, 1), (-1, 1))])
         for j in range(len(hs)):
             if j != k:
@@ -482,20 +476,13 @@ def envmap_directions(rows: int, cols: int) -> np.ndarray:
     return np.stack(np.broadcast_arrays(np.sin(ph)[None] * st, ct, -np.cos(ph)[None] * st), axis=-1)
 
 
-def _frame_y_to(up: np.ndarray) -> np.ndarray:
-    """A rotation (3, 3) taking +y to ``up`` (unit)."""
-    y = up / np.linalg.norm(up)
-    x, _ = _basis(y)
-    return np.stack([x, y, np.cross(x, y)], axis=1)
-
-
 def sky_envmap(environment: dict, rows: int = ENV_ROWS, cols: int = ENV_COLS):
     """(bitmap (rows, cols, 3) float32, rotation (3, 3)): foamlab's sky at every texel's direction,
     with the map's +y along the sky's up."""
-    from .render.lights import pack_environment
+    from .render.lights import map_frame, pack_environment
 
     ek, ec, eu = pack_environment(environment)
-    rot = _frame_y_to(eu)
+    rot = map_frame(eu).T  # the map's frame -> world: +y to the sky's up
     d = envmap_directions(rows, cols) @ rot.T
     out = np.zeros((rows * cols, 3))
     _env_texels(ek, ec, eu, np.ascontiguousarray(d.reshape(-1, 3)), out)

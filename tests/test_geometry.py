@@ -62,13 +62,13 @@ def mc_outer_area(p, r, i, rng, free=None, samples=20000):
 def mc_film_area(p, r, i, j, rng, free=None, samples=30000):
     """Monte Carlo estimate (area, standard error) of film ij: points of its disc where no other
     bubble has less power (and ``free(x)`` holds, for objects)."""
-    from foamlab.geometry.films import _basis
+    from foamlab.geometry.films import basis
 
     d = np.linalg.norm(p[j] - p[i])
     e = (p[j] - p[i]) / d
     x0 = (d * d + r[i] ** 2 - r[j] ** 2) / (2 * d)
     a = math.sqrt(r[i] ** 2 - x0 * x0)
-    e1, e2 = _basis(e)
+    e1, e2 = basis(e)
     uv = rng.uniform(-a, a, (samples, 2))
     uv = uv[(uv ** 2).sum(1) < a * a]
     x = p[i] + x0 * e + uv[:, :1] * e1 + uv[:, 1:] * e2
@@ -367,3 +367,12 @@ def test_bench_geometry_measures_the_films_it_reports():
     (row,) = measure([60], repeats=1, mesh=True)
     n, films, t_f, t_m, faces = row
     assert n == 60 and films > 0 and t_f > 0 and t_m > 0 and faces > 0
+
+
+def test_border_tubes_are_wound_outward():
+    """Closed tubes with outward faces: their signed volume is the tube's, positive (a dielectric
+    renderer reads inside and outside from the winding)."""
+    f = films_of([[0, 0, 0], [1.5, 0, 0]], [1.0, 1.0])
+    w = 0.05
+    m = f.mesh(kinds=("border",), border_width=w, resolution=64, border_sides=16)
+    assert m.volume == pytest.approx(math.pi * (w / 2) ** 2 * f.rim_length, rel=0.03)

@@ -170,8 +170,8 @@ def _cross(a, b):
     return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
 
 
-def _basis(e):
-    """Two unit vectors completing ``e`` to a right-handed frame (e1, e2, e)."""
+def basis(e):
+    """Two unit vectors completing the unit vector ``e`` to a right-handed frame (e1, e2, e)."""
     a = np.array([1.0, 0.0, 0.0]) if abs(e[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
     e1 = _cross(e, a)
     e1 /= math.sqrt(e1[0] * e1[0] + e1[1] * e1[1] + e1[2] * e1[2])
@@ -319,7 +319,7 @@ def sphere_region(caps):
 
     Returns ``(area, arcs)``: the area (of the unit sphere) and the boundary arcs as
     ``(k, t0, t1)`` on cap k's circle ``c q + sqrt(1 - c^2) (cos t e1 + sin t e2)`` (with
-    ``e1, e2 = _basis(q)``), the region lying outside cap k."""
+    ``e1, e2 = basis(q)``), the region lying outside cap k."""
     caps = [cp for cp in caps if cp[3] < 1.0]
     if not caps:
         return 4 * math.pi, []
@@ -327,7 +327,7 @@ def sphere_region(caps):
         return 0.0, []
     q = [np.asarray(cp[:3], float) for cp in caps]
     c = [float(cp[3]) for cp in caps]
-    frames = [_basis(qk) for qk in q]
+    frames = [basis(qk) for qk in q]
     # the pole: the centre of the largest cap lies inside it, so on no boundary arc
     p0 = int(np.argmin(c))
     south = q[p0]
@@ -435,7 +435,7 @@ def foam_films(state, scene=None) -> FoamFilms:
             continue
         a = math.sqrt(a2)
         m = p[i] + x0 * e
-        e1, e2 = _basis(e)
+        e1, e2 = basis(e)
         lines, tags, holes = [], [], []
         empty = False
         for k in sorted(nbset[i] & nbset[j]):
@@ -547,7 +547,7 @@ def foam_films(state, scene=None) -> FoamFilms:
                 continue  # a rim: counted with its film
             q = np.asarray(valid[k][:3])
             c = float(valid[k][3])
-            e1, e2 = _basis(q)
+            e1, e2 = basis(q)
             arc = Arc(p[i] + r[i] * c * q, e1, e2, r[i] * math.sqrt(max(0.0, 1 - c * c)), t0, t1)
             walls.append(("outer", (i,), arc))
             wall_len += arc.length
