@@ -603,8 +603,9 @@ def render_reference_resolved(scene, state, params, *, max_depth=None, variant=N
     img = np.array(mi.render(sc, seed=_seed32(params.seed), spp=params.samples), dtype=np.float64)
     t3 = time.perf_counter()
     img = img.reshape(params.height, params.width, -1)[:, :, :3]
-    if params.exposure != 0.0:
-        img *= 2.0 ** params.exposure
+    from .render.image import apply_exposure
+
+    img = apply_exposure(img, params.exposure)
     info = ReferenceInfo(var, depth, depth, int(params.seed), str(mi.__version__),
                          0 if foam is None else len(foam.faces), t1 - t0, t2 - t1, t3 - t2)
     return img, info

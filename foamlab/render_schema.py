@@ -18,6 +18,8 @@ import numpy as np
 from .errors import PresetError
 
 TONEMAPS = ("clamp", "reinhard", "aces")
+MODES = ("paper", "path")
+MAX_DEPTH = 4096
 MAX_SIZE = 16384
 MAX_SAMPLES = 4096
 
@@ -30,6 +32,8 @@ DEFAULT_ENVIRONMENT = {"kind": "sky", "zenith": [0.06, 0.09, 0.16], "horizon": [
 
 # key: (default, description of what is allowed) -- for docs and messages
 SCHEMA_DOC = {
+    "mode": ("paper", "'paper' (the §5 local shading) or 'path' (light transport along the same "
+                      "§5 reconstruction: foamlab/render/path.py)"),
     "camera": (None, "an object {position, look_at, up, fov}; leave it out to frame the foam"),
     "width": (800, f"an integer from 1 to {MAX_SIZE}"),
     "height": (630, f"an integer from 1 to {MAX_SIZE}"),
@@ -50,6 +54,12 @@ SCHEMA_DOC = {
     "exposure": (0.0, "in stops: the image is multiplied by 2^exposure, a number from -20 to 20"),
     "tonemap": ("aces", "one of " + ", ".join(TONEMAPS)),
     "min_transmittance": (1e-3, "a number from 0 to 0.5: the walk along a ray stops below it"),
+    "max_depth": (64, f"path mode: the most scattering events on a path, an integer from 1 to {MAX_DEPTH}"),
+    "roulette_depth": (8, f"path mode: Russian roulette from this many scattering events on, an integer "
+                          f"from 0 to {MAX_DEPTH}"),
+    "plateau_color": ([1.0, 1.0, 1.0], "path mode: the fraction of each colour a Plateau border passes "
+                                       "on when it scatters light (the liquid's absorption), 3 numbers "
+                                       "from 0 to 1"),
     "film_thickness": (None, "null (films reflect incoherently, §5.1) or {top_nm, bottom_nm, jitter}: "
                              "interference colours, films thinning from bottom_nm at the foam's "
                              "bottom to top_nm at its top (0 to 5000 nm), each bubble's "
@@ -199,6 +209,10 @@ def validate_render(d: Any, path: str = "render") -> dict:
             raise PresetError(f"{path}.{k}", f"unknown field; allowed: {', '.join(SCHEMA_DOC)}")
     p = lambda k: f"{path}.{k}"  # noqa: E731
     out: dict = {}
+    mode = d.get("mode", "paper")
+    if mode not in MODES:
+        raise PresetError(p("mode"), f"must be one of {', '.join(MODES)}, got {mode!r}")
+    out["mode"] = mode
     out["camera"] = _camera(d["camera"], p("camera")) if d.get("camera") is not None else None
     out["width"] = _int(d.get("width", 800), p("width"), 1, MAX_SIZE)
     out["height"] = _int(d.get("height", 630), p("height"), 1, MAX_SIZE)
@@ -226,6 +240,13 @@ def validate_render(d: Any, path: str = "render") -> dict:
         raise PresetError(p("tonemap"), f"must be one of {', '.join(TONEMAPS)}, got {tm!r}")
     out["tonemap"] = tm
     out["min_transmittance"] = _num(d.get("min_transmittance", 1e-3), p("min_transmittance"), 0, 0.5)
+    out["max_depth"] = _int(d.get("max_depth", 64), p("max_depth"), 1, MAX_DEPTH)
+    out["roulette_depth"] = _int(d.get("roulette_depth", 8), p("roulette_depth"), 0, MAX_DEPTH)
+    pc = _vec3(d.get("plateau_color", [1.0, 1.0, 1.0]), p("plateau_color"), lo=0.0)
+    for i, x in enumerate(pc):
+        if x > 1.0:
+            raise PresetError(f"{p('plateau_color')}[{i}]", f"must be a number from 0 to 1, got {x:g}")
+    out["plateau_color"] = pc
     ft = d.get("film_thickness")
     if ft is not None:
         _obj(ft, p("film_thickness"), ("top_nm", "bottom_nm", "jitter"))

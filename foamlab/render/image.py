@@ -19,6 +19,13 @@ from .params import TONEMAPS
 PNG_KEY = "foamlab"
 
 
+def apply_exposure(image: np.ndarray, exposure) -> np.ndarray:
+    """The linear image times ``2^exposure`` (in place for a float64 array; returned)."""
+    if exposure != 0.0:
+        image *= 2.0 ** float(exposure)
+    return image
+
+
 def tonemap(x: np.ndarray, kind: str = "aces") -> np.ndarray:
     x = np.maximum(np.nan_to_num(np.asarray(x, dtype=np.float64), nan=0.0, posinf=1e6), 0.0)
     if kind == "clamp":

@@ -39,6 +39,10 @@ class RenderParams:
     tonemap: str
     min_transmittance: float
     film_thickness: dict | None
+    mode: str = "paper"
+    max_depth: int = 64
+    roulette_depth: int = 8
+    plateau_color: list = field(default_factory=lambda: [1.0, 1.0, 1.0])
     extra: dict = field(default_factory=dict)
 
     def to_dict(self) -> dict:

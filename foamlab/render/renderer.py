@@ -19,6 +19,7 @@ from ..errors import PresetError
 from ..geometry.flatten import FoamGeometry, flatten_spheres
 from .accel import Grid, build_grid
 from .camera import camera_array, camera_ray, scene_up
+from .image import apply_exposure
 from .interference import film_thicknesses, shader_table
 from .lights import environment_tuple, pack_lights
 from .objects import pack_objects
@@ -199,9 +200,7 @@ def render_frame(frame: Frame, progress=None, cancel=None, band: int | None = No
         render_rows(row0, n, W, H, sa, sb, p.seed, frame.cam, *args, img[row0:row0 + n])
         if progress is not None:
             progress((row0 + n) / H)
-    if p.exposure != 0.0:
-        img *= 2.0 ** p.exposure
-    return img
+    return apply_exposure(img, p.exposure)
 
 
 @dataclass
