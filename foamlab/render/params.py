@@ -35,7 +35,7 @@ class RenderParams:
     ior: float
     glass_ior: float
     highlight_power: float
-    exposure: float
+    exposure: float | str  # stops, or "auto" (image.resolve_exposure gives the stops used)
     tonemap: str
     min_transmittance: float
     film_thickness: dict | None
@@ -93,4 +93,10 @@ def kernel_params(p: RenderParams, scale: float) -> np.ndarray:
     a[S.P_MIN_T] = p.min_transmittance
     a[S.P_FILM_TMAX] = 1.0
     a[S.P_EPS] = 1e-7 * max(scale, 1e-12)
+    a[S.P_MAX_DEPTH] = p.max_depth
+    a[S.P_RR_DEPTH] = p.roulette_depth
+    from .path import phase_norm
+
+    a[S.P_PHASE_NORM] = phase_norm(p.cos_power)
+    a[S.P_PC_R:S.P_PC_R + 3] = p.plateau_color
     return a

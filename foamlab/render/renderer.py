@@ -24,7 +24,8 @@ from .interference import film_thicknesses, shader_table
 from .lights import environment_tuple, pack_lights
 from .objects import pack_objects
 from .params import RenderParams, kernel_params, resolve
-from .shading import (EVENT_CAP, GLASS_CAP, INSIDE_CAP, KIND_NAMES, P_FILM_TMAX, make_record, make_work,
+from .sampling import hash_uniform  # noqa: F401  (re-exported)
+from .shading import (KIND_NAMES, P_FILM_TMAX, make_record, make_record_nb, make_work, make_work_nb,
                       walk_ray)
 
 
@@ -46,6 +47,7 @@ class Frame:
     cam: np.ndarray
     film_nm: np.ndarray  # per flattened sphere (empty: incoherent films)
     film_rgb: np.ndarray  # the colour table (thickness x cos x 3)
+    envd: tuple | None = None  # path mode: the environment's sampling tables (path.env_distribution)
 
     def kernel_args(self):
         g = self.geometry
@@ -85,30 +87,15 @@ def prepare(scene, state, params: RenderParams) -> Frame:
         t_max = max(100.0, 100.0 * math.ceil(float(film_nm.max()) / 100.0))
         table = shader_table(params.ior, t_max)
         film_rgb, prm[P_FILM_TMAX] = table.rgb, table.t_max_nm
-    return Frame(params, geo, grid, objs, lights, env, prm, cam, film_nm, film_rgb)
+    envd = None
+    if params.mode == "path":
+        from .path import env_distribution
+
+        envd = env_distribution(env)
+    return Frame(params, geo, grid, objs, lights, env, prm, cam, film_nm, film_rgb, envd)
 
 
 # ------------------------------------------------------------------------------------ sampling
-
-_M1 = np.uint64(0xBF58476D1CE4E5B9)
-_M2 = np.uint64(0x94D049BB133111EB)
-_GOLD = np.uint64(0x9E3779B97F4A7C15)
-
-
-@njit(cache=True, _nrt=False)
-def _mix64(z):
-    z = (z ^ (z >> np.uint64(30))) * _M1
-    z = (z ^ (z >> np.uint64(27))) * _M2
-    return z ^ (z >> np.uint64(31))
-
-
-@njit(cache=True, _nrt=False)
-def hash_uniform(seed, pixel, k):
-    """A uniform number in [0, 1) from (seed, pixel index, counter): SplitMix64 of their mix."""
-    z = _mix64(np.uint64(seed) * _GOLD + np.uint64(pixel))
-    z = _mix64(z + np.uint64(k) * _GOLD + np.uint64(1))
-    return float(z >> np.uint64(11)) * (1.0 / 9007199254740992.0)
-
 
 def strata(samples: int) -> tuple[int, int]:
     a = int(math.isqrt(samples))
@@ -137,28 +124,14 @@ def render_rows(row0, nrows, width, height, sa, sb, seed, cam, geo, grid, objs, 
                 u = (s % sa + hash_uniform(seed, pix, 2 * s)) / sa
                 v = (s // sa + hash_uniform(seed, pix, 2 * s + 1)) / sb
                 dx, dy, dz = camera_ray(cam, x + u, y + v, width, height)
-                walk_ray(ox, oy, oz, dx, dy, dz, 0.0, geo, grid, objs, lights, env, prm, work, rec, False)
+                walk_ray(ox, oy, oz, dx, dy, dz, 0.0, np.inf, geo, grid, objs, lights, env, prm, work, rec, False,
+                         None)
                 r += acc[0]
                 g += acc[1]
                 b += acc[2]
             out[k, x, 0] = r * inv
             out[k, x, 1] = g * inv
             out[k, x, 2] = b * inv
-
-
-@njit(cache=True)
-def make_work_nb():
-    """The same scratch arrays as :func:`foamlab.render.shading.make_work`, made inside numba."""
-    return (np.empty(EVENT_CAP), np.empty(EVENT_CAP, np.int64), np.empty(EVENT_CAP, np.int64),
-            np.empty((EVENT_CAP, 3)), np.empty(INSIDE_CAP, np.int64), np.empty(INSIDE_CAP),
-            np.empty((INSIDE_CAP, 3)), np.empty(GLASS_CAP), np.empty((GLASS_CAP, 3)),
-            np.empty(GLASS_CAP, np.int64), np.zeros(24), np.zeros(4), np.zeros((3, 3)))
-
-
-@njit(cache=True)
-def make_record_nb(cap):
-    return (np.empty(cap), np.empty(cap, np.int64), np.empty(cap, np.int64), np.empty((cap, 3)),
-            np.empty((cap, 3)), np.empty((cap, 3)), np.empty((cap, 3), np.int64), np.empty((cap, 4)))
 
 
 # ----------------------------------------------------------------------------------- the API
@@ -197,7 +170,13 @@ def render_frame(frame: Frame, progress=None, cancel=None, band: int | None = No
         if _cancelled(cancel):
             raise RenderCancelled("render cancelled")
         n = min(band, H - row0)
-        render_rows(row0, n, W, H, sa, sb, p.seed, frame.cam, *args, img[row0:row0 + n])
+        if p.mode == "path":
+            from .path import render_rows_path
+
+            render_rows_path(row0, n, W, H, sa, sb, p.seed, frame.cam, *args[:5], frame.envd, args[5],
+                             img[row0:row0 + n])
+        else:
+            render_rows(row0, n, W, H, sa, sb, p.seed, frame.cam, *args, img[row0:row0 + n])
         if progress is not None:
             progress((row0 + n) / H)
     return apply_exposure(img, p.exposure)
@@ -242,7 +221,8 @@ def shading_points(scene, state, origin, direction, *, params: dict | None = Non
     frame = prepare(scene, state, p)
     work = make_work()
     rec = make_record(int(max_points))
-    n = walk_ray(o[0], o[1], o[2], d[0], d[1], d[2], 0.0, *frame.kernel_args(), work, rec, True)
+    n = walk_ray(o[0], o[1], o[2], d[0], d[1], d[2], 0.0, np.inf, *frame.kernel_args(), work, rec, True,
+                 None)
     rec_t, rec_kind, rec_rule, rec_pos, rec_n, rec_dir, rec_sph, rec_rgb = rec
     index = frame.geometry.index
     out = []

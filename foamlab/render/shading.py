@@ -29,6 +29,14 @@ Interference colours (render key ``film_thickness``; off by default): a film the
 reflectance under D65 through the CIE 1931 observer), looked up in a table, with the bubble's
 thickness (a separating film: the mean of its two bubbles'), and ``a`` is that colour's luminance
 (Rec. 709 weights), since one transmittance carries all three channels.
+
+Path mode (foamlab/render/path.py) walks the same points with the same rules in two more modes
+(``tmp[T_MODE]``, only where ``walk_ray`` gets an array as ``pm``; the §5 image passes ``None`` and
+numba compiles it without them): *event* mode stops at the first point the path scatters at, each
+point taking it with its probability ``p`` (``R`` of a film or pane, ``plateau_opacity`` of a
+border, 1 for an opaque object or the environment), and leaves what it stopped at in
+``tmp[T_EV_*]``; *shadow* mode multiplies the transmittance by ``1 - R`` per channel at every
+point and by 0 at an opaque object, and lets the environment through.
 """
 
 from __future__ import annotations
@@ -66,7 +74,30 @@ P_HIGHLIGHT = 6
 P_MIN_T = 7
 P_EPS = 8
 P_FILM_TMAX = 9  # the film colour table's largest thickness, nm
-N_PARAMS = 10
+P_MAX_DEPTH = 10  # path mode (foamlab/render/path.py): scattering events on a path at most
+P_RR_DEPTH = 11  # path mode: Russian roulette from this depth on
+P_PHASE_NORM = 12  # path mode: C_n, the integral of cos^n over (-pi/2, pi/2) (the border's spread)
+P_PC_R = 13  # path mode: plateau_color (3 entries)
+N_PARAMS = 16
+
+# what a walk does at its shading points, in the per-ray scratch ``tmp[T_MODE]`` (work[10]):
+# composite them (the §5 image), stop at the first one a path scatters at (path mode), or only
+# multiply the transmittance (a shadow ray). ``make_work`` zeroes it: the §5 image by default.
+MODE_PAPER = 0.0
+MODE_EVENT = 1.0
+MODE_SHADOW = 2.0
+T_MODE = 31
+T_U = 30  # event mode: the walk's uniform number
+# event mode: what the walk stopped at (foamlab/render/path.py reads these)
+T_EV_KIND = 14
+T_EV_RULE = 15
+T_EV_T = 16
+T_EV_N = 17  # 3 entries: the surface normal (an object's turned to face the ray)
+T_EV_Q = 20  # 3 entries: a Plateau border's principal direction
+T_EV_S0 = 23
+T_EV_OBJ = 24
+T_EV_W = 25  # 3 entries: the event's weight (reflectance / probability, per channel)
+TMP_SIZE = 32
 
 EVENT_CAP = 1024  # intersections known but not yet processed, per ray
 INSIDE_CAP = 64  # spheres the ray is inside at once
@@ -314,11 +345,79 @@ def _diffuse(k_obj, px, py, pz, nx, ny, nz, objs, lights, env, prm, tmp):
 
 
 @njit(cache=True, _nrt=False)
+def _path_point(kind, rule, t, dx, dy, dz, nx, ny, nz, qx, qy, qz, s0, s1, k_obj, films, prm, tmp, acc):
+    """A shading point in event or shadow mode (the module docstring's last paragraph)."""
+    if acc[3] <= 0.0:  # the walk has already stopped at an event
+        return
+    if kind == BACKGROUND:
+        if tmp[T_MODE] == MODE_SHADOW:
+            return  # the shadow ray got through
+        rr = rg = rb = 1.0
+    elif kind == OBJECT and rule != RULE_GLASS:
+        rr = rg = rb = 1.0
+    elif kind == PLATEAU_BORDER:
+        rr = rg = rb = prm[P_PB_OPACITY]
+    elif kind == OBJECT:
+        rr = rg = rb = film_R(dx * nx + dy * ny + dz * nz, prm[P_GLASS_IOR])
+    elif len(films[0]) > 0:
+        t_nm = films[0][s0] if kind == FILM else 0.5 * (films[0][s0] + films[0][s1])
+        rr, rg, rb = lookup_rgb(films[1], prm[P_FILM_TMAX], t_nm, dx * nx + dy * ny + dz * nz)
+    else:
+        rr = rg = rb = film_R(dx * nx + dy * ny + dz * nz, prm[P_IOR])
+    if tmp[T_MODE] == MODE_SHADOW:
+        acc[0] *= 1.0 - rr
+        acc[1] *= 1.0 - rg
+        acc[2] *= 1.0 - rb
+        acc[3] = max(acc[0], max(acc[1], acc[2]))
+        return
+    # event mode: scatter here with probability p (given that no earlier point took the path),
+    # decided by the walk's one uniform number u: the path stops at the first point where the
+    # probability of having passed every point so far, prod (1 - p_i), falls below u. acc[3]
+    # holds that product divided by u.
+    if rr == rg and rg == rb:
+        p = min(max(rr, 0.0), 1.0)
+    else:
+        p = min(max(0.2126 * rr + 0.7152 * rg + 0.0722 * rb, 0.0), 1.0)
+    if p >= 1.0 or acc[3] * (1.0 - p) < 1.0:
+        tmp[T_EV_W] = 1.0
+        tmp[T_EV_W + 1] = 1.0
+        tmp[T_EV_W + 2] = 1.0
+        if p > 0.0 and p < 1.0:
+            tmp[T_EV_W] = rr / p
+            tmp[T_EV_W + 1] = rg / p
+            tmp[T_EV_W + 2] = rb / p
+        tmp[T_EV_KIND] = kind
+        tmp[T_EV_RULE] = rule
+        tmp[T_EV_T] = t
+        if kind == OBJECT and nx * dx + ny * dy + nz * dz > 0.0:
+            nx, ny, nz = -nx, -ny, -nz
+        tmp[T_EV_N] = nx
+        tmp[T_EV_N + 1] = ny
+        tmp[T_EV_N + 2] = nz
+        tmp[T_EV_Q] = qx
+        tmp[T_EV_Q + 1] = qy
+        tmp[T_EV_Q + 2] = qz
+        tmp[T_EV_S0] = s0
+        tmp[T_EV_OBJ] = k_obj
+        acc[3] = 0.0
+        return
+    acc[3] *= 1.0 - p
+    if not (rr == rg and rg == rb):
+        q = 1.0 / (1.0 - p)
+        acc[0] *= (1.0 - rr) * q
+        acc[1] *= (1.0 - rg) * q
+        acc[2] *= (1.0 - rb) * q
+
+
+@njit(cache=True, _nrt=False)
 def _emit(kind, rule, t, ox, oy, oz, dx, dy, dz, nx, ny, nz, qx, qy, qz, s0, s1, s2, k_obj,
-          objs, films, lights, env, prm, tmp, acc, rec, rec_on, nrec):
+          objs, films, lights, env, prm, tmp, acc, rec, rec_on, nrec, pm):
     """Shade one shading point, composite it front to back (``L += T c``, ``T *= 1 - a``) and
     record it when asked. ``n`` is the surface normal, ``q`` a Plateau border's principal
-    direction. Returns the new record count."""
+    direction. Returns the new record count. In event and shadow mode: :func:`_path_point`."""
+    if pm is not None:
+        _path_point(kind, rule, t, dx, dy, dz, nx, ny, nz, qx, qy, qz, s0, s1, k_obj, films, prm, tmp, acc)
+        return nrec
     if t == np.inf:
         px, py, pz = np.inf, np.inf, np.inf
     else:
@@ -363,13 +462,13 @@ def _emit(kind, rule, t, ox, oy, oz, dx, dy, dz, nx, ny, nz, qx, qy, qz, s0, s1,
 
 @njit(cache=True, _nrt=False)
 def _flush_glass(t_limit, gh, ng, ox, oy, oz, dx, dy, dz, objs, films, lights, env, prm, work, rec, rec_on,
-                 nrec):
+                 nrec, pm):
     """Composite the glass panes in front of ``t_limit``; returns (next pane, record count)."""
     g_t, g_n, g_obj, tmp, acc = work[7], work[8], work[9], work[10], work[11]
     while gh < ng and g_t[gh] < t_limit and acc[3] >= prm[P_MIN_T]:
         nrec = _emit(OBJECT, RULE_GLASS, g_t[gh], ox, oy, oz, dx, dy, dz, g_n[gh, 0], g_n[gh, 1],
                      g_n[gh, 2], 0.0, 0.0, 0.0, g_obj[gh], -1, -1, g_obj[gh], objs, films, lights, env, prm,
-                     tmp, acc, rec, rec_on, nrec)
+                     tmp, acc, rec, rec_on, nrec, pm)
         gh += 1
     return gh, nrec
 
@@ -385,27 +484,39 @@ def _facing(nx, ny, nz, dx, dy, dz):
 # --------------------------------------------------------------------------------- the walk
 
 @njit(cache=True, _nrt=False)
-def walk_ray(ox, oy, oz, dx, dy, dz, tmin, geo, grid, objs, lights, env, prm, work, rec, rec_on):
-    """Trace one unit ray from ``tmin``: the §5 rules over its sphere intersections in order, object
-    hits, compositing. Leaves the radiance in ``work[11][0:3]`` (``[3]`` is the transmittance
-    left) and returns the number of recorded shading points (when ``rec_on``)."""
+def walk_ray(ox, oy, oz, dx, dy, dz, tmin, tend, geo, grid, objs, lights, env, prm, work, rec, rec_on, pm):
+    """Trace one unit ray on ``(tmin, tend)``: the §5 rules over its sphere intersections in order,
+    object hits, compositing. Leaves the radiance in ``work[11][0:3]`` (``[3]`` is the
+    transmittance left) and returns the number of recorded shading points (when ``rec_on``).
+    ``pm``: ``None`` for the §5 image (numba compiles that case on its own, with the path-mode
+    branches pruned), else any array: then ``work[10][T_MODE]`` says event or shadow mode and
+    ``work[11][0:3]`` is the throughput's change (event) or the transmittance (shadow), see the
+    module docstring."""
     centers, radii, clip_start, clip_planes, film_nm, film_rgb = geo
     films = (film_nm, film_rgb)
     g_lo, g_cell, g_dims, c_start, c_items = grid
     ev_t, ev_s, ev_e, ev_n, in_s, in_t, in_n, g_t, g_n, g_obj, tmp, acc, _m = work
-    acc[0] = 0.0
-    acc[1] = 0.0
-    acc[2] = 0.0
-    acc[3] = 1.0
+    if pm is None:
+        acc[0] = 0.0
+        acc[1] = 0.0
+        acc[2] = 0.0
+        acc[3] = 1.0
+    else:
+        acc[0] = 1.0
+        acc[1] = 1.0
+        acc[2] = 1.0
+        acc[3] = 1.0
+        if tmp[T_MODE] == MODE_EVENT:
+            acc[3] = 1.0 / max(tmp[T_U], 1e-300)
     nrec = 0
     w = prm[P_WIDTH]
     min_t = prm[P_MIN_T]
 
-    t_op, k_op, ng = object_hits(ox, oy, oz, dx, dy, dz, tmin, np.inf, objs, g_t, g_n, g_obj,
+    t_op, k_op, ng = object_hits(ox, oy, oz, dx, dy, dz, tmin, tend, objs, g_t, g_n, g_obj,
                                  tmp[11:14])
     opx, opy, opz = tmp[11], tmp[12], tmp[13]
     gh = 0
-    tmax = t_op
+    tmax = min(t_op, tend)
 
     # ---- grid walk set-up (3D-DDA, Amanatides & Woo)
     h = g_cell[0]
@@ -552,23 +663,23 @@ def walk_ray(ox, oy, oz, dx, dy, dz, tmin, geo, grid, objs, lights, env, prm, wo
             pend = False
             if not (entry and n_in == 0 and have_prev and prev_s != s and t - prev_t < w):
                 gh, nrec = _flush_glass(pend_t, gh, ng, ox, oy, oz, dx, dy, dz, objs, films, lights, env, prm,
-                                        work, rec, rec_on, nrec)
+                                        work, rec, rec_on, nrec, pm)
                 nrec = _emit(FILM, 4, pend_t, ox, oy, oz, dx, dy, dz, qnx, qny, qnz, 0.0, 0.0, 0.0,
-                             pend_s, -1, -1, -1, objs, films, lights, env, prm, tmp, acc, rec, rec_on, nrec)
+                             pend_s, -1, -1, -1, objs, films, lights, env, prm, tmp, acc, rec, rec_on, nrec, pm)
                 if acc[3] < min_t:
                     return nrec
 
         if entry:
             if n_in == 0 and t >= tmin:
                 gh, nrec = _flush_glass(t, gh, ng, ox, oy, oz, dx, dy, dz, objs, films, lights, env, prm,
-                                        work, rec, rec_on, nrec)
+                                        work, rec, rec_on, nrec, pm)
                 if have_prev and prev_s != s and t - prev_t < w:  # rule 1, gap case
                     qx, qy, qz = principal_direction2(pnx, pny, pnz, nx, ny, nz, dx, dy, dz)
                     nrec = _emit(PLATEAU_BORDER, 1, t, ox, oy, oz, dx, dy, dz, nx, ny, nz, qx, qy, qz,
-                                 prev_s, s, -1, -1, objs, films, lights, env, prm, tmp, acc, rec, rec_on, nrec)
+                                 prev_s, s, -1, -1, objs, films, lights, env, prm, tmp, acc, rec, rec_on, nrec, pm)
                 else:  # rule 3, film entering
                     nrec = _emit(FILM, 3, t, ox, oy, oz, dx, dy, dz, nx, ny, nz, 0.0, 0.0, 0.0,
-                                 s, -1, -1, -1, objs, films, lights, env, prm, tmp, acc, rec, rec_on, nrec)
+                                 s, -1, -1, -1, objs, films, lights, env, prm, tmp, acc, rec, rec_on, nrec, pm)
                 if acc[3] < min_t:
                     return nrec
             if n_in < INSIDE_CAP:
@@ -586,7 +697,7 @@ def walk_ray(ox, oy, oz, dx, dy, dz, tmin, geo, grid, objs, lights, env, prm, wo
                 if n_in == 3 and k == 0:  # rule 2, triple case
                     if t >= tmin:
                         gh, nrec = _flush_glass(t, gh, ng, ox, oy, oz, dx, dy, dz, objs, films, lights, env,
-                                                prm, work, rec, rec_on, nrec)
+                                                prm, work, rec, rec_on, nrec, pm)
                         mat = work[12]
                         mat[:, :] = 0.0
                         for q in range(3):  # normals of the three films: unit c_i - c_j
@@ -607,14 +718,14 @@ def walk_ray(ox, oy, oz, dx, dy, dz, tmin, geo, grid, objs, lights, env, prm, wo
                         qx, qy, qz = smallest_eigenvector(mat)
                         nrec = _emit(PLATEAU_BORDER, 2, t, ox, oy, oz, dx, dy, dz, nx, ny, nz, qx, qy,
                                      qz, in_s[0], in_s[1], in_s[2], -1, objs, films, lights, env, prm, tmp,
-                                     acc, rec, rec_on, nrec)
+                                     acc, rec, rec_on, nrec, pm)
                         if acc[3] < min_t:
                             return nrec
                 elif n_in == 2 and k == 0:  # rule 5, separating film
                     ta = 0.5 * (in_t[1] + t)
                     if ta >= tmin:
                         gh, nrec = _flush_glass(ta, gh, ng, ox, oy, oz, dx, dy, dz, objs, films, lights, env,
-                                                prm, work, rec, rec_on, nrec)
+                                                prm, work, rec, rec_on, nrec, pm)
                         ax, ay, az = _facing(in_n[1, 0], in_n[1, 1], in_n[1, 2], dx, dy, dz)
                         bx, by, bz = _facing(nx, ny, nz, dx, dy, dz)
                         mx, my, mz, mn = _normalise(ax + bx, ay + by, az + bz)
@@ -622,7 +733,7 @@ def walk_ray(ox, oy, oz, dx, dy, dz, tmin, geo, grid, objs, lights, env, prm, wo
                             mx, my, mz = -dx, -dy, -dz
                         nrec = _emit(SEPARATING_FILM, 5, ta, ox, oy, oz, dx, dy, dz, mx, my, mz, 0.0,
                                      0.0, 0.0, in_s[0], in_s[1], -1, -1, objs, films, lights, env, prm, tmp,
-                                     acc, rec, rec_on, nrec)
+                                     acc, rec, rec_on, nrec, pm)
                         if acc[3] < min_t:
                             return nrec
                 elif n_in == 1 and t >= tmin:  # rule 4 candidate: decide at the next intersection
@@ -642,21 +753,21 @@ def walk_ray(ox, oy, oz, dx, dy, dz, tmin, geo, grid, objs, lights, env, prm, wo
 
     if pend:  # no next intersection: rule 4 holds
         gh, nrec = _flush_glass(pend_t, gh, ng, ox, oy, oz, dx, dy, dz, objs, films, lights, env, prm, work,
-                                rec, rec_on, nrec)
+                                rec, rec_on, nrec, pm)
         nrec = _emit(FILM, 4, pend_t, ox, oy, oz, dx, dy, dz, qnx, qny, qnz, 0.0, 0.0, 0.0, pend_s, -1,
-                     -1, -1, objs, films, lights, env, prm, tmp, acc, rec, rec_on, nrec)
+                     -1, -1, objs, films, lights, env, prm, tmp, acc, rec, rec_on, nrec, pm)
         if acc[3] < min_t:
             return nrec
     gh, nrec = _flush_glass(tmax, gh, ng, ox, oy, oz, dx, dy, dz, objs, films, lights, env, prm, work, rec,
-                            rec_on, nrec)
+                            rec_on, nrec, pm)
     if acc[3] < min_t:
         return nrec
     if k_op >= 0:
         nrec = _emit(OBJECT, RULE_OPAQUE, t_op, ox, oy, oz, dx, dy, dz, opx, opy, opz, 0.0, 0.0, 0.0,
-                     k_op, -1, -1, k_op, objs, films, lights, env, prm, tmp, acc, rec, rec_on, nrec)
+                     k_op, -1, -1, k_op, objs, films, lights, env, prm, tmp, acc, rec, rec_on, nrec, pm)
     else:
         nrec = _emit(BACKGROUND, RULE_BACKGROUND, np.inf, ox, oy, oz, dx, dy, dz, 0.0, 0.0, 0.0, 0.0,
-                     0.0, 0.0, -1, -1, -1, -1, objs, films, lights, env, prm, tmp, acc, rec, rec_on, nrec)
+                     0.0, 0.0, -1, -1, -1, -1, objs, films, lights, env, prm, tmp, acc, rec, rec_on, nrec, pm)
     return nrec
 
 
@@ -665,7 +776,22 @@ def make_work():
     return (np.empty(EVENT_CAP), np.empty(EVENT_CAP, np.int64), np.empty(EVENT_CAP, np.int64),
             np.empty((EVENT_CAP, 3)), np.empty(INSIDE_CAP, np.int64), np.empty(INSIDE_CAP),
             np.empty((INSIDE_CAP, 3)), np.empty(GLASS_CAP), np.empty((GLASS_CAP, 3)),
-            np.empty(GLASS_CAP, np.int64), np.zeros(24), np.zeros(4), np.zeros((3, 3)))
+            np.empty(GLASS_CAP, np.int64), np.zeros(TMP_SIZE), np.zeros(4), np.zeros((3, 3)))
+
+
+@njit(cache=True)
+def make_work_nb():
+    """The same scratch arrays as :func:`make_work`, made inside numba."""
+    return (np.empty(EVENT_CAP), np.empty(EVENT_CAP, np.int64), np.empty(EVENT_CAP, np.int64),
+            np.empty((EVENT_CAP, 3)), np.empty(INSIDE_CAP, np.int64), np.empty(INSIDE_CAP),
+            np.empty((INSIDE_CAP, 3)), np.empty(GLASS_CAP), np.empty((GLASS_CAP, 3)),
+            np.empty(GLASS_CAP, np.int64), np.zeros(TMP_SIZE), np.zeros(4), np.zeros((3, 3)))
+
+
+@njit(cache=True)
+def make_record_nb(cap):
+    return (np.empty(cap), np.empty(cap, np.int64), np.empty(cap, np.int64), np.empty((cap, 3)),
+            np.empty((cap, 3)), np.empty((cap, 3)), np.empty((cap, 3), np.int64), np.empty((cap, 4)))
 
 
 def make_record(cap: int):

@@ -1,0 +1,56 @@
+"""Random numbers and warps shared by the image loops (renderer.py) and the path tracer (path.py).
+
+Every random number is a hash of (seed, pixel index, counter): SplitMix64 (Steele, Lea and Flood
+2014) of their mix, so a pixel's value does not depend on the thread, tile or band that computed
+it, and the same seed gives the same image.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+_M1 = np.uint64(0xBF58476D1CE4E5B9)
+_M2 = np.uint64(0x94D049BB133111EB)
+_GOLD = np.uint64(0x9E3779B97F4A7C15)
+
+
+@njit(cache=True, _nrt=False)
+def _mix64(z):
+    z = (z ^ (z >> np.uint64(30))) * _M1
+    z = (z ^ (z >> np.uint64(27))) * _M2
+    return z ^ (z >> np.uint64(31))
+
+
+@njit(cache=True, _nrt=False)
+def hash_uniform(seed, pixel, k):
+    """A uniform number in [0, 1) from (seed, pixel index, counter): SplitMix64 of their mix."""
+    z = _mix64(np.uint64(seed) * _GOLD + np.uint64(pixel))
+    z = _mix64(z + np.uint64(k) * _GOLD + np.uint64(1))
+    return float(z >> np.uint64(11)) * (1.0 / 9007199254740992.0)
+
+
+@njit(cache=True, _nrt=False)
+def orthonormal(x, y, z):
+    """Two unit vectors completing the unit ``(x, y, z)`` to a right-handed frame (Duff et al. 2017,
+    "Building an orthonormal basis, revisited")."""
+    sign = 1.0 if z >= 0.0 else -1.0
+    a = -1.0 / (sign + z)
+    b = x * y * a
+    return (1.0 + sign * x * x * a, sign * b, -sign * x,
+            b, sign + y * y * a, -y)
+
+
+@njit(cache=True, _nrt=False)
+def cosine_hemisphere(u1, u2, nx, ny, nz):
+    """A direction about the unit normal n with density ``cos / pi`` (Malley's method); returns
+    (x, y, z, cos)."""
+    r = math.sqrt(u1)
+    phi = 2.0 * math.pi * u2
+    a = r * math.cos(phi)
+    b = r * math.sin(phi)
+    c = math.sqrt(max(0.0, 1.0 - u1))
+    t1x, t1y, t1z, t2x, t2y, t2z = orthonormal(nx, ny, nz)
+    return (a * t1x + b * t2x + c * nx, a * t1y + b * t2y + c * ny, a * t1z + b * t2z + c * nz, c)
