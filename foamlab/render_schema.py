@@ -51,7 +51,9 @@ SCHEMA_DOC = {
     "ior": (1.33, "the liquid's index of refraction, a number from 1 to 3 (§5.1)"),
     "glass_ior": (1.5, "the index of refraction of glass walls, a number from 1 to 3"),
     "highlight_power": (300.0, "the exponent of the lights' highlight on films and glass, 1 to 1e6"),
-    "exposure": (0.0, "in stops: the image is multiplied by 2^exposure, a number from -20 to 20"),
+    "exposure": ("auto", ("in stops: the image is multiplied by 2^exposure, a number from -20 to 20, "
+                          "or \"auto\": chosen from the image's luminance (foamlab/render/image.py "
+                          "auto_exposure)")),
     "tonemap": ("aces", "one of " + ", ".join(TONEMAPS)),
     "min_transmittance": (1e-3, "a number from 0 to 0.5: the walk along a ray stops below it"),
     "max_depth": (64, f"path mode: the most scattering events on a path, an integer from 1 to {MAX_DEPTH}"),
@@ -234,7 +236,9 @@ def validate_render(d: Any, path: str = "render") -> dict:
     out["ior"] = _num(d.get("ior", 1.33), p("ior"), 1, 3)
     out["glass_ior"] = _num(d.get("glass_ior", 1.5), p("glass_ior"), 1, 3)
     out["highlight_power"] = _num(d.get("highlight_power", 300.0), p("highlight_power"), 1, 1e6)
-    out["exposure"] = _num(d.get("exposure", 0.0), p("exposure"), -20, 20)
+    ex = d.get("exposure", "auto")  # stops, or "auto" (foamlab/render/image.py auto_exposure)
+    out["exposure"] = "auto" if isinstance(ex, str) and ex == "auto" else _num(
+        ex, p("exposure"), -20, 20, what='from -20 to 20 stops, or "auto"')
     tm = d.get("tonemap", "aces")
     if tm not in TONEMAPS:
         raise PresetError(p("tonemap"), f"must be one of {', '.join(TONEMAPS)}, got {tm!r}")

@@ -48,6 +48,10 @@ def test_simulate_writes_frames(small_preset, tmp_path):
     (["simulate", "{preset}", "--seconds", "1", "--accuracy", "ultra"], "--accuracy"),
     (["simulate", "{preset}", "--seconds", "1", "--out", "x.txt"], ".npz"),
     (["frobnicate"], "unknown command"),
+    (["render", "{preset}", "--out", "x.png", "--exposure", "bright"], "--exposure"),
+    (["render", "{preset}", "--out", "x.png", "--exposure", "21"], '-20 to 20, or "auto"'),
+    (["render", "{preset}", "--out", "x.png", "--exposure", "nan"], "--exposure"),
+    (["render", "{preset}", "--out", "x.png", "--exposure"], "--exposure"),
 ])
 def test_bad_input_one_line_exit_2(args, msg, small_preset):
     r = run(*[a.replace("{preset}", str(small_preset)) for a in args])

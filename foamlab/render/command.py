@@ -1,6 +1,12 @@
 """``python -m foamlab render PRESET [--state FILE.npz --frame K | --seconds S] --out IMAGE.png
-[--width W --height H --samples S --seed N] [--reference [--max-depth N] [--variant V]]``: render one
-frame to a PNG with its metadata.
+[--width W --height H --samples S --seed N] [--exposure STOPS|auto] [--exr]
+[--reference [--max-depth N] [--variant V]]``: render one frame to a PNG with its metadata.
+
+``--exposure`` overrides the preset's ``render.exposure`` (a number of stops from -20 to 20, or
+``auto``: chosen from the image, foamlab/render/image.py ``auto_exposure``); the stops used are in the
+PNG's metadata as ``exposure``. ``--exr`` also writes the scene-linear image, before exposure and tone
+mapping, beside the PNG (same name, ``.exr``; OpenEXR RGB float32, the same metadata in its header),
+so a compositor gets the radiance and the PNG is ``tonemap(exr * 2^exposure)``.
 
 ``--reference`` writes Mitsuba 3's path-traced reference (foamlab/reference.py) instead of the §5
 render, with the same parameters, tone mapping and metadata, plus a ``reference`` entry (variant,
@@ -13,6 +19,7 @@ input prints one line, ``foamlab render: error: ...``, and returns 2.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import sys
@@ -35,6 +42,10 @@ def _parser() -> Parser:
     p.add_argument("--height", type=int, metavar="H")
     p.add_argument("--samples", type=int, metavar="S", help="samples per pixel")
     p.add_argument("--seed", type=int, metavar="N", help="sampling seed (default: the preset's, 0)")
+    p.add_argument("--exposure", metavar="STOPS|auto",
+                   help="stops from -20 to 20, or auto (default: the preset's render.exposure, auto)")
+    p.add_argument("--exr", action="store_true",
+                   help="also write the linear image before exposure and tone map beside the PNG, as .exr")
     p.add_argument("--reference", action="store_true",
                    help="write Mitsuba 3's path-traced reference instead (needs the 'reference' extra)")
     p.add_argument("--max-depth", type=int, metavar="N",
@@ -95,9 +106,12 @@ def run(argv: list[str]) -> int:
                     raise UsageError(f"{flag} needs --reference")
         elif args.max_depth is not None and args.max_depth < 1:
             raise UsageError(f"--max-depth: must be a positive integer, got {args.max_depth}")
+        exposure = _exposure_arg(args.exposure)
         out_dir = os.path.dirname(os.path.abspath(args.out))
         if not os.path.isdir(out_dir):
             raise UsageError(f"--out: folder does not exist: {out_dir}")
+        if not os.access(out_dir, os.W_OK | os.X_OK):
+            raise UsageError(f"--out: cannot write in folder {out_dir}")
         if not args.out.lower().endswith(".png"):
             raise UsageError(f"--out: must name a .png file, got {args.out}")
         scene = Scene.load(args.preset)
@@ -106,12 +120,15 @@ def run(argv: list[str]) -> int:
         from . import renderer
         from .params import resolve
 
-        over = {"seed": args.seed} if args.seed is not None else None
+        over = {"seed": args.seed} if args.seed is not None else {}
+        if exposure is not None:
+            over["exposure"] = exposure
         params = resolve(scene, state, width=args.width, height=args.height, samples=args.samples,
-                         overrides=over)
+                         overrides=over or None)
         if args.reference:
             return _reference(args, scene, state, params)
-        frame = renderer.prepare(scene, state, params)
+        # the image before exposure (kept for --exr); _write applies the exposure
+        frame = renderer.prepare(scene, state, dataclasses.replace(params, exposure=0.0))
         bar = None
         if not args.quiet:
             from tqdm import tqdm
@@ -133,10 +150,11 @@ def run(argv: list[str]) -> int:
         dt = time.perf_counter() - t0
         meta = {"scene": scene.to_dict(), "render": params.to_dict(), "state_time": state.time,
                 "bubbles": int(state.count), "seconds": dt}
-        _write(args.out, img, meta, params)
+        stops = _write(args, img, meta, params)
         if not args.quiet:
             print(f"{args.out}: {params.width}x{params.height}, {params.samples} spp, "
-                  f"{state.count} bubbles, {dt:.2f} s", file=sys.stderr)
+                  f"{state.count} bubbles, exposure {_stops(stops, params)}, {dt:.2f} s"
+                  + (f"; linear image in {exr_path(args.out)}" if args.exr else ""), file=sys.stderr)
         return 0
     except (UsageError, PresetError) as e:
         print(f"{PROG}: error: {e}", file=sys.stderr)
@@ -146,14 +164,48 @@ def run(argv: list[str]) -> int:
         return 2
 
 
-def _write(path, img, meta, params) -> None:
-    """The PNG (tone-mapped sRGB with its metadata), written atomically; a failure names ``--out``."""
-    from .image import save_png
-
+def _exposure_arg(text):
+    """``--exposure``: None (not given), ``"auto"`` or a number of stops from -20 to 20."""
+    if text is None:
+        return None
+    if text == "auto":
+        return "auto"
     try:
-        save_png(path, img, meta, params.tonemap)
+        x = float(text)
+    except ValueError:
+        x = math.nan
+    if not (math.isfinite(x) and -20.0 <= x <= 20.0):
+        raise UsageError(f'--exposure: must be a number of stops from -20 to 20, or "auto", got {text!r}')
+    return x
+
+
+def exr_path(png_path) -> str:
+    """Where ``--exr`` writes: the PNG's name with ``.exr`` for ``.png``."""
+    return os.path.splitext(os.fspath(png_path))[0] + ".exr"
+
+
+def _stops(stops, params) -> str:
+    return f"{stops:+.2f}" + (" (auto)" if params.exposure == "auto" else "")
+
+
+def _write(args, img, meta, params) -> float:
+    """``img`` is the linear image before exposure. The PNG (exposed, tone-mapped sRGB, with the
+    metadata and the stops used as ``exposure``) and with ``--exr`` the linear image itself as
+    OpenEXR, each written atomically; a failure names the flag. Returns the stops used."""
+    from .image import apply_exposure, resolve_exposure, save_exr, save_png
+
+    stops = resolve_exposure(img, params.exposure)
+    meta = {**meta, "exposure": stops}
+    try:
+        save_png(args.out, apply_exposure(img.copy() if args.exr else img, stops), meta, params.tonemap)
     except OSError as e:
-        raise UsageError(f"--out: cannot write {path}: {e.strerror or e}") from None
+        raise UsageError(f"--out: cannot write {args.out}: {e.strerror or e}") from None
+    if args.exr:
+        try:
+            save_exr(exr_path(args.out), img, meta)
+        except OSError as e:
+            raise UsageError(f"--exr: cannot write {exr_path(args.out)}: {e.strerror or e}") from None
+    return stops
 
 
 def _reference(args, scene, state, params) -> int:
@@ -161,17 +213,19 @@ def _reference(args, scene, state, params) -> int:
     from .. import reference
 
     try:
-        img, info = reference.render_reference_resolved(scene, state, params, max_depth=args.max_depth,
+        linear = dataclasses.replace(params, exposure=0.0)  # _write applies the exposure
+        img, info = reference.render_reference_resolved(scene, state, linear, max_depth=args.max_depth,
                                                         variant=args.variant)
     except reference.ReferenceUnavailable as e:
         print(f"{PROG}: error: {e}", file=sys.stderr)
         return 2
     meta = {"scene": scene.to_dict(), "render": params.to_dict(), "state_time": state.time,
             "bubbles": int(state.count), "seconds": info.seconds, "reference": info.to_dict()}
-    _write(args.out, img, meta, params)
+    stops = _write(args, img, meta, params)
     if not args.quiet:
         print(f"{args.out}: Mitsuba reference ({info.variant}, max depth {info.max_depth}), "
               f"{params.width}x{params.height}, {params.samples} spp, {state.count} bubbles, "
+              f"exposure {_stops(stops, params)}, "
               f"{info.seconds:.2f} s (mesh {info.mesh_seconds:.2f}, scene {info.scene_seconds:.2f}, "
               f"render {info.render_seconds:.2f})", file=sys.stderr)
     return 0

@@ -50,8 +50,11 @@ def default_simulator(scene, state, seed=0):
 
 
 def default_render(*args, **kwargs):
+    """``foamlab.render.render`` at exposure 0: the lab keeps the linear image before exposure (a
+    snapshot can save it as .exr) and applies the preset's exposure itself (:func:`_exposure`)."""
     from .. import render
 
+    kwargs["params"] = {**(kwargs.get("params") or {}), "exposure": 0.0}
     return render.render(*args, **kwargs)
 
 
@@ -70,7 +73,9 @@ class FoamLab:
     GUI handles are ``lab.panel.<name>`` (``k_r``, ``render_button``, ``preset`` ...). Every user
     action is also a method (``set_param``, ``load_preset``, ``request_render``, ``export_preset``,
     ``save_snapshot``) returning whether it was accepted; refusals go to ``lab.messages`` and to the
-    browser that asked.
+    browser that asked. ``render_fn`` (default :func:`default_render`) returns the linear image
+    before exposure; the lab applies the scene's ``render.exposure`` (or the automatic one) to show
+    and save it.
     """
 
     def __init__(self, preset=None, *, host: str = "127.0.0.1", port: int = 8080,
@@ -368,8 +373,12 @@ class FoamLab:
 
         self._post(show)
 
-    def save_snapshot(self, client=None) -> Path | None:
-        """Write the last render as a PNG with its parameters to ``snapshots/``."""
+    def save_snapshot(self, client=None, exr: bool | None = None) -> Path | None:
+        """Write the last render as a PNG with its parameters to ``snapshots/``; with ``exr`` (None:
+        the panel's "Keep HDR (.exr)" box) also its linear image, before exposure and tone map, as
+        OpenEXR beside it (same name, ``.exr``). The metadata's ``exposure`` is the stops used."""
+        if exr is None:
+            exr = bool(self.panel.keep_exr.value)
         result = self.render_result
         if result is None:
             self._refuse("Nothing to save", "press Render first; Save snapshot writes the last "
@@ -383,19 +392,28 @@ class FoamLab:
         self.snapshots_dir.mkdir(parents=True, exist_ok=True)
         path = self.snapshots_dir / f"{name}-{stamp}.png"
         k = 2
-        while path.exists():
+        while path.exists() or path.with_suffix(".exr").exists():
             path = self.snapshots_dir / f"{name}-{stamp}-{k}.png"
             k += 1
+        from ..render.image import apply_exposure, resolve_exposure, save_exr
+
+        stops = resolve_exposure(result.image, _exposure(job.scene))  # what the panel showed
         metadata = {"scene": job.scene.to_dict(), "time": job.state.time,
                     "bubbles": int(job.state.count), "camera": _jsonable(job.camera),
                     "width": job.width, "height": job.height, "samples": job.samples,
-                    "render_seconds": round(result.seconds, 3)}
+                    "render_seconds": round(result.seconds, 3), "exposure": stops}
+        linear = np.asarray(result.image, dtype=np.float64)
+        target = path
         try:
-            render.save_png(path, result.image, metadata, _tonemap(job.scene))
+            render.save_png(path, apply_exposure(linear.copy(), stops), metadata, _tonemap(job.scene))
+            if exr:
+                target = path.with_suffix(".exr")
+                save_exr(target, linear, metadata)
         except Exception as e:  # noqa: BLE001 -- a full disk must not end the lab
-            self._refuse("Snapshot failed", f"{path}: {e}", client)
+            self._refuse("Snapshot failed", f"{target}: {e}", client)
             return None
-        self._tell("Snapshot saved", str(path), client)
+        self._tell("Snapshot saved", str(path) + (f" and {path.with_suffix('.exr').name}" if exr else ""),
+                   client)
         return path
 
     def export_preset(self, name: str, client=None) -> Path | None:
@@ -500,10 +518,13 @@ class FoamLab:
 
     def _render_done(self, result) -> None:
         from .. import render
+        from ..render.image import resolve_exposure
 
         job = result.job
         tonemap = _tonemap(job.scene)
-        image8 = render.to_srgb8(result.image, tonemap)
+        exposure = _exposure(job.scene)
+        stops = resolve_exposure(result.image, exposure)
+        image8 = render.to_srgb8(result.image, tonemap, stops)
         self.render_result = result
         self._log(f"rendered {job.width}x{job.height} in {result.seconds:.1f} s")
 
@@ -512,7 +533,8 @@ class FoamLab:
             p.image.image = image8
             p.image.visible = True
             p.render_info.content = (f"{job.width}x{job.height}, {job.samples} samples, "
-                                     f"t = {job.state.time:.2f} s, {result.seconds:.1f} s")
+                                     f"t = {job.state.time:.2f} s, {result.seconds:.1f} s, exposure "
+                                     f"{stops:+.2f}" + (" (auto)" if exposure == "auto" else ""))
             p.snapshot.disabled = False
             self._render_finished()
             self.rendered += 1
@@ -861,6 +883,15 @@ def render_camera(scene, cam: dict, width, height):
 def _tonemap(scene) -> str:
     tm = scene.render.get("tonemap", "aces") if isinstance(scene.render, dict) else "aces"
     return tm if isinstance(tm, str) else "aces"
+
+
+def _exposure(scene):
+    """The scene's ``render.exposure``: stops, or "auto" (the default; checked when it was loaded)."""
+    from ..render_schema import SCHEMA_DOC
+
+    default = SCHEMA_DOC["exposure"][0]
+    ex = scene.render.get("exposure", default) if isinstance(scene.render, dict) else default
+    return ex if ex == "auto" or isinstance(ex, (int, float)) and not isinstance(ex, bool) else default
 
 
 def _jsonable(x):

@@ -215,6 +215,9 @@ class Panel:
             self.image = gui.add_image(np.zeros((4, 4, 3), np.uint8), label="render",
                                        format="png", visible=False)
             self.snapshot = gui.add_button("Save snapshot", disabled=True)
+            self.keep_exr = gui.add_checkbox("Keep HDR (.exr)", initial_value=False,
+                                             hint="Save snapshot also writes the linear image, before "
+                                             "exposure and tone map, beside the PNG as OpenEXR")
 
             @self.render_button.on_click
             def _(event):

@@ -116,7 +116,8 @@ def lookup(env_tuple, d):
 SKY = {"kind": "sky", "zenith": [0.1, 0.2, 0.5], "horizon": [0.6, 0.5, 0.4], "ground": [0.1, 0.08, 0.05],
        "up": [0.2, 0.1, 1.0], "intensity": 1.3}
 CONSTANT = {"kind": "constant", "color": [0.3, 0.4, 0.5], "intensity": 0.9}
-# sha256 of the little images below, rendered before environment maps were added
+# sha256 of the little images below, rendered before environment maps were added (the linear image:
+# exposure 0, the default then)
 BEFORE = {"sky": "0e87f6f645050b4b42ef5ffe0259e1b3a837e5b1b0cee5609331ba043a92d7e9",
           "constant": "9299ee8434e39bf6da3275c67fd5a5a7e4b46062bad8b567f8267d7c4bd6abc3"}
 
@@ -128,7 +129,7 @@ def test_sky_and_constant_images_are_unchanged(name):
                           "render": {"environment": SKY if name == "sky" else CONSTANT, "width": 24,
                                      "height": 18, "samples": 2,
                                      "camera": {"position": [3.0, -2.5, 1.5], "look_at": [0, 0, 0],
-                                                "fov": 50}}})
+                                                "fov": 50}, "exposure": 0}})
     st = FoamState(np.array([[0, 0, 0], [0.8, 0, 0], [0.3, 0.6, 0.2]], float), np.array([0.6, 0.5, 0.45]))
     img = render(sc, st)
     got = hashlib.sha256(np.ascontiguousarray(img, dtype="<f8").tobytes()).hexdigest()
@@ -229,7 +230,7 @@ def test_relative_path_is_from_the_current_directory(tmp_path, monkeypatch):
     write_hdr(tmp_path / "studio.hdr", np.full((3, 4, 3), 0.5))
     monkeypatch.chdir(tmp_path)
     sc = Scene.from_dict({"render": {"environment": map_env("studio.hdr")}})
-    img = render(sc, NO_FOAM, width=3, height=2, params={"tonemap": "clamp"})
+    img = render(sc, NO_FOAM, width=3, height=2, params={"tonemap": "clamp", "exposure": 0})
     np.testing.assert_allclose(img, 0.5, rtol=1e-6)
     monkeypatch.chdir(ROOT)
     with pytest.raises(PresetError, match="no such file"):
@@ -246,14 +247,14 @@ def test_relative_path_in_a_preset_file_is_from_its_folder(tmp_path, monkeypatch
     monkeypatch.chdir(ROOT)  # elsewhere: the path is the preset's, not the current directory's
     sc = Scene.load(preset)
     assert sc.render["environment"]["path"] == str(tmp_path / "maps" / "studio.hdr")
-    img = render(sc, NO_FOAM, width=3, height=2, params={"tonemap": "clamp"})
+    img = render(sc, NO_FOAM, width=3, height=2, params={"tonemap": "clamp", "exposure": 0})
     np.testing.assert_allclose(img, 0.25, rtol=1e-6)
 
 
 def test_file_changes_are_seen(tmp_path):
     p = tmp_path / "m.hdr"
     write_hdr(p, np.full((3, 4, 3), 0.5))
-    sc = Scene.from_dict({"render": {"environment": map_env(p, intensity=2.0)}})
+    sc = Scene.from_dict({"render": {"environment": map_env(p, intensity=2.0), "exposure": 0}})
     assert render(sc, NO_FOAM, width=1, height=1)[0, 0, 0] == pytest.approx(1.0)
     write_hdr(p, np.full((3, 5, 3), 0.25))  # another size: another cache key
     assert render(sc, NO_FOAM, width=1, height=1)[0, 0, 0] == pytest.approx(0.5)
@@ -335,7 +336,7 @@ def test_mitsuba_sees_the_same_map(mi, tmp_path, look):
     p = tmp_path / "m.hdr"
     write_hdr(p, test_map(17, 32, seed=5), rle=True)
     env = map_env(p, rotation=30.0, up=[0.2, -0.1, 1.0], intensity=1.7)
-    sc = Scene.from_dict({"render": {"environment": env, "lights": [],
+    sc = Scene.from_dict({"render": {"environment": env, "lights": [], "exposure": 0,
                                      "camera": {"position": [0, 0, 0], "look_at": look,
                                                 "up": [0, 0, 1] if abs(look[2]) < 0.9 else [1, 0, 0],
                                                 "fov": 60}}})

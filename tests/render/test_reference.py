@@ -30,7 +30,9 @@ def mi():
 
 
 def scene(objects=(), **render_section):
-    return Scene.from_dict({"objects": list(objects), "render": render_section})
+    """These tests compare radiance (foamlab's, Mitsuba's, the formulas'): the linear image,
+    exposure 0, unless a test says otherwise."""
+    return Scene.from_dict({"objects": list(objects), "render": {"exposure": 0, **render_section}})
 
 
 def mitsuba_fresnel(cos_i, n):

@@ -23,6 +23,8 @@ def slide():
     if not os.path.exists(SLIDE):
         pytest.skip("presets/slide.json not there yet")
     scene = Scene.load(SLIDE)
+    # the linear image (exposure 0): these tests compare radiance between renders
+    scene = scene.replace(render={**scene.render, "exposure": 0})
     return scene, scene.initial_state()
 
 
@@ -106,7 +108,7 @@ def test_pixel_matches_its_shading_points():
     scene = Scene.from_dict({"objects": [{"kind": "plane", "point": [0, 0, -2], "normal": [0, 0, 1]}]})
     st = FoamState(np.array([[0, 0, 0], [1.2, 0.1, 0], [0.5, 1.0, 0.2]]), np.array([1.0, 0.9, 0.8]))
     cam = {"position": [0.3, -6, 3], "look_at": [0.3, 0, 0], "fov": 5}
-    img = render(scene, st, width=1, height=1, camera=cam, params={"min_transmittance": 0})
+    img = render(scene, st, width=1, height=1, camera=cam, params={"min_transmittance": 0, "exposure": 0})
     u, v = hash_uniform(0, 0, 0), hash_uniform(0, 0, 1)
     d = camera_ray(camera_array({**cam, "up": [0, 0, 1]}, 1, 1), u, v, 1, 1)
     pts = shading_points(scene, st, cam["position"], d)
