@@ -85,15 +85,16 @@ def test_to_srgb_uses_the_presets_tone_map_and_the_srgb_curve():
 # ---------------------------------------------------------------------------- the picture
 
 @needs_pil
-def test_side_by_side_has_three_panels_of_the_right_size_in_order():
+def test_side_by_side_has_its_panels_of_the_right_size_in_order():
     h, w = 50, 70
-    foam = np.full((h, w, 3), 0.2, np.float32)
+    paper = np.full((h, w, 3), 0.2, np.float32)
+    path = np.full((h, w, 3), 0.5, np.float32)
     ref = np.full((h, w, 3), 0.8, np.float32)
     err = np.tile(np.linspace(0, 1, w, dtype=np.float32), (h, 1))
-    img = look.side_by_side(foam, ref, err, caption="caption")
+    img = look.side_by_side([paper, path, ref], err, labels=("a", "b", "c", "d"), caption="caption")
     assert img.dtype == np.uint8
-    assert img.shape == (look.LABEL_H + h + look.BAR_H, 3 * w + 2 * look.GAP, 3)
-    for i, expect in enumerate((look.to_uint8(foam), look.to_uint8(ref), look.magma(err))):
+    assert img.shape == (look.LABEL_H + h + look.BAR_H, 4 * w + 3 * look.GAP, 3)
+    for i, expect in enumerate((look.to_uint8(paper), look.to_uint8(path), look.to_uint8(ref), look.magma(err))):
         x0, y0, x1, y1 = look.panel_box(i, w, h)
         assert (x1 - x0, y1 - y0) == (w, h)
         assert np.array_equal(img[y0:y1, x0:x1], expect), f"panel {i}"
@@ -104,13 +105,15 @@ def test_side_by_side_has_three_panels_of_the_right_size_in_order():
 
 def test_look_table_puts_each_figure_under_its_heading():
     row = {"preset": "slide", "seconds": 2.0, "bubbles": 700, "samples": 16, "ref_samples": 64,
-           "flip": 0.25, "flip_p95": 0.75, "ssim": 0.5, "foam_s": 2.0, "ref_s": 50.0}
+           "paper_flip": 0.25, "paper_ssim": 0.5, "paper_s": 2.0, "path_samples": 9, "path_s": 1.9,
+           "path_flip": 0.1, "path_ssim": 0.7, "ref_s": 50.0}
     head, _, line = look.look_table([row]).splitlines()
     cells = dict(zip([c.strip() for c in head.strip("|").split("|")],
                      [c.strip() for c in line.strip("|").split("|")]))
-    assert cells == {"preset": "slide", "frame s": "2", "bubbles": "700", "foamlab spp": "16",
-                     "ref spp": "64", "FLIP mean": "0.25", "FLIP p95": "0.75", "SSIM": "0.5",
-                     "foamlab s": "2", "reference s": "50.0", "ref / foamlab": "25.0"}
+    assert cells == {"preset": "slide", "frame s": "2", "bubbles": "700", "ref spp": "64",
+                     "reference s": "50.0", "paper spp": "16", "paper s": "2", "paper FLIP": "0.25",
+                     "paper SSIM": "0.5", "path spp": "9", "path s": "1.9", "path FLIP": "0.1",
+                     "path SSIM": "0.7", "path / paper FLIP": "0.4"}
 
 
 def test_reference_seed_goes_in_as_keyword_or_as_the_scenes_render_seed():
@@ -159,13 +162,15 @@ def test_quick_bench_with_a_stand_in_reference_writes_the_table_and_images(tmp_p
     assert f"size {w}x{h}" in md
     for name in presets:
         row = next(line for line in md.splitlines() if line.startswith(f"| {name} | "))
-        flip_mean, p95, s = (float(c) for c in row.split("|")[6:9])
-        assert 0 < flip_mean <= p95 <= 1 and -1 <= s < 1
+        cells = row.split("|")
+        for flip_mean, s in ((float(cells[8]), float(cells[9])), (float(cells[12]), float(cells[13]))):
+            assert 0 < flip_mean <= 1 and -1 <= s < 1
+        assert int(cells[10]) >= 1  # path mode's samples
         assert f"| {name} | " in out  # the printed table
         from PIL import Image
 
         with Image.open(tmp_path / "img" / f"look-{name}.png") as im:
-            assert im.size == (3 * w + 2 * look.GAP, look.LABEL_H + h + look.BAR_H)
+            assert im.size == (4 * w + 3 * look.GAP, look.LABEL_H + h + look.BAR_H)
     assert "reference, seed 1 vs 0" in md
     assert not any(f.startswith(".tmp") for f in os.listdir(tmp_path))
 
@@ -210,7 +215,7 @@ def test_quick_bench_with_the_real_reference_on_a_tiny_image(tmp_path):
     assert cli.main(argv) == 0
     md = (tmp_path / "look.md").read_text()
     assert "reference: Mitsuba" in md and "variant" in md and "stand-in" not in md
-    row = next(line for line in md.splitlines() if line.startswith("| dry | "))
-    flip_mean, p95, s = (float(c) for c in row.split("|")[6:9])
-    assert 0 < flip_mean <= p95 <= 1 and -1 <= s < 1
+    cells = next(line for line in md.splitlines() if line.startswith("| dry | ")).split("|")
+    for flip_mean, s in ((float(cells[8]), float(cells[9])), (float(cells[12]), float(cells[13]))):
+        assert 0 < flip_mean <= 1 and -1 <= s < 1
     assert (tmp_path / "img" / "look-dry.png").is_file()

@@ -4,12 +4,17 @@ For each preset (``presets/*.json``) the foam is simulated for a fixed time (:da
 and rendered twice from the same camera (the preset's, or the auto-framed one, resolved once and
 handed to both renderers):
 
-- foamlab's §5 shader, :func:`foamlab.render.render`;
+- foamlab in ``paper`` mode (the §5 shader) and in ``path`` mode (light transport along the same
+  reconstruction, foamlab/render/path.py), :func:`foamlab.render.render`; path mode gets the
+  samples per pixel that fit in the stricter of two budgets: paper mode's wall time and a tenth of
+  the reference's (timed at 1 and 4 samples first);
 - the reference, ``foamlab.reference.render_reference`` (Mitsuba path tracing the exact film
   geometry of ``foamlab.geometry``), with the same contract: linear RGB (H, W, 3), already times
   ``2^exposure``.
 
-Both are tone-mapped with the preset's tone map and sRGB-encoded by the project's own functions
+All are rendered at exposure 0 and then given one exposure: the preset's, or where it is ``auto``
+the reference's automatic exposure (:func:`foamlab.render.image.resolve_exposure`), so the
+comparison does not depend on each image's own metering. All are tone-mapped with the preset's tone map and sRGB-encoded by the project's own functions
 (:mod:`foamlab.render.image`), then compared with FLIP (``flip-evaluator``, LDR: the mean and the 95th
 percentile of the error map) and SSIM (scikit-image, on the sRGB images). Wall times are medians of
 warm renders (one small render of each renderer first, which compiles foamlab's kernels and loads
@@ -172,7 +177,8 @@ BAR_H = 34     # the strip below: the FLIP colour bar under the third panel, a c
 
 
 def panel_box(i: int, w: int, h: int) -> tuple[int, int, int, int]:
-    """(x0, y0, x1, y1) of panel ``i`` (0 foamlab, 1 reference, 2 FLIP) in :func:`side_by_side`."""
+    """(x0, y0, x1, y1) of panel ``i`` (the pictures in order, then the FLIP map) in
+    :func:`side_by_side`."""
     x0 = i * (w + GAP)
     return x0, LABEL_H, x0 + w, LABEL_H + h
 
@@ -186,19 +192,20 @@ def _font(size):
         return ImageFont.load_default()
 
 
-def side_by_side(foam_srgb, ref_srgb, err_map, labels=("foamlab", "reference", "FLIP"),
-                 caption: str = "") -> np.ndarray:
-    """One uint8 RGB image: foamlab | reference | FLIP error map (magma, with a colour bar from 0 to
-    1 below it), the panels' names above them and ``caption`` below the first two."""
+def side_by_side(pictures, err_map, labels, caption: str = "") -> np.ndarray:
+    """One uint8 RGB image: the sRGB ``pictures`` in order, then the FLIP error map (magma, with a
+    colour bar from 0 to 1 below it); ``labels`` (one per panel) above them and ``caption`` below
+    the pictures."""
     from PIL import Image, ImageDraw
 
     h, w = np.shape(err_map)[:2]
-    W, H = 3 * w + 2 * GAP, LABEL_H + h + BAR_H
+    n = len(pictures) + 1
+    W, H = n * w + (n - 1) * GAP, LABEL_H + h + BAR_H
     canvas = np.full((H, W, 3), 255, np.uint8)
-    for i, panel in enumerate((to_uint8(foam_srgb), to_uint8(ref_srgb), magma(err_map))):
+    for i, panel in enumerate([to_uint8(p) for p in pictures] + [magma(err_map)]):
         x0, y0, x1, y1 = panel_box(i, w, h)
         canvas[y0:y1, x0:x1] = panel
-    bx0, _, bx1, _ = panel_box(2, w, h)
+    bx0, _, bx1, _ = panel_box(n - 1, w, h)
     by0, by1 = LABEL_H + h + 4, LABEL_H + h + 14
     canvas[by0:by1, bx0:bx1] = magma(np.linspace(0.0, 1.0, bx1 - bx0))[None, :, :]
     im = Image.fromarray(canvas, "RGB")
@@ -248,7 +255,8 @@ def framed(scene, state, width: int, height: int):
     p = resolve(scene, state, width=width, height=height)
     cam = {k: [float(x) for x in v] if isinstance(v, (list, tuple, np.ndarray)) else float(v)
            for k, v in p.camera.items()}
-    return scene.replace(render={**(scene.render or {}), "camera": cam}), p
+    # every renderer at exposure 0; the preset's exposure (p.exposure) is applied to all afterwards
+    return scene.replace(render={**(scene.render or {}), "camera": cam, "exposure": 0.0}), p
 
 
 def with_seed(scene, seed: int):
@@ -283,50 +291,77 @@ def warm_up(scene, state, reference, max_depth) -> None:
     from ..render import render
 
     render(scene, state, width=16, height=12, samples=1)
+    render(scene, state, width=16, height=12, samples=1, params={"mode": "path"})
     call_reference(reference, scene, state, 16, 12, 1, max_depth)
 
 
-def measure_preset(name, scene, state, cfg, reference) -> dict:
-    """foamlab and the reference at the table's settings: images, metrics, wall times."""
+def path_samples(scene, state, w, h, budget_s: float) -> int:
+    """The samples per pixel of a path-mode render that fit in ``budget_s``: from two timed renders
+    (1 and 4 samples) the set-up ``a`` and the cost per sample ``b``, then ``(budget - a) / b``
+    (at least 1, at most 4096)."""
     from ..render import render
+
+    t = []
+    for spp in (1, 4):
+        t0 = time.perf_counter()
+        render(scene, state, width=w, height=h, samples=spp, params={"mode": "path"})
+        t.append(time.perf_counter() - t0)
+    b = max((t[1] - t[0]) / 3.0, 1e-9)
+    a = max(t[0] - b, 0.0)
+    return int(min(4096, max(1, math.floor((budget_s - a) / b))))
+
+
+def measure_preset(name, scene, state, cfg, reference) -> dict:
+    """paper mode, path mode and the reference at the table's settings: images, metrics, times."""
+    from ..render import render
+    from ..render.image import resolve_exposure
 
     w, h = cfg["width"], cfg["height"]
     scene, p = framed(scene, state, w, h)
-    foam, t_foam, n_foam = timed(lambda: render(scene, state, width=w, height=h, samples=cfg["samples"]),
-                                 cfg["repeats"], cfg["budget_s"])
+    paper, t_paper, n_paper = timed(lambda: render(scene, state, width=w, height=h, samples=cfg["samples"]),
+                                    cfg["repeats"], cfg["budget_s"])
     ref, t_ref, n_ref = timed(lambda: call_reference(reference, scene, state, w, h, cfg["ref_samples"],
                                                      cfg["max_depth"]), cfg["repeats"], cfg["budget_s"])
-    foam_s, ref_s = to_srgb(foam, p.tonemap), to_srgb(ref, p.tonemap)
+    budget = min(t_paper, t_ref / 10.0)
+    spp = cfg.get("path_samples") or path_samples(scene, state, w, h, budget)
+    path, t_path, n_path = timed(lambda: render(scene, state, width=w, height=h, samples=spp,
+                                                params={"mode": "path"}), cfg["repeats"], cfg["budget_s"])
+    stops = resolve_exposure(ref, p.exposure)
+    gain = 2.0 ** stops
+    ref_s = to_srgb(ref * gain, p.tonemap)
     row = {"preset": name, "seconds": FRAMES.get(name, 0.0), "bubbles": len(state.radii),
-           "tonemap": p.tonemap, "camera": p.camera, "samples": cfg["samples"],
-           "ref_samples": cfg["ref_samples"], "foam_s": t_foam, "foam_runs": n_foam, "ref_s": t_ref,
-           "ref_runs": n_ref, "scene": scene, "foam_srgb": foam_s, "ref_srgb": ref_s}
-    row.update(compare(ref_s, foam_s))
+           "tonemap": p.tonemap, "camera": p.camera, "exposure": stops, "samples": cfg["samples"],
+           "ref_samples": cfg["ref_samples"], "path_samples": spp, "budget_s": budget,
+           "paper_s": t_paper, "paper_runs": n_paper, "path_s": t_path, "path_runs": n_path,
+           "ref_s": t_ref, "ref_runs": n_ref, "scene": scene, "ref_srgb": ref_s,
+           "paper_srgb": to_srgb(paper * gain, p.tonemap), "path_srgb": to_srgb(path * gain, p.tonemap)}
+    for mode in ("paper", "path"):
+        row.update({f"{mode}_{k}": v for k, v in compare(ref_s, row[f"{mode}_srgb"]).items()})
     return row
 
 
 def spp_sweep(row, state, cfg, reference) -> list[dict]:
-    """foamlab at each of ``cfg['sweep']`` samples per pixel against the row's reference; last, the
-    reference at seed 1 against the reference at seed 0 (its own noise floor)."""
+    """Both modes at each of ``cfg['sweep']`` samples per pixel against the row's reference; last,
+    the reference at seed 1 against the reference at seed 0 (its own noise floor)."""
     from ..render import render
 
     scene, w, h, kind = row["scene"], cfg["width"], cfg["height"], row["tonemap"]
+    gain = 2.0 ** row["exposure"]
     out = []
-    for spp in cfg["sweep"]:
-        if spp == row["samples"]:  # the table's own render
-            out.append({"preset": row["preset"], "what": "foamlab", "samples": spp,
-                        "wall_s": row["foam_s"], "runs": row["foam_runs"],
-                        **{k: row[k] for k in ("flip", "flip_p95", "ssim", "err")}})
-            continue
-        img, t, n = timed(lambda spp=spp: render(scene, state, width=w, height=h, samples=spp),
-                          cfg["repeats"], cfg["budget_s"])
-        r = compare(row["ref_srgb"], to_srgb(img, kind))
-        out.append({"preset": row["preset"], "what": "foamlab", "samples": spp, "wall_s": t, "runs": n, **r})
+    for mode in ("paper", "path"):
+        for spp in cfg["sweep"]:
+            img, t, n = timed(lambda spp=spp, mode=mode: render(scene, state, width=w, height=h, samples=spp,
+                                                                params={"mode": mode}),
+                              cfg["repeats"], cfg["budget_s"])
+            r = compare(row["ref_srgb"], to_srgb(img * gain, kind))
+            out.append({"preset": row["preset"], "what": f"foamlab {mode}", "samples": spp, "wall_s": t,
+                        "runs": n, **r})
     t0 = time.perf_counter()
     other = call_reference(reference, scene, state, w, h, cfg["ref_samples"], cfg["max_depth"], seed=1)
     t = time.perf_counter() - t0
-    r = compare(row["ref_srgb"], to_srgb(other, kind))
-    same = bool(np.array_equal(to_srgb(other, kind), row["ref_srgb"]))
+    other_s = to_srgb(other * gain, kind)
+    r = compare(row["ref_srgb"], other_s)
+    same = bool(np.array_equal(other_s, row["ref_srgb"]))
     out.append({"preset": row["preset"], "what": "reference, seed 1 vs 0", "samples": cfg["ref_samples"],
                 "wall_s": t, "runs": 1, "seed_ignored": same, **r})
     return out
@@ -357,17 +392,18 @@ def md_table(headers, rows) -> str:
     return "\n".join(out) + "\n"
 
 
-LOOK_HEADERS = ["preset", "frame s", "bubbles", "foamlab spp", "ref spp", "FLIP mean", "FLIP p95",
-                "SSIM", "foamlab s", "reference s", "ref / foamlab"]
+LOOK_HEADERS = ["preset", "frame s", "bubbles", "ref spp", "reference s", "paper spp", "paper s",
+                "paper FLIP", "paper SSIM", "path spp", "path s", "path FLIP", "path SSIM",
+                "path / paper FLIP"]
 SWEEP_HEADERS = ["preset", "render", "spp", "wall s", "FLIP mean", "FLIP p95", "SSIM"]
 
 
 def look_table(rows) -> str:
     """The headline table: one row per preset."""
     return md_table(LOOK_HEADERS, [
-        [r["preset"], r["seconds"], r["bubbles"], r["samples"], r["ref_samples"], r["flip"],
-         r["flip_p95"], r["ssim"], r["foam_s"], r["ref_s"], r["ref_s"] / max(r["foam_s"], 1e-12)]
-        for r in rows])
+        [r["preset"], r["seconds"], r["bubbles"], r["ref_samples"], r["ref_s"], r["samples"], r["paper_s"],
+         r["paper_flip"], r["paper_ssim"], r["path_samples"], r["path_s"], r["path_flip"], r["path_ssim"],
+         r["path_flip"] / max(r["paper_flip"], 1e-12)] for r in rows])
 
 
 def sweep_table(rows) -> str:
@@ -403,8 +439,11 @@ def header(cfg, info) -> str:
             f"- reference: {info['reference']}, maximum path depth {info['max_depth']}\n"
             f"- size {cfg['width']}x{cfg['height']}"
             + (f" ({SIZE_NOTE})" if (cfg['width'], cfg['height']) == (400, 315) else "")
-            + f"; foamlab {cfg['samples']} samples per pixel, "
-            f"reference {cfg['ref_samples']}\n"
+            + f"; foamlab paper mode {cfg['samples']} samples per pixel, path mode as many as fit in "
+            f"the stricter of paper mode's wall time and a tenth of the reference's, reference "
+            f"{cfg['ref_samples']}\n"
+            "- exposure: every renderer at 0 stops, then one exposure for all three pictures (the "
+            "preset's, or where it is auto the reference's automatic exposure)\n"
             f"- frames (simulated seconds, `Simulator(scene, seed=0)`): {frames}\n"
             f"- wall times: median of up to {cfg['repeats']} warm renders (one small render of each "
             f"renderer first compiles foamlab's kernels and loads Mitsuba; no new repeat once "
@@ -423,12 +462,19 @@ so they measure what is seen, not linear radiance.
 Where neither picture holds foam (sky, floor, objects) the two renderers mostly agree, so the mean
 FLIP grows with the share of the picture the foam covers; the 95th percentile is the foam's.
 
-The two renderers answer different questions: the reference path-traces the exact film geometry
+The renderers answer different questions: the reference path-traces the exact film geometry
 (`foamlab.reference`: films as thin dielectric sheets, Plateau borders as water tubes, shadows and
-interreflections up to the maximum path depth); foamlab's §5 shader composites the films, separating
-films and Plateau borders a ray meets with the paper's rules and no global light transport. A large
-FLIP is a difference in look, not necessarily an error of either; the side-by-side images show where
-it lies.
+interreflections up to the maximum path depth); foamlab's paper mode composites the films, separating
+films and Plateau borders a ray meets with the §5 rules and no global light transport; its path mode
+follows light along the same §5 reconstruction (reflection by the films, scattering by the borders,
+shadows, interreflection). A large FLIP is a difference in look, not necessarily an error of either;
+the side-by-side images show where it lies.
+
+One limit of the reference to keep in mind: point and directional lights have no extent, and a path
+tracer cannot reach them through a refracting surface, so in the reference they light nothing that is
+seen only through a water tube (their caustics are missing). Path mode's borders scatter light about a
+cone (§5.2) and see such lights; where a preset is lit mostly by them, part of path mode's difference
+from the reference is the reference's.
 """
 
 
@@ -439,10 +485,12 @@ def write_markdown(path, cfg, info, rows, sweep, img_names) -> None:
              "## Per preset\n", look_table(rows), NOTES]
     for r, img in zip(rows, img_names):
         cam = r["camera"]
-        parts.append(f"### {r['preset']}\n\n![{r['preset']}: foamlab, reference, FLIP]({img})\n\n"
+        parts.append(f"### {r['preset']}\n\n![{r['preset']}: paper, path, reference, FLIP of path]({img})\n\n"
                      f"Camera {_vec(cam['position'])} looking at {_vec(cam['look_at'])}, fov "
-                     f"{cam['fov']:g}; tone map {r['tonemap']}; foamlab {r['foam_runs']} timed "
-                     f"run(s), reference {r['ref_runs']}.\n")
+                     f"{cam['fov']:g}; tone map {r['tonemap']}, exposure {r['exposure']:.2f} stops; "
+                     f"FLIP p95 paper {r['paper_flip_p95']:.3f}, path {r['path_flip_p95']:.3f}; path "
+                     f"mode's budget {r['budget_s']:.2f} s; timed runs: paper {r['paper_runs']}, path "
+                     f"{r['path_runs']}, reference {r['ref_runs']}.\n")
     if sweep:
         parts.append("## foamlab's samples per pixel against the reference\n")
         parts.append(f"Each foamlab render against the same reference ({cfg['ref_samples']} samples per "
@@ -460,10 +508,11 @@ def _vec(v) -> str:
 def write_image(path, row) -> None:
     from ..render.image import save_png
 
-    cap = f"{row['preset']}: FLIP {row['flip']:.3f} (p95 {row['flip_p95']:.3f}), SSIM {row['ssim']:.3f}"
-    img = side_by_side(row["foam_srgb"], row["ref_srgb"], row["err"],
-                       labels=(f"foamlab {row['samples']} spp", f"reference {row['ref_samples']} spp",
-                               "FLIP"), caption=cap)
+    cap = (f"{row['preset']}: FLIP paper {row['paper_flip']:.3f}, path {row['path_flip']:.3f}; "
+           f"SSIM paper {row['paper_ssim']:.3f}, path {row['path_ssim']:.3f}")
+    img = side_by_side([row["paper_srgb"], row["path_srgb"], row["ref_srgb"]], row["path_err"],
+                       labels=(f"paper {row['samples']} spp", f"path {row['path_samples']} spp",
+                               f"reference {row['ref_samples']} spp", "FLIP of path"), caption=cap)
     save_png(path, img)
 
 
@@ -499,13 +548,15 @@ def parse(argv):
     ap.add_argument("--height", type=int)
     ap.add_argument("--samples", type=int, help="foamlab's samples per pixel in the table")
     ap.add_argument("--ref-samples", type=int, help="the reference's samples per pixel")
+    ap.add_argument("--path-samples", type=int, help="path mode's samples per pixel in the table (default: "
+                                                     "as many as fit in its time budget)")
     ap.add_argument("--sweep", help="foamlab's samples per pixel in the sweep, e.g. 1,4,16,64")
     ap.add_argument("--sweep-presets", help="presets of the sweep ('' for none)")
     ap.add_argument("--repeats", type=int, help="timed renders per figure (median)")
     ap.add_argument("--max-depth", type=int, help="the reference's maximum path depth")
     a = ap.parse_args(argv)
     cfg = dict(QUICK if a.quick else FULL)
-    for key in ("width", "height", "samples", "ref_samples", "repeats", "max_depth"):
+    for key in ("width", "height", "samples", "ref_samples", "path_samples", "repeats", "max_depth"):
         v = getattr(a, key)
         if v is not None:
             if v < 1:
@@ -577,9 +628,10 @@ def _run(a, cfg, out, argv, reference) -> int:
             warmed = True
         row = measure_preset(name, scene, state, cfg, reference)
         rows.append(row)
-        say(f"  {name}: {row['bubbles']} bubbles after {row['seconds']:g} s; FLIP {row['flip']:.3f} "
-            f"(p95 {row['flip_p95']:.3f}), SSIM {row['ssim']:.3f}; foamlab {row['foam_s']:.2f} s, "
-            f"reference {row['ref_s']:.2f} s ({time.perf_counter() - t0:.0f} s with simulation)")
+        say(f"  {name}: {row['bubbles']} bubbles after {row['seconds']:g} s; FLIP paper "
+            f"{row['paper_flip']:.3f} ({row['paper_s']:.2f} s), path {row['path_flip']:.3f} "
+            f"({row['path_samples']} spp, {row['path_s']:.2f} s); reference {row['ref_s']:.2f} s "
+            f"({time.perf_counter() - t0:.0f} s with simulation)")
         img = os.path.join("img", f"look-{name}.png")
         write_image(os.path.join(out, img), row)
         imgs.append(img)
