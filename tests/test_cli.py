@@ -52,6 +52,7 @@ def test_simulate_writes_frames(small_preset, tmp_path):
     (["render", "{preset}", "--out", "x.png", "--exposure", "21"], '-20 to 20, or "auto"'),
     (["render", "{preset}", "--out", "x.png", "--exposure", "nan"], "--exposure"),
     (["render", "{preset}", "--out", "x.png", "--exposure"], "--exposure"),
+    (["render", "{preset}", "--out", "x.png", "--mode", "pathtrace"], "--mode"),
 ])
 def test_bad_input_one_line_exit_2(args, msg, small_preset):
     r = run(*[a.replace("{preset}", str(small_preset)) for a in args])
@@ -91,3 +92,13 @@ def test_bench_bad_input_one_line_exit_2(args, msg):
     assert r.returncode == 2
     lines = [l for l in r.stderr.splitlines() if l.strip()]
     assert len(lines) == 1 and msg in lines[0], r.stderr
+
+
+def test_render_in_path_mode_records_the_mode(small_preset, tmp_path):
+    from foamlab.render.image import read_png_metadata
+
+    out = tmp_path / "p.png"
+    r = run("render", str(small_preset), "--out", str(out), "--width", "24", "--height", "18",
+            "--mode", "path", "--quiet")
+    assert r.returncode == 0, r.stderr
+    assert read_png_metadata(out)["render"]["mode"] == "path"

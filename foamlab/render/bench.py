@@ -1,7 +1,8 @@
 """``python -m foamlab bench render [--quick] [--seconds S] [--repeat R] [--presets A,B]``.
 
 Renders 800x630 frames of ``presets/slide.json`` (700 bubbles) and ``presets/slide-3000.json`` at 1
-and 4 samples per pixel and prints a table: seconds a frame (best of ``--repeat``, after one
+and 4 samples per pixel (``--spp``) in paper mode (``--modes paper,path`` adds path mode) and
+prints a table: seconds a frame (best of ``--repeat``, after one
 warm-up that loads or compiles the numba kernels), rays per second, the grid's size and the
 process's peak resident memory. The foam is the preset's after ``--seconds`` of simulation
 (default 2; ``--quick``: the initial foam, one repeat).
@@ -40,9 +41,13 @@ def run(argv: list[str]) -> int:
     p.add_argument("--width", type=int, default=800)
     p.add_argument("--height", type=int, default=630)
     p.add_argument("--spp", default="1,4", help="comma-separated samples per pixel")
+    p.add_argument("--modes", default="paper", help="comma-separated render modes: paper, path")
     try:
         a = p.parse_args(argv)
         spps = [int(s) for s in a.spp.split(",")]
+        modes = [m.strip() for m in a.modes.split(",")]
+        if any(m not in ("paper", "path") for m in modes):
+            raise UsageError(f"--modes: each must be paper or path, got {a.modes!r}")
         if any(s < 1 for s in spps) or a.width < 1 or a.height < 1:
             raise UsageError("--spp, --width and --height must be positive integers")
     except (UsageError, ValueError) as e:
@@ -76,8 +81,9 @@ def run(argv: list[str]) -> int:
         else:
             state = scene.initial_state()
         t_sim = time.perf_counter() - t0
-        for spp in spps:
-            params = resolve(scene, state, width=a.width, height=a.height, samples=spp)
+        for mode, spp in [(m, s) for m in modes for s in spps]:
+            params = resolve(scene, state, width=a.width, height=a.height, samples=spp,
+                             overrides={"mode": mode})
             t0 = time.perf_counter()
             frame = renderer.prepare(scene, state, params)
             t_prep = time.perf_counter() - t0
@@ -91,7 +97,7 @@ def run(argv: list[str]) -> int:
                 best = min(best, time.perf_counter() - t0)
                 best_cpu = min(best_cpu, time.process_time() - c0)
             rays = a.width * a.height * spp
-            rows.append((name, state.count, spp, t_prep, best, best_cpu, rays / best,
+            rows.append((f"{name} ({mode})" if modes != ["paper"] else name, state.count, spp, t_prep, best, best_cpu, rays / best,
                          frame.grid.nbytes / 2**20, _peak_rss_mib(), t_sim))
 
     when = datetime.datetime.now().strftime("%Y-%m-%d %H:%M")

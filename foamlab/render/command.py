@@ -1,5 +1,5 @@
 """``python -m foamlab render PRESET [--state FILE.npz --frame K | --seconds S] --out IMAGE.png
-[--width W --height H --samples S --seed N] [--exposure STOPS|auto] [--exr]
+[--width W --height H --samples S --seed N] [--mode paper|path] [--exposure STOPS|auto] [--exr]
 [--reference [--max-depth N] [--variant V]]``: render one frame to a PNG with its metadata.
 
 ``--exposure`` overrides the preset's ``render.exposure`` (a number of stops from -20 to 20, or
@@ -42,6 +42,9 @@ def _parser() -> Parser:
     p.add_argument("--height", type=int, metavar="H")
     p.add_argument("--samples", type=int, metavar="S", help="samples per pixel")
     p.add_argument("--seed", type=int, metavar="N", help="sampling seed (default: the preset's, 0)")
+    p.add_argument("--mode", choices=("paper", "path"),
+                   help="paper: the §5 shader; path: light transport along the same reconstruction "
+                        "(default: the preset's render.mode, paper)")
     p.add_argument("--exposure", metavar="STOPS|auto",
                    help="stops from -20 to 20, or auto (default: the preset's render.exposure, auto)")
     p.add_argument("--exr", action="store_true",
@@ -123,6 +126,8 @@ def run(argv: list[str]) -> int:
         over = {"seed": args.seed} if args.seed is not None else {}
         if exposure is not None:
             over["exposure"] = exposure
+        if args.mode is not None:
+            over["mode"] = args.mode
         params = resolve(scene, state, width=args.width, height=args.height, samples=args.samples,
                          overrides=over or None)
         if args.reference:
