@@ -43,7 +43,8 @@ What the Mitsuba scene holds
   are none): the two agree at the foam's centre, Mitsuba's is brighter nearer the light and darker
   farther away.
 - The environment: ``map`` -> ``envmap`` with the map's own pixels in the same orientation (see
-  ``emitters``); ``constant`` -> ``constant`` with radiance ``color * intensity``; ``sky`` ->
+  ``emitters``), and so ``studio`` with its baked texture (foamlab/render/studio.py);
+  ``constant`` -> ``constant`` with radiance ``color * intensity``; ``sky`` ->
   ``envmap`` whose bitmap holds foamlab's own :func:`foamlab.render.lights.environment` evaluated at
   each texel's direction in Mitsuba's latitude-longitude convention (row ``j`` of ``H`` at polar angle
   ``pi j / (H - 1)`` from the map's +y, column ``i`` of ``W`` at azimuth ``2 pi (i + 0.5) / W``), with the
@@ -513,7 +514,7 @@ def emitters(mi, params, centre: np.ndarray, size: float = 1.0) -> dict:
         c = np.asarray(env["color"], float) * s
         if np.any(c > 0):
             out["environment"] = {"type": "constant", "radiance": _rgb(c)}
-    elif env["kind"] == "map":  # the very texture and frame foamlab samples (lights.map_texel)
+    elif env["kind"] in ("map", "studio"):  # the texture and frame foamlab samples (lights.map_texel)
         from .render.lights import environment_map
 
         tex, frame = environment_map(env)

@@ -40,9 +40,11 @@ SCHEMA_DOC = {
     "samples": (1, f"samples per pixel, an integer from 1 to {MAX_SAMPLES} (stratified, jittered)"),
     "seed": (0, "an integer >= 0"),
     "lights": (DEFAULT_LIGHTS, "a list of {kind: point|directional, position|direction, color, intensity}"),
-    "environment": (DEFAULT_ENVIRONMENT, "{kind: sky, zenith, horizon, ground, up, intensity}, "
-                                          "{kind: constant, color, intensity} or "
-                                          "{kind: map, path (.hdr or .exr), rotation, up, intensity}"),
+    "environment": (DEFAULT_ENVIRONMENT, ("{kind: sky, zenith, horizon, ground, up, intensity}, "
+                                          "{kind: constant, color, intensity}, "
+                                          "{kind: map, path (.hdr or .exr), rotation, up, intensity} or "
+                                          "{kind: studio, rotation, up, floor, backdrop, intensity} "
+                                          "(the built-in procedural studio, no file)")),
     "plateau_width": (None, "the largest Plateau border width w (§5), a number > 0 in scene units; "
                             "null or left out: 0.5 times the mean bubble radius"),
     "diffusion": (0.8, "a number from 0 to 100: weight of the summed light intensities (§5.2)"),
@@ -176,8 +178,17 @@ def _environment(d, path):
         out["rotation"] = _num(d.get("rotation", 0.0), path + ".rotation", -1e6, 1e6,
                                what="an angle in degrees about up, from -1e6 to 1e6")
         out["up"] = _vec3(d.get("up", [0.0, 0.0, 1.0]), path + ".up", nonzero=True)
+    elif kind == "studio":  # the procedural studio, foamlab/render/studio.py
+        _obj(d, path, ("kind", "rotation", "up", "floor", "backdrop", "intensity"))
+        out = {"kind": "studio"}
+        out["rotation"] = _num(d.get("rotation", 0.0), path + ".rotation", -1e6, 1e6,
+                               what="an angle in degrees about up, from -1e6 to 1e6")
+        out["up"] = _vec3(d.get("up", [0.0, 0.0, 1.0]), path + ".up", nonzero=True)
+        # the defaults are studio.DEFAULT_FLOOR and DEFAULT_BACKDROP (tests/render/test_studio.py)
+        for k, default in (("floor", [0.26, 0.25, 0.235]), ("backdrop", [0.2, 0.2, 0.2])):
+            out[k] = _vec3(d.get(k, default), f"{path}.{k}", lo=0.0)
     else:
-        raise PresetError(path + ".kind", f"must be 'sky', 'constant' or 'map', got {kind!r}")
+        raise PresetError(path + ".kind", f"must be 'sky', 'constant', 'map' or 'studio', got {kind!r}")
     out["intensity"] = _num(d.get("intensity", 1.0), path + ".intensity", 0, 1e6)
     return out
 

@@ -17,7 +17,9 @@ Mitsuba's convention so that the reference renderer sees the same environment: i
 poles. With ``rotation`` 0 the image's centre column (``phi = pi``, the map's ``+z``) faces the
 world ``x`` axis made perpendicular to ``up`` (world ``y`` when ``up`` is along ``x``) and its
 quarter column (``phi = pi / 2``) faces ``up x`` that; ``rotation`` turns the map about ``up``,
-in degrees, right-handed. All three are scaled by ``intensity``.
+in degrees, right-handed; or ``studio`` (``rotation``, ``up``, ``floor``, ``backdrop``): the
+built-in procedural studio of foamlab/render/studio.py, baked into such a texture (cached) and from
+then on handled exactly as a map. All four are scaled by ``intensity``.
 """
 
 from __future__ import annotations
@@ -31,6 +33,7 @@ from numba import njit
 
 from ..errors import PresetError
 from ..render_schema import MAP_EXTENSIONS
+from . import studio
 
 LIGHT_POINT = 0
 LIGHT_DIRECTIONAL = 1
@@ -94,10 +97,10 @@ def environment(env_kind, env_cols, env_up, dx, dy, dz, out):
 def environment_tuple(env: dict):
     """The walk's ``env`` tuple: ``(kind (1,) int64, cols (3, 3), up (3,), texture (H, W, 3)
     float32)``. Sky and constant: :func:`pack_environment` and a 1x1 black texture that is never
-    read. Map: ``cols`` holds the map's frame (rows: its x, y = up, z axes in world coordinates) and
-    the texture is the image times ``intensity`` (read here; errors are PresetError at
-    ``render.environment.path``)."""
-    if env["kind"] != "map":
+    read. Map and studio (kind ENV_MAP): ``cols`` holds the map's frame (rows: its x, y = up, z axes
+    in world coordinates) and the texture is the image (a map's file, read here; errors are
+    PresetError at ``render.environment.path``) or the baked studio, times ``intensity``."""
+    if env["kind"] not in ("map", "studio"):
         return (*pack_environment(env), np.zeros((1, 1, 3), np.float32))
     tex, frame = environment_map(env)
     return np.array([ENV_MAP], dtype=np.int64), frame, np.ascontiguousarray(frame[1]), tex
@@ -121,9 +124,13 @@ def map_frame(up, rotation_deg: float = 0.0) -> np.ndarray:
 
 def environment_map(env: dict):
     """(texture (H, W, 3) float32 times ``intensity``, frame (3, 3) as :func:`map_frame`) of a
-    validated ``map`` environment."""
+    validated ``map`` environment, or of a ``studio`` (its baked texture, foamlab/render/studio.py)."""
+    if env["kind"] == "studio":
+        pix = studio.texture(env.get("floor", studio.DEFAULT_FLOOR), env.get("backdrop", studio.DEFAULT_BACKDROP))
+    else:
+        pix = read_map(env["path"])
     # a fresh, writable copy: the kernel's array type stays one (the cached pixels are read-only)
-    tex = np.multiply(read_map(env["path"]), np.float32(env.get("intensity", 1.0)), dtype=np.float32)
+    tex = np.multiply(pix, np.float32(env.get("intensity", 1.0)), dtype=np.float32)
     return tex, map_frame(env.get("up", (0.0, 0.0, 1.0)), env.get("rotation", 0.0))
 
 
