@@ -72,7 +72,7 @@ def simulate(argv: list[str]) -> int:
 
 def bench(argv: list[str]) -> int:
     p = Parser(prog="foamlab bench", description="Benchmarks that print tables.", add_help=False)
-    p.add_argument("what", choices=["sim", "render", "app", "accuracy", "soak", "look", "geometry"])
+    p.add_argument("what", choices=["sim", "render", "app", "accuracy", "soak", "look", "geometry", "path"])
     a, rest = p.parse_known_args(argv)
     if a.what == "sim":
         from .bench import sim as mod
@@ -86,6 +86,8 @@ def bench(argv: list[str]) -> int:
         from .bench import look as mod
     elif a.what == "geometry":
         from .bench import geometry as mod
+    elif a.what == "path":
+        from .bench import path as mod
     else:
         from .bench import accuracy as mod
     return mod.run(rest)
@@ -106,7 +108,7 @@ def main(argv: list[str] | None = None) -> int:
         print("usage: python -m foamlab {simulate,render,bench} ...\n"
               "  simulate PRESET --seconds S [--accuracy LEVEL] [--out FILE.npz]\n"
               "  render PRESET [--state FILE.npz --frame K | --seconds S] --out IMAGE.png [--reference]\n"
-              "  bench {sim,render,app,accuracy,soak,look,geometry} [--quick]")
+              "  bench {sim,render,app,accuracy,soak,look,geometry,path} [--quick]")
         return 0 if argv else 2
     cmd = COMMANDS.get(argv[0])
     try:

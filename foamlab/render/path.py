@@ -340,9 +340,10 @@ def trace_path(ox, oy, oz, dx, dy, dz, geo, grid, objs, lights, env, envd, prm, 
 
 
 @njit(cache=True, parallel=True)
-def render_rows_path(row0, nrows, width, height, sa, sb, seed, cam, geo, grid, objs, lights, env, envd, prm,
-                     out):
-    """Rows ``row0 .. row0 + nrows`` of a path-mode image into ``out`` (nrows, width, 3)."""
+def render_rows_path(row0, nrows, x0, width, height, sa, sb, seed, cam, geo, grid, objs, lights, env, envd,
+                     prm, out):
+    """Rows ``row0 .. row0 + nrows``, columns ``x0 .. x0 + out.shape[1]`` of a path-mode image into
+    ``out``."""
     spp = sa * sb
     inv = 1.0 / spp
     ox, oy, oz = cam[0], cam[1], cam[2]
@@ -352,7 +353,8 @@ def render_rows_path(row0, nrows, width, height, sa, sb, seed, cam, geo, grid, o
         rec = make_record_nb(1)
         key = np.zeros(3, np.uint64)
         res = np.zeros(3)
-        for x in range(width):
+        for i in range(out.shape[1]):
+            x = x0 + i
             pix = y * width + x
             r = 0.0
             g = 0.0
@@ -369,6 +371,6 @@ def render_rows_path(row0, nrows, width, height, sa, sb, seed, cam, geo, grid, o
                 r += res[0]
                 g += res[1]
                 b += res[2]
-            out[k, x, 0] = r * inv
-            out[k, x, 1] = g * inv
-            out[k, x, 2] = b * inv
+            out[k, i, 0] = r * inv
+            out[k, i, 1] = g * inv
+            out[k, i, 2] = b * inv

@@ -105,8 +105,9 @@ def strata(samples: int) -> tuple[int, int]:
 
 
 @njit(cache=True, parallel=True)
-def render_rows(row0, nrows, width, height, sa, sb, seed, cam, geo, grid, objs, lights, env, prm, out):
-    """Rows ``row0 .. row0 + nrows`` of the image into ``out`` (nrows, width, 3); rows in parallel."""
+def render_rows(row0, nrows, x0, width, height, sa, sb, seed, cam, geo, grid, objs, lights, env, prm, out):
+    """Rows ``row0 .. row0 + nrows``, columns ``x0 .. x0 + out.shape[1]`` of the image (``width`` x
+    ``height``) into ``out``; rows in parallel."""
     spp = sa * sb
     inv = 1.0 / spp
     ox, oy, oz = cam[0], cam[1], cam[2]
@@ -115,7 +116,8 @@ def render_rows(row0, nrows, width, height, sa, sb, seed, cam, geo, grid, objs, 
         work = make_work_nb()
         rec = make_record_nb(1)
         acc = work[11]
-        for x in range(width):
+        for i in range(out.shape[1]):
+            x = x0 + i
             pix = y * width + x
             r = 0.0
             g = 0.0
@@ -129,9 +131,9 @@ def render_rows(row0, nrows, width, height, sa, sb, seed, cam, geo, grid, objs, 
                 r += acc[0]
                 g += acc[1]
                 b += acc[2]
-            out[k, x, 0] = r * inv
-            out[k, x, 1] = g * inv
-            out[k, x, 2] = b * inv
+            out[k, i, 0] = r * inv
+            out[k, i, 1] = g * inv
+            out[k, i, 2] = b * inv
 
 
 # ----------------------------------------------------------------------------------- the API
@@ -158,27 +160,34 @@ def render(scene, state, *, width=None, height=None, samples=None, camera=None, 
     return render_frame(frame, progress=progress, cancel=cancel)
 
 
-def render_frame(frame: Frame, progress=None, cancel=None, band: int | None = None) -> np.ndarray:
+def render_frame(frame: Frame, progress=None, cancel=None, band: int | None = None,
+                 window=None) -> np.ndarray:
+    """The frame's image (H, W, 3); ``window = (x0, y0, w, h)`` renders only those pixels (each
+    pixel's samples depend only on the seed and its index, so they equal the full image's)."""
     p = frame.params
     W, H = p.width, p.height
+    x0, y0, w, h = (0, 0, W, H) if window is None else (int(v) for v in window)
+    if not (0 <= x0 and 0 <= y0 and w >= 1 and h >= 1 and x0 + w <= W and y0 + h <= H):
+        raise PresetError("window", f"must be (x0, y0, w, h) inside the {W}x{H} image, got {window!r}")
     sa, sb = strata(p.samples)
-    img = np.zeros((H, W, 3))
+    img = np.zeros((h, w, 3))
     args = frame.kernel_args()
     if band is None:
         band = max(8, min(64, (200_000 // max(1, W * p.samples)) or 8))
-    for row0 in range(0, H, band):
+    for r0 in range(0, h, band):
         if _cancelled(cancel):
             raise RenderCancelled("render cancelled")
-        n = min(band, H - row0)
+        n = min(band, h - r0)
+        row0 = y0 + r0
         if p.mode == "path":
             from .path import render_rows_path
 
-            render_rows_path(row0, n, W, H, sa, sb, p.seed, frame.cam, *args[:5], frame.envd, args[5],
-                             img[row0:row0 + n])
+            render_rows_path(row0, n, x0, W, H, sa, sb, p.seed, frame.cam, *args[:5], frame.envd, args[5],
+                             img[r0:r0 + n])
         else:
-            render_rows(row0, n, W, H, sa, sb, p.seed, frame.cam, *args, img[row0:row0 + n])
+            render_rows(row0, n, x0, W, H, sa, sb, p.seed, frame.cam, *args, img[r0:r0 + n])
         if progress is not None:
-            progress((row0 + n) / H)
+            progress((r0 + n) / h)
     return apply_exposure(img, p.exposure)
 
 

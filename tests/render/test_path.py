@@ -260,3 +260,18 @@ def test_validation_names_the_field(key, value, words):
     with pytest.raises(PresetError) as e:
         Scene.from_dict({"render": {key: value}})
     assert f"render.{key}" in str(e.value) and words in str(e.value)
+
+
+@pytest.mark.parametrize("mode", ["paper", "path"])
+def test_a_window_is_the_crop_of_the_full_image(mode):
+    from foamlab.render import render_frame
+
+    light = {"kind": "directional", "direction": [0.3, 0.2, -1.0], "intensity": 1.0}
+    sc = scene([PLANE], lights=[light], environment={"kind": "sky"}, mode=mode)
+    st = cluster()
+    fr = prepare(sc, st, resolve(sc, st))
+    full = render_frame(fr)
+    part = render_frame(fr, window=(3, 5, 9, 7))
+    assert np.array_equal(part, full[5:12, 3:12])
+    with pytest.raises(PresetError, match="window"):
+        render_frame(fr, window=(15, 0, 9, 7))

@@ -1,0 +1,282 @@
+"""``python -m foamlab bench path [--quick]``: what path mode's samples cost and buy.
+
+On one preset (default ``slide-3000`` after 2 simulated seconds, 800x630, the preset's camera or the
+auto-framed one):
+
+1. **Cost.** Full-frame path-mode renders at 1 and 4 samples per pixel (median of ``--repeats``
+   warm runs each) give the frame's set-up ``a`` (flattening, grid, tables) and the time of one
+   sample of every pixel ``b``: ``t(s) = a + b s``; ``b / (W H)`` is the time per sample per pixel.
+   The same for paper mode, as a yardstick.
+2. **Convergence.** Path mode's own ``--ref-samples`` image (default 1,024, seed 1) is the
+   converged picture; renders with ``--spp`` samples (seed 0) are compared with it by FLIP (LDR,
+   after one exposure, the reference's automatic one, and the preset's tone map) and by the RMS of
+   the linear difference. To keep the converged image affordable it is rendered on a centred
+   window (``--window``, default 200x158, a sixteenth of the frame): each pixel's samples depend
+   only on the seed and the pixel's index, so a window's pixels are exactly the full frame's, and
+   the low-sample images are compared on the same window.
+3. **The answer.** The least samples with FLIP <= ``--target`` (default 0.05) and what a full frame
+   with them costs, ``a + b s``, against the issue's 10 s.
+
+Writes ``path.md`` and ``img/path-convergence.png`` (FLIP and time against samples; needs the
+``chart`` extra, matplotlib; without it the table only) into ``--out`` (default ``docs/``;
+``--quick`` a temporary folder), atomically.
+"""
+
+from __future__ import annotations
+
+import datetime
+import math
+import os
+import statistics
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+from ..cliutil import Parser, UsageError
+
+PROG = "foamlab bench path"
+REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+FULL = dict(preset="slide-3000", seconds=2.0, width=800, height=630, window=(200, 158),
+            spp=(1, 2, 4, 8, 16, 32, 64, 128, 256), ref_samples=1024, repeats=3, target=0.05)
+QUICK = dict(preset="slide", seconds=0.0, width=160, height=126, window=(48, 36), spp=(1, 4, 16),
+             ref_samples=64, repeats=1, target=0.05)
+TARGET_S = 10.0  # the issue's budget for a converged-looking 800x630 frame on this machine
+
+
+def _ints(text, what):
+    try:
+        out = tuple(int(x) for x in text.split(",") if x.strip())
+    except ValueError:
+        raise UsageError(f"{what}: must be comma-separated integers, got {text!r}", PROG) from None
+    if not out or any(x < 1 for x in out):
+        raise UsageError(f"{what}: must be integers >= 1, got {text!r}", PROG)
+    return out
+
+
+def parse(argv):
+    ap = Parser(prog=PROG, description=__doc__.split("\n\n")[0])
+    ap.add_argument("--quick", action="store_true", help="slide's first frame, small, few samples")
+    ap.add_argument("--out", help="folder for path.md and img/ (default docs/)")
+    ap.add_argument("--preset")
+    ap.add_argument("--seconds", type=float, help="simulated seconds before the frame")
+    ap.add_argument("--width", type=int)
+    ap.add_argument("--height", type=int)
+    ap.add_argument("--window", help="WxH of the centred window of the convergence study")
+    ap.add_argument("--spp", help="samples per pixel of the study, e.g. 1,4,16,64")
+    ap.add_argument("--ref-samples", type=int, help="samples of the converged image")
+    ap.add_argument("--repeats", type=int)
+    ap.add_argument("--target", type=float, help="the FLIP that counts as converged-looking")
+    a = ap.parse_args(argv)
+    cfg = dict(QUICK if a.quick else FULL)
+    for key in ("width", "height", "ref_samples", "repeats"):
+        v = getattr(a, key)
+        if v is not None:
+            if v < 1:
+                raise UsageError(f"--{key.replace('_', '-')}: must be >= 1, got {v}", PROG)
+            cfg[key] = v
+    if a.preset is not None:
+        cfg["preset"] = a.preset
+    if a.seconds is not None:
+        if not (math.isfinite(a.seconds) and a.seconds >= 0):
+            raise UsageError(f"--seconds: must be a finite number >= 0, got {a.seconds}", PROG)
+        cfg["seconds"] = a.seconds
+    if a.target is not None:
+        if not (0 < a.target < 1):
+            raise UsageError(f"--target: must be between 0 and 1, got {a.target}", PROG)
+        cfg["target"] = a.target
+    if a.spp is not None:
+        cfg["spp"] = _ints(a.spp, "--spp")
+    if a.window is not None:
+        try:
+            w, h = (int(x) for x in a.window.lower().split("x"))
+        except ValueError:
+            raise UsageError(f"--window: must be WxH, got {a.window!r}", PROG) from None
+        cfg["window"] = (w, h)
+    w, h = cfg["window"]
+    if not (1 <= w <= cfg["width"] and 1 <= h <= cfg["height"]):
+        raise UsageError(f"--window: must fit in {cfg['width']}x{cfg['height']}, got {w}x{h}", PROG)
+    if a.out is not None and not os.path.isdir(a.out):
+        raise UsageError(f"--out: folder {a.out} does not exist", PROG)
+    out = a.out or (None if a.quick else os.path.join(REPO, "docs"))
+    return cfg, out
+
+
+def run(argv: list[str]) -> int:
+    try:
+        cfg, out = parse(argv)
+        from .look import require
+
+        require(("flip_evaluator",))
+    except UsageError as e:
+        print(e.line(), file=sys.stderr)
+        return 2
+    except Exception as e:  # look.MissingExtra
+        if hasattr(e, "line"):
+            print(e.line().replace("bench look", "bench path"), file=sys.stderr)
+            return 2
+        raise
+    return _run(cfg, out, argv)
+
+
+def _median_time(fn, repeats):
+    walls = []
+    for _ in range(max(1, repeats)):
+        t0 = time.perf_counter()
+        fn()
+        walls.append(time.perf_counter() - t0)
+    return statistics.median(walls)
+
+
+def cost(frame_for, repeats):
+    """(a, b): set-up seconds and seconds per sample of every pixel, from renders at 1 and 4 spp
+    (prepare included, as a user's render call has it)."""
+    from ..render.renderer import prepare, render_frame
+
+    t = {}
+    for spp in (1, 4):
+        scene, state, params = frame_for(spp)
+        render_frame(prepare(scene, state, params))  # warm: the kernels are loaded
+        t[spp] = _median_time(lambda: render_frame(prepare(scene, state, params)), repeats)
+    b = max((t[4] - t[1]) / 3.0, 1e-12)
+    return max(t[1] - b, 0.0), b, t
+
+
+def _run(cfg, out, argv) -> int:
+    import dataclasses
+
+    from .. import Simulator
+    from ..errors import PresetError
+    from ..render.image import resolve_exposure
+    from ..render.params import resolve
+    from ..render.renderer import prepare, render_frame
+    from ..scene import Scene
+    from ..state import atomic_write_bytes
+    from .look import flip_stats, machine, md_table, to_srgb
+
+    if out is None:
+        out = tempfile.mkdtemp(prefix="foamlab-path-")
+    os.makedirs(os.path.join(out, "img"), exist_ok=True)
+    t_start = time.perf_counter()
+    try:
+        scene = Scene.load(os.path.join(REPO, "presets", f"{cfg['preset']}.json"))
+    except PresetError as e:
+        print(f"{PROG}: error: {e}", file=sys.stderr)
+        return 2
+    sim = Simulator(scene, seed=0)
+    state = sim.advance(cfg["seconds"]) if cfg["seconds"] > 0 else sim.state
+    W, H = cfg["width"], cfg["height"]
+    base = resolve(scene, state, width=W, height=H, overrides={"exposure": 0.0})
+
+    def frame_for(spp, mode="path", seed=0):
+        return scene, state, dataclasses.replace(base, samples=spp, mode=mode, seed=seed)
+
+    print(f"{PROG}: {cfg['preset']} ({state.count} bubbles after {cfg['seconds']:g} s), {W}x{H}", flush=True)
+    a_path, b_path, t_path = cost(frame_for, cfg["repeats"])
+    a_paper, b_paper, t_paper = cost(lambda spp: frame_for(spp, "paper"), cfg["repeats"])
+    print(f"  cost: path {a_path:.2f} s + {b_path:.2f} s per sample, paper {a_paper:.2f} s + "
+          f"{b_paper:.3f} s per sample", flush=True)
+
+    ww, wh = cfg["window"]
+    win = ((W - ww) // 2, (H - wh) // 2, ww, wh)
+    t0 = time.perf_counter()
+    ref = render_frame(prepare(*frame_for(cfg["ref_samples"], seed=1)), window=win)
+    t_ref = time.perf_counter() - t0
+    stops = resolve_exposure(ref, base.exposure if base.exposure != 0.0 else "auto")
+    gain = 2.0 ** stops
+    ref_s = to_srgb(ref * gain, base.tonemap)
+    print(f"  converged image: {cfg['ref_samples']} spp on a {ww}x{wh} window in {t_ref:.0f} s", flush=True)
+    rows = []
+    for spp in cfg["spp"]:
+        img = render_frame(prepare(*frame_for(spp)), window=win)
+        flip, p95, _ = flip_stats(ref_s, to_srgb(img * gain, base.tonemap))
+        rms = float(np.sqrt(np.mean((img - ref) ** 2)))
+        full = a_path + b_path * spp
+        rows.append({"spp": spp, "flip": float(flip), "p95": float(p95), "rms": rms, "full_s": full})
+        print(f"  {spp} spp: FLIP {flip:.3f} (p95 {p95:.3f}), RMS {rms:.4f}; a full frame {full:.1f} s",
+              flush=True)
+    hit = next((r for r in rows if r["flip"] <= cfg["target"]), None)
+    when = datetime.datetime.now().strftime("%Y-%m-%d %H:%M")
+    per_px = b_path / (W * H)
+    lines = [
+        "# Path mode: what samples cost and buy\n",
+        f"Generated by `python -m foamlab bench path{''.join(' ' + x for x in argv)}` on {when} in "
+        f"{time.perf_counter() - t_start:.0f} s; {machine()}.\n",
+        f"- scene: `presets/{cfg['preset']}.json` after {cfg['seconds']:g} simulated seconds "
+        f"({state.count} bubbles), {W}x{H}, the preset's render settings, `mode: path`\n"
+        f"- cost, from full-frame renders at 1 and 4 samples per pixel (median of {cfg['repeats']} warm "
+        f"runs, `prepare` included): path mode `{a_path:.2f} s + {b_path:.2f} s x samples` "
+        f"({per_px * 1e6:.2f} µs per sample per pixel); paper mode `{a_paper:.2f} s + {b_paper:.3f} s x "
+        f"samples` ({b_paper / (W * H) * 1e6:.3f} µs); path / paper per sample: {b_path / b_paper:.1f}\n"
+        f"- converged image: path mode at {cfg['ref_samples']} samples per pixel, seed 1, on the centred "
+        f"{ww}x{wh} window at ({win[0]}, {win[1]}) ({t_ref:.0f} s); the images below (seed 0) on the same "
+        f"window; FLIP (LDR) after {stops:+.2f} stops (its automatic exposure) and the `{base.tonemap}` "
+        "tone map; RMS of the linear difference\n",
+        md_table(["spp", "FLIP mean", "FLIP p95", "RMS", "full frame s (a + b spp)"],
+                 [[r["spp"], r["flip"], r["p95"], r["rms"], r["full_s"]] for r in rows]),
+    ]
+    paper_size = (W, H) == (800, 630)
+
+    def against(seconds):
+        if not paper_size:
+            return f"(the issue's {TARGET_S:g}-s target is for 800x630)"
+        return f"against the target of {TARGET_S:g} s ({'met' if seconds <= TARGET_S else 'not met'})"
+
+    if hit is not None:
+        verdict = (f"FLIP <= {cfg['target']:g} from {hit['spp']} samples per pixel: a full {W}x{H} frame in "
+                   f"{hit['full_s']:.1f} s, {against(hit['full_s'])}.")
+    else:
+        last = rows[-1]
+        # FLIP of Monte Carlo noise falls about as 1/sqrt(spp): extrapolate from the last point
+        need = last["spp"] * (last["flip"] / cfg["target"]) ** 2
+        verdict = (f"FLIP stays above {cfg['target']:g} up to {last['spp']} samples per pixel "
+                   f"({last['flip']:.3f}); at the 1/sqrt(spp) rate of Monte Carlo noise about {need:.0f} "
+                   f"would reach it, a full frame in about {a_path + b_path * need:.0f} s, "
+                   f"{against(a_path + b_path * need)}.")
+    lines.append(verdict + "\n")
+    chart = _chart(os.path.join(out, "img", "path-convergence.png"), rows, cfg, a_path, b_path)
+    if chart:
+        lines.append("![FLIP and full-frame time against samples per pixel](img/path-convergence.png)\n")
+    atomic_write_bytes(os.path.join(out, "path.md"), "\n".join(lines).encode())
+    print(verdict)
+    print(f"wrote {os.path.join(out, 'path.md')}" + (" and img/path-convergence.png" if chart else ""))
+    return 0
+
+
+def _chart(path, rows, cfg, a, b) -> bool:
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except Exception:  # the chart extra is optional
+        return False
+    from ..state import atomic_write_bytes
+
+    spp = [r["spp"] for r in rows]
+    fig, ax = plt.subplots(figsize=(6.4, 3.8), dpi=110)
+    ax.loglog(spp, [r["flip"] for r in rows], "o-", label="FLIP mean against its own converged image")
+    ax.axhline(cfg["target"], color="grey", lw=0.8, ls="--", label=f"FLIP {cfg['target']:g}")
+    ax.set_xlabel("samples per pixel")
+    ax.set_ylabel("FLIP")
+    ax2 = ax.twinx()
+    ax2.loglog(spp, [a + b * s for s in spp], "s:", color="C1", label=f"full {cfg['width']}x{cfg['height']} frame, s")
+    ax2.axhline(TARGET_S, color="C1", lw=0.8, ls="--")
+    ax2.set_ylabel("seconds a full frame")
+    lines = ax.get_legend_handles_labels()
+    l2 = ax2.get_legend_handles_labels()
+    ax.legend(lines[0] + l2[0], lines[1] + l2[1], fontsize=8, loc="lower left")
+    ax.set_title(f"path mode, {cfg['preset']}", fontsize=10)
+    fig.tight_layout()
+    import io
+
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png")
+    plt.close(fig)
+    atomic_write_bytes(path, buf.getvalue())
+    return True
+
+
+if __name__ == "__main__":  # pragma: no cover
+    raise SystemExit(run(sys.argv[1:]))
