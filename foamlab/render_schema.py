@@ -39,7 +39,10 @@ SCHEMA_DOC = {
     "height": (630, f"an integer from 1 to {MAX_SIZE}"),
     "samples": (1, f"samples per pixel, an integer from 1 to {MAX_SAMPLES} (stratified, jittered)"),
     "seed": (0, "an integer >= 0"),
-    "lights": (DEFAULT_LIGHTS, "a list of {kind: point|directional, position|direction, color, intensity}"),
+    "lights": (DEFAULT_LIGHTS, "a list of {kind: point|directional, position|direction, color, intensity}; "
+                               "left out: two directional lights, or none under the studio environment "
+                               "(its boxes light the scene; the paper mode's shader sees them as "
+                               "directional lights)"),
     "environment": (DEFAULT_ENVIRONMENT, ("{kind: sky, zenith, horizon, ground, up, intensity}, "
                                           "{kind: constant, color, intensity}, "
                                           "{kind: map, path (.hdr or .exr), rotation, up, intensity} or "
@@ -231,7 +234,9 @@ def validate_render(d: Any, path: str = "render") -> dict:
     out["height"] = _int(d.get("height", 630), p("height"), 1, MAX_SIZE)
     out["samples"] = _int(d.get("samples", 1), p("samples"), 1, MAX_SAMPLES)
     out["seed"] = _int(d.get("seed", 0), p("seed"), 0, 2**63 - 1)
-    lights = d.get("lights", DEFAULT_LIGHTS)
+    env_kind = d.get("environment", {}).get("kind") if isinstance(d.get("environment"), dict) else None
+    # a studio lights the scene itself (its boxes; paper mode sees them as lights, renderer.prepare)
+    lights = d.get("lights", [] if env_kind == "studio" else DEFAULT_LIGHTS)
     if not isinstance(lights, list):
         raise PresetError(p("lights"), f"must be a list of lights, got {type(lights).__name__}")
     if len(lights) > 64:

@@ -96,14 +96,71 @@ def environment(env_kind, env_cols, env_up, dx, dy, dz, out):
 
 def environment_tuple(env: dict):
     """The walk's ``env`` tuple: ``(kind (1,) int64, cols (3, 3), up (3,), texture (H, W, 3)
-    float32)``. Sky and constant: :func:`pack_environment` and a 1x1 black texture that is never
-    read. Map and studio (kind ENV_MAP): ``cols`` holds the map's frame (rows: its x, y = up, z axes
+    float32, irradiance (h, w, 3) float32)``. Sky and constant: :func:`pack_environment` and 1x1
+    black textures that are never read. The irradiance texture (:func:`irradiance_map`) is what the
+    paper mode's diffuse objects take from a map, or from the studio without its boxes (paper mode
+    has those as lights, shadowed). Map and studio (kind ENV_MAP): ``cols`` holds the map's frame (rows: its x, y = up, z axes
     in world coordinates) and the texture is the image (a map's file, read here; errors are
     PresetError at ``render.environment.path``) or the baked studio, times ``intensity``."""
     if env["kind"] not in ("map", "studio"):
-        return (*pack_environment(env), np.zeros((1, 1, 3), np.float32))
+        return (*pack_environment(env), np.zeros((1, 1, 3), np.float32), np.zeros((1, 1, 3), np.float32))
     tex, frame = environment_map(env)
-    return np.array([ENV_MAP], dtype=np.int64), frame, np.ascontiguousarray(frame[1]), tex
+    irr_source = tex
+    if env["kind"] == "studio":  # paper mode has the boxes as lights (renderer.prepare): the rest here
+        irr_source = np.multiply(studio.texture(env.get("floor", studio.DEFAULT_FLOOR),
+                                                env.get("backdrop", studio.DEFAULT_BACKDROP), boxes=False),
+                                 np.float32(env.get("intensity", 1.0)), dtype=np.float32)
+    return (np.array([ENV_MAP], dtype=np.int64), frame, np.ascontiguousarray(frame[1]), tex,
+            irradiance_map(irr_source))
+
+
+_IRR_CACHE: dict = {}
+IRR_ROWS, IRR_COLS = 33, 64  # the irradiance texture (it is smooth: a cosine-weighted average)
+_CELLS = (64, 128)  # the map is averaged into at most this many cells for the integral
+
+
+def irradiance_map(tex: np.ndarray) -> np.ndarray:
+    """(IRR_ROWS, IRR_COLS, 3) float32 in the map's convention: at each texel's direction n,
+    ``(1/pi) integral of L(w) max(0, n . w) dw`` over the map, the radiance a white Lambertian
+    surface facing n reflects (a constant map L gives L). The map is first averaged into cells of
+    equal rows and columns (weighted by each texel's solid angle, so a small bright source keeps its
+    power), each cell then counts as one direction. Cached by the pixels' hash."""
+    import hashlib
+
+    key = (tex.shape, hashlib.blake2b(np.ascontiguousarray(tex).tobytes(), digest_size=16).digest())
+    with _CACHE_LOCK:
+        hit = _IRR_CACHE.get(key)
+    if hit is not None:
+        return hit
+    h, w = tex.shape[0], tex.shape[1]
+    th = np.pi * np.arange(h) / max(h - 1, 1)
+    half = 0.5 * np.pi / max(h - 1, 1)
+    omega = (2 * np.pi / w) * (np.cos(np.clip(th - half, 0, np.pi)) - np.cos(np.clip(th + half, 0, np.pi)))
+    ph = 2 * np.pi * (np.arange(w) + 0.5) / w
+    st, ct = np.sin(th), np.cos(th)
+    dirs = np.stack(np.broadcast_arrays(np.sin(ph)[None] * st[:, None], ct[:, None], -np.cos(ph)[None] * st[:, None]),
+                    axis=-1)
+    r0 = np.linspace(0, h, min(h, _CELLS[0]) + 1).astype(int)[:-1]
+    c0 = np.linspace(0, w, min(w, _CELLS[1]) + 1).astype(int)[:-1]
+    wgt = np.broadcast_to(omega[:, None], (h, w))
+    power = np.add.reduceat(np.add.reduceat(tex.astype(np.float64) * wgt[..., None], r0, 0), c0, 1)
+    dsum = np.add.reduceat(np.add.reduceat(dirs * wgt[..., None], r0, 0), c0, 1)
+    norm = np.linalg.norm(dsum, axis=-1, keepdims=True)
+    cell_dir = (dsum / np.maximum(norm, 1e-300)).reshape(-1, 3)
+    power = power.reshape(-1, 3)
+    ho, wo = IRR_ROWS, IRR_COLS
+    tho = np.pi * np.arange(ho) / (ho - 1)
+    pho = 2 * np.pi * (np.arange(wo) + 0.5) / wo
+    n = np.stack(np.broadcast_arrays(np.sin(pho)[None] * np.sin(tho)[:, None], np.cos(tho)[:, None],
+                                     -np.cos(pho)[None] * np.sin(tho)[:, None]), axis=-1).reshape(-1, 3)
+    irr = (np.maximum(n @ cell_dir.T, 0.0) @ power) / np.pi
+    out = np.ascontiguousarray(irr.reshape(ho, wo, 3), dtype=np.float32)
+    out.setflags(write=False)
+    with _CACHE_LOCK:
+        while len(_IRR_CACHE) >= _CACHE_SIZE:
+            _IRR_CACHE.pop(next(iter(_IRR_CACHE)))
+        _IRR_CACHE[key] = out
+    return out
 
 
 def map_frame(up, rotation_deg: float = 0.0) -> np.ndarray:

@@ -141,7 +141,7 @@ def env_distribution(env):
     texels' (rows centred on polar angles ``pi j / (H - 1)``, columns on azimuths
     ``2 pi (i + 1/2) / W``); a cell's weight is its luminance, plus 0.1 % of the mean so that no
     direction has density 0, times its solid angle."""
-    kind, _frame, _up, tex = env
+    kind, _frame, _up, tex, _irr = env
     if int(kind[0]) != ENV_MAP or tex.shape[0] < 2:
         z = np.zeros((1, 2))
         return (np.zeros(1, np.int64), np.array([0.0, 1.0]), z, np.ones((1, 1)))
@@ -228,7 +228,7 @@ def trace_path(ox, oy, oz, dx, dy, dz, geo, grid, objs, lights, env, envd, prm, 
     tmp, acc = work[10], work[11]
     light_kind, light_vec, light_rgb = lights
     col = objs[2]
-    env_kind, env_cols, env_up, env_tex = env
+    env_kind, env_cols, env_up, env_tex, _env_irr = env
     env_is = envd[0][0] == 1
     n_cos = prm[P_COS_POWER]
     norm = prm[P_PHASE_NORM]

@@ -74,7 +74,13 @@ def prepare(scene, state, params: RenderParams) -> Frame:
     geo = flatten_spheres(scene, state.positions, state.radii, t)
     grid = build_grid(geo)
     objs = pack_objects(scene, t)
-    lights = pack_lights(params.lights)
+    lights = params.lights
+    if params.mode == "paper" and params.environment["kind"] == "studio":
+        # §5.1's highlights and §5.2's borders are lit by light sources only: the boxes become lights
+        from .studio import box_lights
+
+        lights = lights + box_lights(params.environment)
+    lights = pack_lights(lights)
     env = environment_tuple(params.environment)  # reads a map's file (cached)
     ext = [np.ptp(state.positions, axis=0).max() + 2 * state.radii.max()] if len(state.radii) else [1.0]
     scale = max(float(ext[0]), float(np.linalg.norm(params.camera["position"])), 1.0)

@@ -48,7 +48,7 @@ from numba import njit
 
 from .accel import clipped_interval, ray_box
 from .interference import lookup_rgb
-from .lights import environment_lookup, light_travel
+from .lights import ENV_MAP, environment_lookup, light_travel, map_texel
 from .objects import object_hits, occluded
 
 # kinds of shading points (``shading_points`` names them)
@@ -269,7 +269,7 @@ def _mirrored(px, py, pz, nx, ny, nz, dx, dy, dz, lights, env, prm, tmp):
     """What a mirror-like surface at p with normal n shows along d: ``E(r) + sum_l I_l max(0,
     r . -l)^h`` (the highlight), ``r`` the mirror direction. Returns (r, g, b)."""
     light_kind, light_vec, light_rgb = lights
-    env_kind, env_cols, env_up, env_tex = env
+    env_kind, env_cols, env_up, env_tex, env_irr = env
     dn = dx * nx + dy * ny + dz * nz
     rx = dx - 2.0 * dn * nx
     ry = dy - 2.0 * dn * ny
@@ -326,11 +326,16 @@ def _plateau(px, py, pz, ddx, ddy, ddz, dx, dy, dz, lights, prm):
 
 @njit(cache=True, _nrt=False)
 def _diffuse(k_obj, px, py, pz, nx, ny, nz, objs, lights, env, prm, tmp):
-    """Opaque object: ``albedo (E(n) + sum_l I_l max(0, n . -l) V_l)``, V from shadow rays."""
+    """Opaque object: ``albedo (E(n) + sum_l I_l max(0, n . -l) V_l)``, V from shadow rays; under a
+    map or the studio ``E(n)`` is the map's irradiance (lights.irradiance_map), under a sky or a
+    constant the environment in the normal's direction."""
     light_kind, light_vec, light_rgb = lights
-    env_kind, env_cols, env_up, env_tex = env
+    env_kind, env_cols, env_up, env_tex, env_irr = env
     col = objs[2]
-    environment_lookup(env_kind, env_cols, env_up, env_tex, nx, ny, nz, tmp[8:11])
+    if env_kind[0] == ENV_MAP:
+        map_texel(env_cols, env_irr, nx, ny, nz, tmp[8:11])
+    else:
+        environment_lookup(env_kind, env_cols, env_up, env_tex, nx, ny, nz, tmp[8:11])
     cr, cg, cb = tmp[8], tmp[9], tmp[10]
     eps = prm[P_EPS]
     for k in range(len(light_kind)):
@@ -345,7 +350,7 @@ def _diffuse(k_obj, px, py, pz, nx, ny, nz, objs, lights, env, prm, tmp):
 
 
 @njit(cache=True, _nrt=False)
-def _path_point(kind, rule, t, dx, dy, dz, nx, ny, nz, qx, qy, qz, s0, s1, k_obj, films, prm, tmp, acc):
+def _path_point(kind, rule, t, dx, dy, dz, nx, ny, nz, qx, qy, qz, s0, s1, k_obj, films, env, prm, tmp, acc):
     """A shading point in event or shadow mode (the module docstring's last paragraph)."""
     if acc[3] <= 0.0:  # the walk has already stopped at an event
         return
@@ -373,11 +378,27 @@ def _path_point(kind, rule, t, dx, dy, dz, nx, ny, nz, qx, qy, qz, s0, s1, k_obj
     # event mode: scatter here with probability p (given that no earlier point took the path),
     # decided by the walk's one uniform number u: the path stops at the first point where the
     # probability of having passed every point so far, prod (1 - p_i), falls below u. acc[3]
-    # holds that product divided by u.
+    # holds that product divided by u. The weights R / p and (1 - R) / (1 - p) keep it unbiased
+    # for any p; a film or pane takes p = (r + g) / 2 with r its reflectance's luminance and g the
+    # share of its reflection in what it shows, guessed from the environment in the mirror and the
+    # straight direction, ``g = r E(m) / (r E(m) + (1 - r) E(d))``: a film that mirrors a bright
+    # box is chosen to reflect more often (less noise), and the weights stay at most 2.
     if rr == rg and rg == rb:
         p = min(max(rr, 0.0), 1.0)
     else:
         p = min(max(0.2126 * rr + 0.7152 * rg + 0.0722 * rb, 0.0), 1.0)
+    if (kind == FILM or kind == SEPARATING_FILM or kind == OBJECT) and 0.0 < p < 1.0:
+        env_kind, env_cols, env_up, env_tex, env_irr = env
+        dn = dx * nx + dy * ny + dz * nz
+        environment_lookup(env_kind, env_cols, env_up, env_tex, dx - 2.0 * dn * nx, dy - 2.0 * dn * ny,
+                           dz - 2.0 * dn * nz, tmp[8:11])
+        em = 0.2126 * tmp[8] + 0.7152 * tmp[9] + 0.0722 * tmp[10]
+        environment_lookup(env_kind, env_cols, env_up, env_tex, dx, dy, dz, tmp[8:11])
+        ed = 0.2126 * tmp[8] + 0.7152 * tmp[9] + 0.0722 * tmp[10]
+        a = p * em
+        b = (1.0 - p) * ed
+        if a + b > 0.0:
+            p = 0.5 * p + 0.5 * a / (a + b)
     if p >= 1.0 or acc[3] * (1.0 - p) < 1.0:
         tmp[T_EV_W] = 1.0
         tmp[T_EV_W + 1] = 1.0
@@ -402,11 +423,10 @@ def _path_point(kind, rule, t, dx, dy, dz, nx, ny, nz, qx, qy, qz, s0, s1, k_obj
         acc[3] = 0.0
         return
     acc[3] *= 1.0 - p
-    if not (rr == rg and rg == rb):
-        q = 1.0 / (1.0 - p)
-        acc[0] *= (1.0 - rr) * q
-        acc[1] *= (1.0 - rg) * q
-        acc[2] *= (1.0 - rb) * q
+    q = 1.0 / (1.0 - p)
+    acc[0] *= (1.0 - rr) * q
+    acc[1] *= (1.0 - rg) * q
+    acc[2] *= (1.0 - rb) * q
 
 
 @njit(cache=True, _nrt=False)
@@ -416,7 +436,8 @@ def _emit(kind, rule, t, ox, oy, oz, dx, dy, dz, nx, ny, nz, qx, qy, qz, s0, s1,
     record it when asked. ``n`` is the surface normal, ``q`` a Plateau border's principal
     direction. Returns the new record count. In event and shadow mode: :func:`_path_point`."""
     if pm is not None:
-        _path_point(kind, rule, t, dx, dy, dz, nx, ny, nz, qx, qy, qz, s0, s1, k_obj, films, prm, tmp, acc)
+        _path_point(kind, rule, t, dx, dy, dz, nx, ny, nz, qx, qy, qz, s0, s1, k_obj, films, env, prm, tmp,
+                    acc)
         return nrec
     if t == np.inf:
         px, py, pz = np.inf, np.inf, np.inf
@@ -438,7 +459,7 @@ def _emit(kind, rule, t, ox, oy, oz, dx, dy, dz, nx, ny, nz, qx, qy, qz, s0, s1,
             nx, ny, nz = -nx, -ny, -nz
         cr, cg, cb, a = _diffuse(k_obj, px, py, pz, nx, ny, nz, objs, lights, env, prm, tmp)
     else:
-        env_kind, env_cols, env_up, env_tex = env
+        env_kind, env_cols, env_up, env_tex, env_irr = env
         environment_lookup(env_kind, env_cols, env_up, env_tex, dx, dy, dz, tmp[8:11])
         cr, cg, cb, a = tmp[8], tmp[9], tmp[10], 1.0
     T = acc[3]

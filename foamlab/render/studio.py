@@ -87,9 +87,10 @@ def _smoothstep(t):
     return t * t * (3.0 - 2.0 * t)
 
 
-def radiance(dirs, floor=DEFAULT_FLOOR, backdrop=DEFAULT_BACKDROP) -> np.ndarray:
+def radiance(dirs, floor=DEFAULT_FLOOR, backdrop=DEFAULT_BACKDROP, boxes: bool = True) -> np.ndarray:
     """(..., 3) radiance of the studio (before ``intensity``) in studio-frame unit directions
-    ``dirs`` (..., 3), the function the texture samples."""
+    ``dirs`` (..., 3), the function the texture samples (``boxes=False``: the set without its
+    boxes, what paper mode's diffuse objects take besides the boxes as lights)."""
     d = np.asarray(dirs)
     dt = d.dtype if d.dtype in (np.float32, np.float64) else np.float64
     d = d.astype(dt, copy=False)
@@ -107,7 +108,7 @@ def radiance(dirs, floor=DEFAULT_FLOOR, backdrop=DEFAULT_BACKDROP) -> np.ndarray
     ground = f[..., None] * np.asarray(floor, dt)
     w = _smoothstep((np.degrees(el) + HORIZON_DEG) / (2 * HORIZON_DEG))[..., None]
     out = ground + w * (sky - ground)
-    for _, az, el_c, hw, hh, rgb in BOXES:
+    for _, az, el_c, hw, hh, rgb in BOXES if boxes else ():
         out += _box(d, az, el_c, hw, hh)[..., None] * np.asarray(rgb, dt)
     return out
 
@@ -139,15 +140,16 @@ _LOCK = threading.Lock()
 _CACHE_SIZE = 4
 
 
-def texture(floor=DEFAULT_FLOOR, backdrop=DEFAULT_BACKDROP, rows: int = ROWS, cols: int = COLS) -> np.ndarray:
+def texture(floor=DEFAULT_FLOOR, backdrop=DEFAULT_BACKDROP, rows: int = ROWS, cols: int = COLS,
+            boxes: bool = True) -> np.ndarray:
     """The baked studio, (rows, cols, 3) float32, read-only, in the map convention; cached per
-    (floor, backdrop, size)."""
-    key = (tuple(float(x) for x in floor), tuple(float(x) for x in backdrop), int(rows), int(cols))
+    (floor, backdrop, size, boxes)."""
+    key = (tuple(float(x) for x in floor), tuple(float(x) for x in backdrop), int(rows), int(cols), bool(boxes))
     with _LOCK:
         hit = _CACHE.get(key)
     if hit is not None:
         return hit
-    tex = np.ascontiguousarray(np.maximum(radiance(texel_directions(rows, cols), key[0], key[1]), 0.0),
+    tex = np.ascontiguousarray(np.maximum(radiance(texel_directions(rows, cols), key[0], key[1], key[4]), 0.0),
                                dtype=np.float32)
     tex.setflags(write=False)
     with _LOCK:
@@ -162,3 +164,41 @@ def solid_angle_sr(half_w_deg: float, half_h_deg: float) -> float:
     ``4 asin(sin a sin b)`` for the rectangle whose gnomonic half-sides are ``tan a``, ``tan b``."""
     a, b = math.radians(half_w_deg), math.radians(half_h_deg)
     return 4.0 * math.asin(math.sin(a) * math.sin(b))
+
+
+_LIGHTS_CACHE: dict = {}
+
+
+def _box_solid_angle(az, el, half_w, half_h, rows: int = 1024, cols: int = 2048) -> float:
+    """``integral of the box's weight over the sphere`` (its soft edges and fall-off included), by
+    the texel rule of a fine lat-long grid."""
+    key = (az, el, half_w, half_h, rows, cols)
+    if key not in _LIGHTS_CACHE:
+        d = texel_directions(rows, cols, np.float64)
+        th = np.pi * np.arange(rows) / (rows - 1)
+        half = 0.5 * np.pi / (rows - 1)
+        omega = (2 * np.pi / cols) * (np.cos(np.clip(th - half, 0, np.pi)) - np.cos(np.clip(th + half, 0, np.pi)))
+        _LIGHTS_CACHE[key] = float((_box(d, az, el, half_w, half_h) * omega[:, None]).sum())
+    return _LIGHTS_CACHE[key]
+
+
+def box_lights(env: dict) -> list[dict]:
+    """The studio's boxes as directional lights, for the paper's §5 shader (its films' highlights and
+    its Plateau borders, §5.1 and §5.2, are lit only by light sources): one per box, travelling from
+    the box's centre (turned by ``up`` and ``rotation`` as the texture is), with the irradiance the
+    box gives a surface facing it, ``E = radiance x solid angle``, expressed as foamlab's
+    ``color x intensity = E / pi`` (a light of intensity ``I`` gives the irradiance ``pi I``)."""
+    from .lights import map_frame
+
+    frame = map_frame(env.get("up", (0.0, 0.0, 1.0)), env.get("rotation", 0.0))
+    s = float(env.get("intensity", 1.0))
+    out = []
+    for _, az, el, hw, hh, rgb in BOXES:
+        c = frame.T @ local_direction(az, el)
+        e = np.asarray(rgb) * _box_solid_angle(az, el, hw, hh) * s / math.pi
+        peak = float(e.max())
+        if peak <= 0.0:
+            continue
+        out.append({"kind": "directional", "direction": [float(x) for x in -c],
+                    "color": [float(x) / peak for x in e], "intensity": peak})
+    return out

@@ -107,7 +107,7 @@ def local_dir(theta, phi):
 def lookup(env_tuple, d):
     out = np.zeros(3)
     d = np.asarray(d, float) / np.linalg.norm(d)
-    environment_lookup(*env_tuple, d[0], d[1], d[2], out)
+    environment_lookup(*env_tuple[:4], d[0], d[1], d[2], out)
     return out
 
 
@@ -364,3 +364,50 @@ def test_cli_renders_a_preset_with_a_map(tmp_path):
     r = subprocess.run([sys.executable, "-m", "foamlab", "render", "p.json", "--out", "out2.png", "--quiet"],
                        cwd=tmp_path, capture_output=True, text=True, timeout=600)
     assert r.returncode != 0 and "render.environment.path" in r.stderr
+
+
+# ------------------------------------------------------------------------ irradiance (paper mode)
+
+def test_irradiance_of_a_constant_map_is_the_constant():
+    from foamlab.render.lights import irradiance_map
+
+    tex = np.full((40, 80, 3), [0.2, 0.5, 1.5], np.float32)
+    irr = irradiance_map(tex)
+    np.testing.assert_allclose(irr, np.broadcast_to([0.2, 0.5, 1.5], irr.shape), rtol=2e-3)
+
+
+def test_irradiance_of_one_bright_patch_follows_the_cosine_and_keeps_its_power():
+    """A small bright patch of power P (radiance times solid angle) near the map's pole gives
+    ``P cos / pi`` to a surface turned by that angle from it, 0 behind."""
+    from foamlab.render.lights import irradiance_map
+
+    h, w = 65, 128
+    tex = np.zeros((h, w, 3), np.float32)
+    tex[0:2] = 10.0  # a cap about the map's +y (up) pole, rows 0 and 1
+    th = np.pi * np.arange(h) / (h - 1)
+    half = 0.5 * np.pi / (h - 1)
+    omega = 2 * np.pi * (np.cos(np.clip(th - half, 0, np.pi)) - np.cos(np.clip(th + half, 0, np.pi)))
+    power = 10.0 * omega[:2].sum()
+    irr = irradiance_map(tex)[..., 0]
+    tho = np.pi * np.arange(irr.shape[0]) / (irr.shape[0] - 1)
+    want = power * np.maximum(np.cos(tho), 0.0) / np.pi
+    np.testing.assert_allclose(irr.mean(axis=1), want, rtol=0.03, atol=0.01 * power)  # the cap is 4 deg wide
+
+
+def test_paper_mode_diffuse_under_a_map_takes_its_irradiance(tmp_path):
+    """A white-ish plane facing up under a map, no lights: albedo times the map's irradiance at +z
+    (not the map's radiance straight up)."""
+    from foamlab.render.lights import irradiance_map
+
+    tex = write_hdr(tmp_path / "m.hdr", test_map(h=17, w=32))
+    env = map_env(tmp_path / "m.hdr")
+    sc = Scene.from_dict({"objects": [{"kind": "plane", "point": [0, 0, 0], "normal": [0, 0, 1],
+                                       "color": [0.5, 0.5, 0.5]}],
+                          "render": {"environment": env, "lights": [], "exposure": 0, "width": 4, "height": 3,
+                                     "camera": {"position": [0, 0, 2.0], "look_at": [0, 0.001, 0], "fov": 10}}})
+    img = render(sc, FoamState(np.zeros((0, 3)), np.zeros(0)))
+    et = environment_tuple(sc.render["environment"] | {"intensity": 1.0})
+    want = 0.5 * lookup((et[0], et[1], et[2], irradiance_map(et[3])), np.array([0.0, 0.0, 1.0]))
+    np.testing.assert_allclose(img.reshape(-1, 3).mean(axis=0), want, rtol=1e-5)
+    straight_up = 0.5 * lookup(et, np.array([0.0, 0.0, 1.0]))
+    assert not np.allclose(want, straight_up, rtol=1e-2)

@@ -117,7 +117,7 @@ def test_diffuse_plane_under_a_map_matches_the_irradiance_integral(tmp_path):
     for t in th:
         for p in ph:
             d = (math.sin(t) * math.cos(p), math.sin(t) * math.sin(p), math.cos(t))
-            environment_lookup(*et, d[0], d[1], d[2], out)
+            environment_lookup(*et[:4], d[0], d[1], d[2], out)
             total += out * math.cos(t) * math.sin(t)
     e = total * (math.pi / 2 / nt) * (2 * math.pi / npf) / math.pi
     want = np.array(PLANE["color"]) * e

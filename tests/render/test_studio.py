@@ -37,7 +37,7 @@ def world_dir(az, el):
 def lookup(env_tuple, d):
     out = np.zeros(3)
     d = np.asarray(d, float) / np.linalg.norm(d)
-    environment_lookup(*env_tuple, d[0], d[1], d[2], out)
+    environment_lookup(*env_tuple[:4], d[0], d[1], d[2], out)
     return out
 
 
@@ -178,7 +178,7 @@ def test_environment_tuple_and_map_are_the_baked_texture_times_intensity():
     tex, frame = environment_map(env)
     np.testing.assert_array_equal(tex, studio.texture() * np.float32(1.7))
     np.testing.assert_allclose(frame, map_frame([0.0, 0.3, 1.0], 30.0))
-    k, cols, up, t = environment_tuple(env)
+    k, cols, up, t, _irr = environment_tuple(env)
     assert k[0] == ENV_MAP and np.array_equal(t, tex) and np.array_equal(cols, frame)
     assert t.flags.writeable  # a fresh copy: the cached texture stays as it is
     np.testing.assert_allclose(up, np.array([0.0, 0.3, 1.0]) / math.hypot(0.3, 1.0))
@@ -224,7 +224,9 @@ def test_an_unknown_kind_lists_all_four():
 
 def test_render_is_the_same_as_a_map_of_the_baked_texture(tmp_path):
     """A studio and an OpenEXR map holding its baked pixels, with the same rotation, up and
-    intensity, give the same image, bit for bit."""
+    intensity, give the same image, bit for bit: in path mode as they are, in paper mode (glass and
+    films only: its diffuse objects take the studio's irradiance without the boxes) when the map's
+    scene has the studio's boxes as its lights (what paper mode adds under a studio)."""
     OpenEXR = pytest.importorskip("OpenEXR")
     floor = [0.3, 0.25, 0.2]
     tex = studio.texture(floor=floor)
@@ -234,16 +236,22 @@ def test_render_is_the_same_as_a_map_of_the_baked_texture(tmp_path):
         f.write(str(p))
     common = {"rotation": 35.0, "up": [0.1, -0.2, 1.0], "intensity": 1.3}
     scenes = []
-    for env in ({"kind": "studio", "floor": floor, **common}, {"kind": "map", "path": str(p), **common}):
-        scenes.append(Scene.from_dict({
-            "objects": [{"kind": "plane", "point": [0, 0, -0.7], "normal": [0, 0, 1], "color": [0.7, 0.6, 0.5]},
-                        {"kind": "sphere", "center": [1.6, 0.4, -0.2], "radius": 0.5, "appearance": "glass"}],
-            "render": {"environment": env, "width": 32, "height": 24, "samples": 2,
-                       "camera": {"position": [3.0, -2.5, 1.5], "look_at": [0, 0, 0], "fov": 60}}}))
+    boxes = studio.box_lights({"kind": "studio", "floor": floor, **common})
+    plane = {"kind": "plane", "point": [0, 0, -0.7], "normal": [0, 0, 1], "color": [0.7, 0.6, 0.5]}
+    ball = {"kind": "sphere", "center": [1.6, 0.4, -0.2], "radius": 0.5, "appearance": "glass"}
     st = FoamState(np.array([[0, 0, 0], [0.8, 0, 0], [0.3, 0.6, 0.2]], float), np.array([0.6, 0.5, 0.45]))
-    a, b = render(scenes[0], st), render(scenes[1], st)
-    assert a.std() > 0.05 * a.mean()
-    np.testing.assert_array_equal(a, b)
+    for mode, objects in (("path", [plane, ball]), ("paper", [ball])):
+        scenes = []
+        for env, lights in (({"kind": "studio", "floor": floor, **common}, None),
+                            ({"kind": "map", "path": str(p), **common}, boxes if mode == "paper" else [])):
+            scenes.append(Scene.from_dict({
+                "objects": objects,
+                "render": {"environment": env, "width": 32, "height": 24, "samples": 2, "mode": mode,
+                           **({} if lights is None else {"lights": lights}),
+                           "camera": {"position": [3.0, -2.5, 1.5], "look_at": [0, 0, 0], "fov": 60}}}))
+        a, b = render(scenes[0], st), render(scenes[1], st)
+        assert a.std() > 0.05 * a.mean()
+        np.testing.assert_array_equal(a, b)
     # and a studio turned by another angle is another image
     turned = Scene.from_dict({**scenes[0].to_dict(), "render": {
         **scenes[0].to_dict()["render"], "environment": {"kind": "studio", "floor": floor, **common,
@@ -319,3 +327,34 @@ def test_path_mode_lights_a_white_floor_with_the_studios_irradiance():
     sc, want = white_floor_and_its_irradiance("path")
     got = render(sc, NO_FOAM, width=24, height=18, samples=16)
     np.testing.assert_allclose(got.reshape(-1, 3).mean(axis=0), want, rtol=0.03)
+
+
+def test_box_lights_carry_each_boxs_irradiance_from_its_direction():
+    """Each box as a directional light: travelling from the box's centre (turned with up and
+    rotation), with pi * intensity * colour = the box's radiance times its (soft-edged) solid
+    angle, which lies between the sharp rectangle's at 80 % and at 100 % (the fall-off inside)."""
+    env = studio_env(rotation=90.0)
+    lights = studio.box_lights(env)
+    assert len(lights) == len(studio.BOXES)
+    frame = map_frame([0.0, 0.0, 1.0], 90.0)
+    for li, (_, az, el, hw, hh, rgb) in zip(lights, studio.BOXES):
+        c = frame.T @ studio.local_direction(az, el)
+        np.testing.assert_allclose(li["direction"], -c, atol=1e-12)
+        e = np.pi * li["intensity"] * np.asarray(li["color"])
+        omega = e / np.asarray(rgb)
+        assert np.allclose(omega, omega[0])
+        sharp = studio.solid_angle_sr(hw, hh)
+        assert 0.8 * sharp < omega[0] < 1.0 * sharp + 0.02
+
+
+def test_a_studio_has_no_default_lights_and_paper_mode_adds_its_boxes():
+    from foamlab.render.params import resolve
+    from foamlab.render.renderer import prepare
+
+    sc = Scene.from_dict({"render": {"environment": {"kind": "studio"}}})
+    st = FoamState(np.zeros((1, 3)), np.ones(1))
+    assert resolve(sc, st).lights == []
+    assert len(prepare(sc, st, resolve(sc, st)).lights[0]) == len(studio.BOXES)
+    assert len(prepare(sc, st, resolve(sc, st, overrides={"mode": "path"})).lights[0]) == 0
+    sky = Scene.from_dict({"render": {"environment": {"kind": "sky"}}})
+    assert len(resolve(sky, st).lights) == 2
