@@ -121,10 +121,11 @@ def _sample_delta(n, key):
 
 
 @njit(cache=True, _nrt=False)
-def phase_sample(dx, dy, dz, qx, qy, qz, n, key):
-    """A new direction for a path arriving along d at a border with principal direction q."""
+def phase_sample(dx, dy, dz, qx, qy, qz, n, key, u_phi=-1.0):
+    """A new direction for a path arriving along d at a border with principal direction q (the
+    azimuth from ``u_phi`` when it is given, >= 0)."""
     a = math.acos(min(1.0, max(-1.0, dx * qx + dy * qy + dz * qz))) + _sample_delta(n, key)
-    phi = 2.0 * math.pi * _next(key)
+    phi = 2.0 * math.pi * (u_phi if u_phi >= 0.0 else _next(key))
     e1x, e1y, e1z, e2x, e2y, e2z = orthonormal(qx, qy, qz)
     ca, sa = math.cos(a), math.sin(a)
     cp, sp = math.cos(phi), math.sin(phi)
@@ -183,13 +184,17 @@ def env_pdf(env, envd, wx, wy, wz):
 
 
 @njit(cache=True, _nrt=False)
-def env_sample(env, envd, key):
-    """A world direction drawn from the map's luminance; returns (x, y, z, pdf)."""
+def env_sample(env, envd, key, u1=-1.0, u2=-1.0):
+    """A world direction drawn from the map's luminance (the cell from ``u1``, ``u2`` when they are
+    given, >= 0); returns (x, y, z, pdf)."""
     frame = env[1]
     rcdf, ccdf, pdf = envd[1], envd[2], envd[3]
     h, w = pdf.shape[0], pdf.shape[1]
-    j = min(max(np.searchsorted(rcdf, _next(key), side="right") - 1, 0), h - 1)
-    i = min(max(np.searchsorted(ccdf[j], _next(key), side="right") - 1, 0), w - 1)
+    if u1 < 0.0:
+        u1 = _next(key)
+        u2 = _next(key)
+    j = min(max(np.searchsorted(rcdf, u1, side="right") - 1, 0), h - 1)
+    i = min(max(np.searchsorted(ccdf[j], u2, side="right") - 1, 0), w - 1)
     d = math.pi / (h - 1)
     lo = min(max(j * d - 0.5 * d, 0.0), math.pi)
     hi = min(max(j * d + 0.5 * d, 0.0), math.pi)
@@ -223,8 +228,10 @@ def _mis(a, b):
 
 
 @njit(cache=True, _nrt=False)
-def trace_path(ox, oy, oz, dx, dy, dz, geo, grid, objs, lights, env, envd, prm, work, rec, key, out):
-    """Radiance (into ``out[0:3]``) of one path from o along the unit d (module docstring)."""
+def trace_path(ox, oy, oz, dx, dy, dz, geo, grid, objs, lights, env, envd, prm, work, rec, key, first, out):
+    """Radiance (into ``out[0:3]``) of one path from o along the unit d (module docstring).
+    ``first``: the uniform numbers of the path's first scattering (the choice along the camera ray,
+    the environment sample, the new direction), stratified over the pixel's samples by the caller."""
     tmp, acc = work[10], work[11]
     light_kind, light_vec, light_rgb = lights
     col = objs[2]
@@ -242,7 +249,7 @@ def trace_path(ox, oy, oz, dx, dy, dz, geo, grid, objs, lights, env, envd, prm, 
     depth = 0
     while True:
         tmp[T_MODE] = MODE_EVENT
-        tmp[T_U] = _next(key)
+        tmp[T_U] = first[0] if depth == 0 else _next(key)
         walk_ray(ox, oy, oz, dx, dy, dz, tmin, np.inf, geo, grid, objs, lights, env, prm, work, rec, False, tmp)
         br *= acc[0] * tmp[T_EV_W]
         bg *= acc[1] * tmp[T_EV_W + 1]
@@ -282,7 +289,8 @@ def trace_path(ox, oy, oz, dx, dy, dz, geo, grid, objs, lights, env, envd, prm, 
                     lg += bg * f * tg * light_rgb[k, 1]
                     lb += bb * f * tb * light_rgb[k, 2]
             if env_is:  # next event: the environment
-                wx, wy, wz, pe = env_sample(env, envd, key)
+                wx, wy, wz, pe = env_sample(env, envd, key, first[1], first[2]) if depth == 0 else \
+                    env_sample(env, envd, key)
                 f = phase_pdf(dx, dy, dz, qx, qy, qz, wx, wy, wz, n_cos, norm)
                 if f > 0.0 and pe > 0.0:
                     tr, tg, tb = _transmittance(px, py, pz, wx, wy, wz, teps, np.inf, geo, grid, objs,
@@ -292,7 +300,7 @@ def trace_path(ox, oy, oz, dx, dy, dz, geo, grid, objs, lights, env, envd, prm, 
                     lr += br * s * tr * tmp[8]
                     lg += bg * s * tg * tmp[9]
                     lb += bb * s * tb * tmp[10]
-            wx, wy, wz = phase_sample(dx, dy, dz, qx, qy, qz, n_cos, key)
+            wx, wy, wz = phase_sample(dx, dy, dz, qx, qy, qz, n_cos, key, first[4] if depth == 0 else -1.0)
             last_pdf = phase_pdf(dx, dy, dz, qx, qy, qz, wx, wy, wz, n_cos, norm)
             dx, dy, dz = wx, wy, wz
         else:  # an opaque object: Lambert
@@ -308,7 +316,8 @@ def trace_path(ox, oy, oz, dx, dy, dz, geo, grid, objs, lights, env, envd, prm, 
                     lg += bg * ag * c * tg * light_rgb[k, 1]
                     lb += bb * ab * c * tb * light_rgb[k, 2]
             if env_is:
-                wx, wy, wz, pe = env_sample(env, envd, key)
+                wx, wy, wz, pe = env_sample(env, envd, key, first[1], first[2]) if depth == 0 else \
+                    env_sample(env, envd, key)
                 c = nx * wx + ny * wy + nz * wz
                 if c > 0.0 and pe > 0.0:
                     tr, tg, tb = _transmittance(px, py, pz, wx, wy, wz, teps, np.inf, geo, grid, objs,
@@ -321,7 +330,10 @@ def trace_path(ox, oy, oz, dx, dy, dz, geo, grid, objs, lights, env, envd, prm, 
             br *= ar
             bg *= ag
             bb *= ab
-            wx, wy, wz, c = cosine_hemisphere(_next(key), _next(key), nx, ny, nz)
+            if depth == 0:
+                wx, wy, wz, c = cosine_hemisphere(first[3], first[4], nx, ny, nz)
+            else:
+                wx, wy, wz, c = cosine_hemisphere(_next(key), _next(key), nx, ny, nz)
             last_pdf = c / math.pi
             dx, dy, dz = wx, wy, wz
         depth += 1
@@ -339,6 +351,28 @@ def trace_path(ox, oy, oz, dx, dy, dz, geo, grid, objs, lights, env, envd, prm, 
     out[2] = lb
 
 
+@njit(cache=True, _nrt=False)
+def _first_numbers(seed, pix, s, sa, sb, first):
+    """The uniform numbers of sample ``s``'s first scattering, stratified over the pixel's
+    ``sa x sb`` samples: the choice along the camera ray on ``sa sb`` strata of [0, 1), the
+    environment sample and the new direction each on the ``sa x sb`` grid of [0, 1)^2. Each set of
+    strata is shifted by its own per-pixel offset (so that no two are paired alike in every pixel),
+    and every number is jittered within its stratum: each is still uniform, so the estimate stays
+    unbiased, and the pixel's samples spread evenly over the choices (fewer than binomially many
+    unlucky ones)."""
+    spp = sa * sb
+    base = 1 << 39  # counters of these numbers: below the path's own, above the camera jitter's
+    for k in range(3):
+        sh = int(hash_uniform(seed, pix, base - 1 - k) * spp) % spp
+        t = (s + sh) % spp
+        c = base + 16 * s + 4 * k
+        if k == 0:
+            first[0] = (t + hash_uniform(seed, pix, c)) / spp
+        else:
+            first[2 * k - 1] = (t % sa + hash_uniform(seed, pix, c + 1)) / sa
+            first[2 * k] = (t // sa + hash_uniform(seed, pix, c + 2)) / sb
+
+
 @njit(cache=True, parallel=True)
 def render_rows_path(row0, nrows, x0, width, height, sa, sb, seed, cam, geo, grid, objs, lights, env, envd,
                      prm, out):
@@ -353,6 +387,7 @@ def render_rows_path(row0, nrows, x0, width, height, sa, sb, seed, cam, geo, gri
         rec = make_record_nb(1)
         key = np.zeros(3, np.uint64)
         res = np.zeros(3)
+        first = np.zeros(5)
         for i in range(out.shape[1]):
             x = x0 + i
             pix = y * width + x
@@ -366,8 +401,9 @@ def render_rows_path(row0, nrows, x0, width, height, sa, sb, seed, cam, geo, gri
                 key[0] = seed
                 key[1] = pix
                 key[2] = _PATH_STREAM + s * (1 << 24)
+                _first_numbers(seed, pix, s, sa, sb, first)
                 trace_path(ox, oy, oz, dx, dy, dz, geo, grid, objs, lights, env, envd, prm, work, rec, key,
-                           res)
+                           first, res)
                 r += res[0]
                 g += res[1]
                 b += res[2]

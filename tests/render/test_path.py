@@ -129,22 +129,33 @@ def test_diffuse_plane_under_a_map_matches_the_irradiance_integral(tmp_path):
 # ----------------------------------------------------------------------------- shadows
 
 def test_a_foam_casts_a_shadow_on_the_plane():
-    """Light straight down through a slab of foam: the plane under it is darker than beside it."""
+    """A slab of foam held above the plane, light at 45 degrees: the plane in its shadow (seen past
+    the slab, not through it) is darker than beside it, and no darker than the light the slab lets
+    straight through, the mean product of 1 - a along the light's rays (paper mode's alphas from
+    shading_points, an independent path through the code); scattered light only adds to that."""
     rng = np.random.default_rng(5)
     g = np.arange(-1.0, 1.01, 0.4)
-    p = np.stack(np.meshgrid(g, g, g + 1.0), axis=-1).reshape(-1, 3) + rng.normal(0, 0.03, (216, 3))
+    p = np.stack(np.meshgrid(g, g, g + 2.0), axis=-1).reshape(-1, 3) + rng.normal(0, 0.03, (216, 3))
     st = FoamState(p, np.full(len(p), 0.24))
-    light = {"kind": "directional", "direction": [0.0, 0.0, -1.0], "intensity": 1.0}
+    light = {"kind": "directional", "direction": [1.0, 0.0, -1.0], "intensity": 1.0}
     sc = scene([PLANE], lights=[light], environment={"kind": "constant", "color": [0, 0, 0]},
-               samples=16, width=40, height=20,
-               camera={"position": [0, -0.01, 8.0], "look_at": [0, 0, -1.0], "fov": 40})
-    fr = prepare(sc, st, resolve(sc, st))
+               samples=16, width=60, height=12, plateau_opacity=0.5,
+               camera={"position": [0, -0.01, 8.0], "look_at": [0, 0, -1.0], "fov": 20})
     img = render(sc, st)
-    # pixels whose camera ray meets the plane inside the slab's footprint and far outside it
-    under = img[8:12, 17:23].mean()
-    beside = img[8:12, :2].mean()
-    assert fr.geometry.count == len(p)
-    assert 0.05 * beside < under < 0.85 * beside, (under, beside)
+    # the picture spans x from about -7.9 to 7.9 on the plane; the shadow lies at x in [2, 5]
+    xs = (np.arange(60) + 0.5) / 60 * 2 * 9 * math.tan(math.radians(10)) * 5 - 9 * math.tan(math.radians(10)) * 5
+    shadow = img[4:8, (xs > 3.0) & (xs < 4.0)].mean()
+    beside = img[4:8, (xs > -4.5) & (xs < -3.0)].mean()
+    # the direct light under the slab: transmittance along the light's rays to those plane points
+    d = np.array([-1.0, 0.0, 1.0]) / math.sqrt(2)
+    ts = []
+    for x in np.linspace(3.0, 4.0, 6):
+        for y in np.linspace(-0.2, 0.2, 3):
+            pts = shading_points(sc, st, np.array([x, y, -1.0 + 1e-6]), d, params={"mode": "paper"})
+            ts.append(np.prod([1 - q.alpha for q in pts if q.kind != "background"]))
+    t_direct = float(np.mean(ts))
+    assert t_direct < 0.8  # the slab does shade the plane there
+    assert 0.9 * t_direct * beside < shadow < 0.9 * beside, (shadow, beside, t_direct)
 
 
 def test_shadow_walk_transmittance_is_the_product_of_the_paper_alphas():
