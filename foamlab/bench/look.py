@@ -255,8 +255,10 @@ def framed(scene, state, width: int, height: int):
     p = resolve(scene, state, width=width, height=height)
     cam = {k: [float(x) for x in v] if isinstance(v, (list, tuple, np.ndarray)) else float(v)
            for k, v in p.camera.items()}
-    # every renderer at exposure 0; the preset's exposure (p.exposure) is applied to all afterwards
-    return scene.replace(render={**(scene.render or {}), "camera": cam, "exposure": 0.0}), p
+    # every renderer at exposure 0; the preset's exposure (p.exposure) is applied to all afterwards.
+    # No interference colours: the reference's thin dielectric films have none (see NOTES)
+    return scene.replace(render={**(scene.render or {}), "camera": cam, "exposure": 0.0,
+                                 "film_thickness": None}), p
 
 
 def with_seed(scene, seed: int):
@@ -297,16 +299,17 @@ def warm_up(scene, state, reference, max_depth) -> None:
 
 def path_samples(scene, state, w, h, budget_s: float) -> int:
     """The samples per pixel of a path-mode render that fit in ``budget_s``: from two timed renders
-    (1 and 4 samples) the set-up ``a`` and the cost per sample ``b``, then ``(budget - a) / b``
-    (at least 1, at most 4096)."""
+    (1 and 8 samples) the set-up ``a`` and the cost per sample ``b``, then ``(budget - a) / b``
+    (at least 1, at most 4096); :func:`measure_preset` corrects it once by the timed render's own
+    wall time."""
     from ..render import render
 
     t = []
-    for spp in (1, 4):
+    for spp in (1, 8):
         t0 = time.perf_counter()
         render(scene, state, width=w, height=h, samples=spp, params={"mode": "path"})
         t.append(time.perf_counter() - t0)
-    b = max((t[1] - t[0]) / 3.0, 1e-9)
+    b = max((t[1] - t[0]) / 7.0, 1e-9)
     a = max(t[0] - b, 0.0)
     return int(min(4096, max(1, math.floor((budget_s - a) / b))))
 
@@ -324,8 +327,16 @@ def measure_preset(name, scene, state, cfg, reference) -> dict:
                                                      cfg["max_depth"]), cfg["repeats"], cfg["budget_s"])
     budget = min(t_paper, t_ref / 10.0)
     spp = cfg.get("path_samples") or path_samples(scene, state, w, h, budget)
-    path, t_path, n_path = timed(lambda: render(scene, state, width=w, height=h, samples=spp,
-                                                params={"mode": "path"}), cfg["repeats"], cfg["budget_s"])
+
+    def run_path(spp):
+        return timed(lambda: render(scene, state, width=w, height=h, samples=spp, params={"mode": "path"}),
+                     cfg["repeats"], cfg["budget_s"])
+
+    path, t_path, n_path = run_path(spp)
+    if not cfg.get("path_samples") and not 0.85 * budget <= t_path <= budget:
+        # the estimate was off (a noisy machine): once more with the samples the measured time gives
+        spp = int(min(4096, max(1, math.floor(spp * budget / t_path))))
+        path, t_path, n_path = run_path(spp)
     stops = resolve_exposure(ref, p.exposure)
     gain = 2.0 ** stops
     ref_s = to_srgb(ref * gain, p.tonemap)
@@ -469,6 +480,11 @@ films and Plateau borders a ray meets with the §5 rules and no global light tra
 follows light along the same §5 reconstruction (reflection by the films, scattering by the borders,
 shadows, interreflection). A large FLIP is a difference in look, not necessarily an error of either;
 the side-by-side images show where it lies.
+
+Interference colours (`film_thickness`, on in `dry`) are switched off for all three pictures here:
+the reference's films (Mitsuba's `thindielectric`) have no thin-film interference to compare them with;
+tests/render/test_interference.py checks foamlab's film colours against `tmm` and `colour-science`
+instead.
 
 One limit of the reference to keep in mind: point and directional lights have no extent, and a path
 tracer cannot reach them through a refracting surface, so in the reference they light nothing that is
