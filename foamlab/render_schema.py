@@ -64,6 +64,8 @@ SCHEMA_DOC = {
     "max_depth": (64, f"path mode: the most scattering events on a path, an integer from 1 to {MAX_DEPTH}"),
     "roulette_depth": (8, f"path mode: Russian roulette from this many scattering events on, an integer "
                           f"from 0 to {MAX_DEPTH}"),
+    "denoise": ("auto", "path mode: \"auto\" (denoise with Open Image Denoise when the 'denoise' extra is "
+                        "installed), true or false (foamlab/render/denoise.py)"),
     "plateau_color": ([1.0, 1.0, 1.0], "path mode: the fraction of each colour a Plateau border passes "
                                        "on when it scatters light (the liquid's absorption), 3 numbers "
                                        "from 0 to 1"),
@@ -262,6 +264,10 @@ def validate_render(d: Any, path: str = "render") -> dict:
     out["min_transmittance"] = _num(d.get("min_transmittance", 1e-3), p("min_transmittance"), 0, 0.5)
     out["max_depth"] = _int(d.get("max_depth", 64), p("max_depth"), 1, MAX_DEPTH)
     out["roulette_depth"] = _int(d.get("roulette_depth", 8), p("roulette_depth"), 0, MAX_DEPTH)
+    dn = d.get("denoise", "auto")
+    if not (isinstance(dn, bool) or dn == "auto"):
+        raise PresetError(p("denoise"), f'must be "auto", true or false, got {dn!r}')
+    out["denoise"] = dn
     pc = _vec3(d.get("plateau_color", [1.0, 1.0, 1.0]), p("plateau_color"), lo=0.0)
     for i, x in enumerate(pc):
         if x > 1.0:

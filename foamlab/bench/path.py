@@ -170,7 +170,11 @@ def _run(cfg, out, argv) -> int:
     base = resolve(scene, state, width=W, height=H, overrides={"exposure": 0.0})
 
     def frame_for(spp, mode="path", seed=0):
-        return scene, state, dataclasses.replace(base, samples=spp, mode=mode, seed=seed)
+        return scene, state, dataclasses.replace(base, samples=spp, mode=mode, seed=seed, denoise=False)
+
+    from ..render import denoise as dn
+
+    can_denoise = dn.available()
 
     print(f"{PROG}: {cfg['preset']} ({state.count} bubbles after {cfg['seconds']:g} s), {W}x{H}", flush=True)
     a_path, b_path, t_path = cost(frame_for, cfg["repeats"])
@@ -187,16 +191,25 @@ def _run(cfg, out, argv) -> int:
     gain = 2.0 ** stops
     ref_s = to_srgb(ref * gain, base.tonemap)
     print(f"  converged image: {cfg['ref_samples']} spp on a {ww}x{wh} window in {t_ref:.0f} s", flush=True)
+    t_dn = math.nan
+    if can_denoise:  # the denoiser's cost on a full frame
+        full_img = render_frame(prepare(*frame_for(1)))
+        t_dn = _median_time(lambda: dn.denoise(full_img), cfg["repeats"])
     rows = []
     for spp in cfg["spp"]:
         img = render_frame(prepare(*frame_for(spp)), window=win)
         flip, p95, _ = flip_stats(ref_s, to_srgb(img * gain, base.tonemap))
         rms = float(np.sqrt(np.mean((img - ref) ** 2)))
         full = a_path + b_path * spp
-        rows.append({"spp": spp, "flip": float(flip), "p95": float(p95), "rms": rms, "full_s": full})
-        print(f"  {spp} spp: FLIP {flip:.3f} (p95 {p95:.3f}), RMS {rms:.4f}; a full frame {full:.1f} s",
-              flush=True)
+        row = {"spp": spp, "flip": float(flip), "p95": float(p95), "rms": rms, "full_s": full,
+               "dn_flip": math.nan, "dn_s": full + t_dn}
+        if can_denoise:
+            row["dn_flip"] = float(flip_stats(ref_s, to_srgb(dn.denoise(img) * gain, base.tonemap))[0])
+        rows.append(row)
+        print(f"  {spp} spp: FLIP {flip:.3f} (p95 {p95:.3f}), RMS {rms:.4f}; a full frame {full:.1f} s; "
+              f"denoised FLIP {row['dn_flip']:.3f}, {row['dn_s']:.1f} s", flush=True)
     hit = next((r for r in rows if r["flip"] <= cfg["target"]), None)
+    dn_hit = next((r for r in rows if r["dn_flip"] <= cfg["target"]), None)
     when = datetime.datetime.now().strftime("%Y-%m-%d %H:%M")
     per_px = b_path / (W * H)
     lines = [
@@ -213,8 +226,11 @@ def _run(cfg, out, argv) -> int:
         f"{ww}x{wh} window at ({win[0]}, {win[1]}) ({t_ref:.0f} s); the images below (seed 0) on the same "
         f"window; FLIP (LDR) after {stops:+.2f} stops (its automatic exposure) and the `{base.tonemap}` "
         "tone map; RMS of the linear difference\n",
-        md_table(["spp", "FLIP mean", "FLIP p95", "RMS", "full frame s (a + b spp)"],
-                 [[r["spp"], r["flip"], r["p95"], r["rms"], r["full_s"]] for r in rows]),
+        f"- denoised: the same images through Open Image Denoise (foamlab/render/denoise.py, the "
+        f"`denoise` extra; {'a full frame ' + format(t_dn, '.2f') + ' s more' if can_denoise else 'not installed here'})\n",
+        md_table(["spp", "FLIP mean", "FLIP p95", "RMS", "full frame s (a + b spp)", "denoised FLIP",
+                  "denoised full frame s"],
+                 [[r["spp"], r["flip"], r["p95"], r["rms"], r["full_s"], r["dn_flip"], r["dn_s"]] for r in rows]),
     ]
     paper_size = (W, H) == (800, 630)
 
@@ -228,12 +244,24 @@ def _run(cfg, out, argv) -> int:
                    f"{hit['full_s']:.1f} s, {against(hit['full_s'])}.")
     else:
         last = rows[-1]
-        # FLIP of Monte Carlo noise falls about as 1/sqrt(spp): extrapolate from the last point
-        need = last["spp"] * (last["flip"] / cfg["target"]) ** 2
+        # extrapolate at the rate the last two points show (FLIP is not RMS: it falls slower than
+        # 1/sqrt(spp))
+        slope = -0.5
+        if len(rows) >= 2 and rows[-2]["flip"] > last["flip"] > 0:
+            slope = math.log(last["flip"] / rows[-2]["flip"]) / math.log(last["spp"] / rows[-2]["spp"])
+        need = last["spp"] * (cfg["target"] / last["flip"]) ** (1.0 / slope)
         verdict = (f"FLIP stays above {cfg['target']:g} up to {last['spp']} samples per pixel "
-                   f"({last['flip']:.3f}); at the 1/sqrt(spp) rate of Monte Carlo noise about {need:.0f} "
-                   f"would reach it, a full frame in about {a_path + b_path * need:.0f} s, "
+                   f"({last['flip']:.3f}); at the rate of the last two points (FLIP ~ spp^{slope:.2f}) about "
+                   f"{need:.0f} would reach it, a full frame in about {a_path + b_path * need:.0f} s, "
                    f"{against(a_path + b_path * need)}.")
+    if can_denoise:
+        if dn_hit is not None:
+            verdict += (f" Denoised: FLIP <= {cfg['target']:g} from {dn_hit['spp']} samples per pixel, a full frame "
+                        f"in {dn_hit['dn_s']:.1f} s, {against(dn_hit['dn_s'])}.")
+        else:
+            best = min(rows, key=lambda r: r["dn_flip"])
+            verdict += (f" Denoised: the least FLIP is {best['dn_flip']:.3f} at {best['spp']} samples per pixel "
+                        f"({best['dn_s']:.1f} s a full frame); not {cfg['target']:g} within the samples tried.")
     lines.append(verdict + "\n")
     chart = _chart(os.path.join(out, "img", "path-convergence.png"), rows, cfg, a_path, b_path)
     if chart:
@@ -257,6 +285,8 @@ def _chart(path, rows, cfg, a, b) -> bool:
     spp = [r["spp"] for r in rows]
     fig, ax = plt.subplots(figsize=(6.4, 3.8), dpi=110)
     ax.loglog(spp, [r["flip"] for r in rows], "o-", label="FLIP mean against its own converged image")
+    if not all(math.isnan(r["dn_flip"]) for r in rows):
+        ax.loglog(spp, [r["dn_flip"] for r in rows], "^-", color="C2", label="the same, denoised")
     ax.axhline(cfg["target"], color="grey", lw=0.8, ls="--", label=f"FLIP {cfg['target']:g}")
     ax.set_xlabel("samples per pixel")
     ax.set_ylabel("FLIP")

@@ -43,11 +43,20 @@ class RenderParams:
     max_depth: int = 64
     roulette_depth: int = 8
     plateau_color: list = field(default_factory=lambda: [1.0, 1.0, 1.0])
+    denoise: bool | str = "auto"
     extra: dict = field(default_factory=dict)
 
     def to_dict(self) -> dict:
         d = {k: getattr(self, k) for k in SCHEMA_DOC}
         return d
+
+    def denoised(self) -> bool:
+        """Whether this frame's image goes through the denoiser (path mode and ``denoise``)."""
+        if self.mode != "path":
+            return False
+        from .denoise import wanted
+
+        return wanted(self.denoise)
 
 
 def resolve(scene, state, *, width=None, height=None, samples=None, camera=None, overrides=None) -> RenderParams:

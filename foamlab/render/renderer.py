@@ -194,6 +194,10 @@ def render_frame(frame: Frame, progress=None, cancel=None, band: int | None = No
             render_rows(row0, n, x0, W, H, sa, sb, p.seed, frame.cam, *args, img[r0:r0 + n])
         if progress is not None:
             progress((r0 + n) / h)
+    if p.denoised():
+        from .denoise import denoise
+
+        img = denoise(img)
     return apply_exposure(img, p.exposure)
 
 

@@ -31,7 +31,7 @@ def cluster(n=40, seed=2, spread=1.2, r=0.35):
 
 
 def scene(objects=(), **render_keys):
-    rk = {"mode": "path", "exposure": 0, "width": 20, "height": 16, "samples": 4, "camera": CAM,
+    rk = {"mode": "path", "exposure": 0, "denoise": False, "width": 20, "height": 16, "samples": 4, "camera": CAM,
           "lights": [], "environment": {"kind": "constant", "color": [1.0, 1.0, 1.0]}}
     rk.update(render_keys)
     return Scene.from_dict({"objects": list(objects), "render": rk})
