@@ -42,6 +42,10 @@ FULL = dict(preset="slide-3000", seconds=2.0, width=800, height=630, window=(200
             spp=(1, 2, 4, 8, 16, 32, 64, 128, 256), ref_samples=1024, repeats=3, target=0.05)
 QUICK = dict(preset="slide", seconds=0.0, width=160, height=126, window=(48, 36), spp=(1, 4, 16),
              ref_samples=64, repeats=1, target=0.05)
+NOTE = ("The converged image is itself a Monte Carlo estimate: FLIP against it includes its own noise, "
+        "so the error of the last rows flattens towards that floor. Path mode's grain is the films' "
+        "glints of the studio's boxes (each film reflects a few per cent, so a glint is found by few "
+        "paths) and the paths that scatter many times inside the foam.\n")
 TARGET_S = 10.0  # the issue's budget for a converged-looking 800x630 frame on this machine
 
 
@@ -263,6 +267,7 @@ def _run(cfg, out, argv) -> int:
             verdict += (f" Denoised: the least FLIP is {best['dn_flip']:.3f} at {best['spp']} samples per pixel "
                         f"({best['dn_s']:.1f} s a full frame); not {cfg['target']:g} within the samples tried.")
     lines.append(verdict + "\n")
+    lines.append(NOTE)
     chart = _chart(os.path.join(out, "img", "path-convergence.png"), rows, cfg, a_path, b_path)
     if chart:
         lines.append("![FLIP and full-frame time against samples per pixel](img/path-convergence.png)\n")
