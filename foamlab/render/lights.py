@@ -156,11 +156,7 @@ def irradiance_map(tex: np.ndarray) -> np.ndarray:
     irr = (np.maximum(n @ cell_dir.T, 0.0) @ power) / np.pi
     out = np.ascontiguousarray(irr.reshape(ho, wo, 3), dtype=np.float32)
     out.setflags(write=False)
-    with _CACHE_LOCK:
-        while len(_IRR_CACHE) >= _CACHE_SIZE:
-            _IRR_CACHE.pop(next(iter(_IRR_CACHE)))
-        _IRR_CACHE[key] = out
-    return out
+    return cache_put(_IRR_CACHE, key, out, _CACHE_LOCK)
 
 
 def map_frame(up, rotation_deg: float = 0.0) -> np.ndarray:
@@ -198,6 +194,16 @@ _CACHE_LOCK = threading.Lock()
 _CACHE_SIZE = 4
 
 
+def cache_put(cache: dict, key, value, lock, size: int = _CACHE_SIZE):
+    """Keep ``value`` under ``key`` in ``cache`` (at most ``size`` entries, the oldest dropped
+    first), holding ``lock``; returns ``value``."""
+    with lock:
+        while len(cache) >= size:
+            cache.pop(next(iter(cache)))
+        cache[key] = value
+    return value
+
+
 def map_file(path: str) -> str:
     """The absolute file a map's ``path`` names: ``~`` expanded, a relative path taken from the
     current directory (``Scene.load`` has already made a preset's relative path absolute, from the
@@ -231,11 +237,7 @@ def read_map(path: str) -> np.ndarray:
                           f"first at row {r}, column {c}); every pixel must be a finite number")
     pix = np.ascontiguousarray(np.maximum(pix, 0.0), dtype=np.float32)
     pix.setflags(write=False)
-    with _CACHE_LOCK:
-        while len(_CACHE) >= _CACHE_SIZE:
-            _CACHE.pop(next(iter(_CACHE)))
-        _CACHE[key] = pix
-    return pix
+    return cache_put(_CACHE, key, pix, _CACHE_LOCK)
 
 
 def read_exr(path: str) -> np.ndarray:

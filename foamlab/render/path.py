@@ -52,9 +52,9 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from .camera import camera_ray
+
 from .lights import ENV_MAP, environment_lookup, light_travel
-from .sampling import cosine_hemisphere, hash_uniform, orthonormal
+from .sampling import cosine_hemisphere, hash_uniform, orthonormal, pixel_ray
 from .shading import (BACKGROUND, FILM, MODE_EVENT, MODE_SHADOW, OBJECT, P_COS_POWER, P_EPS, P_MAX_DEPTH,
                       P_PC_R, P_PHASE_NORM, P_RR_DEPTH, PLATEAU_BORDER, RULE_GLASS, SEPARATING_FILM,
                       T_EV_KIND, T_EV_N, T_EV_OBJ, T_EV_Q, T_EV_RULE, T_EV_T, T_EV_W, T_MODE, T_U, make_record_nb,
@@ -395,9 +395,7 @@ def render_rows_path(row0, nrows, x0, width, height, sa, sb, seed, cam, geo, gri
             g = 0.0
             b = 0.0
             for s in range(spp):
-                u = (s % sa + hash_uniform(seed, pix, 2 * s)) / sa
-                v = (s // sa + hash_uniform(seed, pix, 2 * s + 1)) / sb
-                dx, dy, dz = camera_ray(cam, x + u, y + v, width, height)
+                dx, dy, dz = pixel_ray(cam, seed, pix, s, sa, sb, x, y, width, height)
                 key[0] = seed
                 key[1] = pix
                 key[2] = _PATH_STREAM + s * (1 << 24)

@@ -18,13 +18,13 @@ from numba import njit, prange
 from ..errors import PresetError
 from ..geometry.flatten import FoamGeometry, flatten_spheres
 from .accel import Grid, build_grid
-from .camera import camera_array, camera_ray, scene_up
+from .camera import camera_array, scene_up
 from .image import apply_exposure
 from .interference import film_thicknesses, shader_table
 from .lights import environment_tuple, pack_lights
 from .objects import pack_objects
 from .params import RenderParams, kernel_params, resolve
-from .sampling import hash_uniform  # noqa: F401  (re-exported)
+from .sampling import hash_uniform, pixel_ray  # noqa: F401  (hash_uniform re-exported)
 from .shading import (KIND_NAMES, P_FILM_TMAX, make_record, make_record_nb, make_work, make_work_nb,
                       walk_ray)
 
@@ -129,9 +129,7 @@ def render_rows(row0, nrows, x0, width, height, sa, sb, seed, cam, geo, grid, ob
             g = 0.0
             b = 0.0
             for s in range(spp):
-                u = (s % sa + hash_uniform(seed, pix, 2 * s)) / sa
-                v = (s // sa + hash_uniform(seed, pix, 2 * s + 1)) / sb
-                dx, dy, dz = camera_ray(cam, x + u, y + v, width, height)
+                dx, dy, dz = pixel_ray(cam, seed, pix, s, sa, sb, x, y, width, height)
                 walk_ray(ox, oy, oz, dx, dy, dz, 0.0, np.inf, geo, grid, objs, lights, env, prm, work, rec, False,
                          None)
                 r += acc[0]

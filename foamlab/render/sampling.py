@@ -12,6 +12,8 @@ import math
 import numpy as np
 from numba import njit
 
+from .camera import camera_ray
+
 _M1 = np.uint64(0xBF58476D1CE4E5B9)
 _M2 = np.uint64(0x94D049BB133111EB)
 _GOLD = np.uint64(0x9E3779B97F4A7C15)
@@ -54,3 +56,12 @@ def cosine_hemisphere(u1, u2, nx, ny, nz):
     c = math.sqrt(max(0.0, 1.0 - u1))
     t1x, t1y, t1z, t2x, t2y, t2z = orthonormal(nx, ny, nz)
     return (a * t1x + b * t2x + c * nx, a * t1y + b * t2y + c * ny, a * t1z + b * t2z + c * nz, c)
+
+
+@njit(cache=True, _nrt=False)
+def pixel_ray(cam, seed, pix, s, sa, sb, x, y, width, height):
+    """The unit direction of sample ``s`` of pixel (x, y) (index ``pix``): one uniformly jittered
+    point in stratum ``(s % sa, s // sa)`` of the pixel's ``sa x sb`` grid."""
+    u = (s % sa + hash_uniform(seed, pix, 2 * s)) / sa
+    v = (s // sa + hash_uniform(seed, pix, 2 * s + 1)) / sb
+    return camera_ray(cam, x + u, y + v, width, height)

@@ -794,15 +794,17 @@ def walk_ray(ox, oy, oz, dx, dy, dz, tmin, tend, geo, grid, objs, lights, env, p
 
 def make_work():
     """Per-ray scratch arrays for :func:`walk_ray` (allocate once per row / thread)."""
-    return (np.empty(EVENT_CAP), np.empty(EVENT_CAP, np.int64), np.empty(EVENT_CAP, np.int64),
-            np.empty((EVENT_CAP, 3)), np.empty(INSIDE_CAP, np.int64), np.empty(INSIDE_CAP),
-            np.empty((INSIDE_CAP, 3)), np.empty(GLASS_CAP), np.empty((GLASS_CAP, 3)),
-            np.empty(GLASS_CAP, np.int64), np.zeros(TMP_SIZE), np.zeros(4), np.zeros((3, 3)))
+    return make_work_nb()
+
+
+def make_record(cap: int):
+    """Arrays that record up to ``cap`` shading points (``shading_points``)."""
+    return make_record_nb(int(cap))
 
 
 @njit(cache=True)
 def make_work_nb():
-    """The same scratch arrays as :func:`make_work`, made inside numba."""
+    """Per-ray scratch arrays for :func:`walk_ray`, made inside numba or from Python."""
     return (np.empty(EVENT_CAP), np.empty(EVENT_CAP, np.int64), np.empty(EVENT_CAP, np.int64),
             np.empty((EVENT_CAP, 3)), np.empty(INSIDE_CAP, np.int64), np.empty(INSIDE_CAP),
             np.empty((INSIDE_CAP, 3)), np.empty(GLASS_CAP), np.empty((GLASS_CAP, 3)),
@@ -811,10 +813,5 @@ def make_work_nb():
 
 @njit(cache=True)
 def make_record_nb(cap):
-    return (np.empty(cap), np.empty(cap, np.int64), np.empty(cap, np.int64), np.empty((cap, 3)),
-            np.empty((cap, 3)), np.empty((cap, 3)), np.empty((cap, 3), np.int64), np.empty((cap, 4)))
-
-
-def make_record(cap: int):
     return (np.empty(cap), np.empty(cap, np.int64), np.empty(cap, np.int64), np.empty((cap, 3)),
             np.empty((cap, 3)), np.empty((cap, 3)), np.empty((cap, 3), np.int64), np.empty((cap, 4)))
