@@ -20,7 +20,11 @@ What the Mitsuba scene holds
 - The objects, placed by :func:`foamlab.render.objects.pack_objects` (the renderer's own placement,
   ``velocity * state.time`` included). ``opaque``: ``twosided`` ``diffuse`` with ``surface_color()``
   (foamlab turns an opaque object's normal to face the ray, so both sides are lit); ``glass``: a thin
-  pane, ``thindielectric`` with ``glass_ior`` (foamlab's glass pane model); ``hidden``: left out. A
+  pane, ``thindielectric`` with the object's ``ior`` or ``glass_ior`` (foamlab's glass pane model); a
+  glass sphere: a solid ball, ``dielectric`` (``int_ior`` = its index); ``liquid``: ``dielectric`` with
+  an interior ``homogeneous`` medium, ``sigma_t`` = foamlab's ``sigma`` (an RGB in [0, 1] times
+  ``scale``), ``albedo`` 0 (a container's faces wound so that its normals face outward, as
+  ``dielectric`` reads inside from them); ``hidden``: left out; render-only objects are drawn. A
   plane is a square of half-size 1000 x the scene's size (the foam's extent or the camera's distance
   to it, the larger) around the camera's foot point, so it reaches the horizon to within 1e-3 rad.
   Spheres are Mitsuba spheres; containers are meshes of their faces (each face clipped by the other
@@ -51,7 +55,8 @@ What the Mitsuba scene holds
   map's +y turned to the sky's ``up``, so each row is one value of ``dir . up``. Mitsuba interpolates
   bilinearly between rows (1025 rows, 0.18 degrees apart); the ``sqrt`` gradient's steep start at the
   horizon is the one place this shows (about 1% of ``zenith - horizon`` in the nearest row).
-- The integrator: ``path`` with ``max_depth`` 128 and Russian roulette off (``rr_depth`` = ``max_depth``).
+- The integrator: ``path`` (``volpath`` when a liquid, a medium, is drawn) with ``max_depth`` 128 and
+  Russian roulette off (``rr_depth`` = ``max_depth``).
   In Mitsuba's counting a ray that meets ``k`` surfaces and then the environment needs depth
   ``k + 1`` (``k + 2`` to light a diffuse surface behind them). Camera rays on the foam of the shipped
   presets, one second simulated (of a 16 x 12 grid of rays, the 34 to 85 that meet it), cross these
@@ -162,6 +167,7 @@ class ReferenceInfo:
     mesh_seconds: float  # building the film mesh
     scene_seconds: float  # the Mitsuba scene: shapes, envmap, acceleration structure
     render_seconds: float  # mi.render
+    integrator: str = "path"  # "volpath" when a liquid is drawn
 
     @property
     def seconds(self) -> float:
@@ -169,7 +175,7 @@ class ReferenceInfo:
 
     def to_dict(self) -> dict:
         return {"renderer": "mitsuba", "mitsuba_version": self.mitsuba_version,
-                "variant": self.variant, "integrator": "path", "max_depth": self.max_depth,
+                "variant": self.variant, "integrator": self.integrator, "max_depth": self.max_depth,
                 "rr_depth": self.rr_depth, "seed": self.seed, "foam_triangles": self.triangles,
                 "mesh_seconds": self.mesh_seconds, "scene_seconds": self.scene_seconds,
                 "render_seconds": self.render_seconds}
@@ -320,9 +326,11 @@ def signed_volume(vertices: np.ndarray, faces: np.ndarray) -> float:
     return float(np.einsum("ij,ij->", a, np.cross(b, d))) / 6.0
 
 
-def _mi_mesh(mi, name, vertices, faces, bsdf, normals=None):
+def _mi_mesh(mi, name, vertices, faces, bsdf, normals=None, medium=None):
     props = mi.Properties()
     props["bsdf"] = bsdf
+    if medium is not None:
+        props["interior"] = medium
     m = mi.Mesh(name, len(vertices), len(faces), props, has_vertex_normals=normals is not None)
     p = mi.traverse(m)
     vt, ft = type(p["vertex_positions"]), type(p["faces"])
@@ -433,30 +441,58 @@ def object_shapes(mi, scene, time_: float, camera_pos: np.ndarray, centre: np.nd
                   glass_ior: float) -> dict:
     """Mitsuba shapes for the drawn objects, as :func:`foamlab.render.objects.pack_objects` places
     them (see the module docstring)."""
-    from .render.objects import APP_GLASS, OBJ_PLANE, OBJ_SPHERE, pack_objects
+    from .render.objects import (APP_GLASS, APP_LIQUID, APP_OPAQUE, APP_SOLID, M_IOR, M_SIGMA, OBJ_PLANE,
+                                 OBJ_SPHERE, pack_objects)
 
-    kind, app, col, sph, hs_start, hs = pack_objects(scene, time_)
+    kind, app, col, sph, hs_start, hs, mat = pack_objects(scene, time_)
     out = {}
     half = PLANE_SIZE * size
     for k in range(len(kind)):
+        ior = float(mat[k, M_IOR]) if mat[k, M_IOR] > 0 else float(glass_ior)
+        interior = None
         if app[k] == APP_GLASS:
-            bsdf = {"type": "thindielectric", "int_ior": float(glass_ior), "ext_ior": 1.0}
+            bsdf = {"type": "thindielectric", "int_ior": ior, "ext_ior": 1.0}
+        elif app[k] in (APP_SOLID, APP_LIQUID):
+            bsdf = {"type": "dielectric", "int_ior": ior, "ext_ior": 1.0}
+            if app[k] == APP_LIQUID:
+                sig = np.asarray(mat[k, M_SIGMA:M_SIGMA + 3], float)
+                top = max(float(sig.max()), 1e-12)  # Mitsuba's RGB must lie in [0, 1]: sigma_t = rgb * scale
+                interior = {"type": "homogeneous", "albedo": 0.0, "sigma_t": _rgb(sig / top),
+                            "scale": top}
         else:
             bsdf = {"type": "twosided", "bsdf": {"type": "diffuse", "reflectance": _rgb(col[k])}}
         name = f"object_{k}"
         if kind[k] == OBJ_SPHERE:
             out[name] = {"type": "sphere", "center": [float(x) for x in sph[k, :3]],
                          "radius": float(sph[k, 3]), "bsdf": bsdf}
+            if interior is not None:
+                out[name]["interior"] = interior
             continue
         h = hs[hs_start[k]:hs_start[k + 1]]
         faces = convex_faces(h, camera_pos if kind[k] == OBJ_PLANE else centre, half)
-        if kind[k] != OBJ_PLANE and app[k] != APP_GLASS:  # cut-away: the walls rays leave through
+        if kind[k] != OBJ_PLANE and app[k] == APP_OPAQUE:  # cut-away: the walls rays leave through
             faces = [(j, poly) for j, poly in faces if h[j, :3] @ camera_pos - h[j, 3] > 0]
         if not faces:
             continue
         v, f = _polygons_mesh([poly for _, poly in faces])
-        out[name] = _mi_mesh(mi, name, v, f, mi.load_dict(bsdf))
+        if interior is not None:
+            # a closed body: dielectric reads inside from the normals, which must face outward
+            # (the half-space normals face inward: wind every face so its normal is -m)
+            polys = []
+            for j, poly in faces:
+                e = np.cross(poly[1] - poly[0], poly[2] - poly[0])
+                polys.append(poly[::-1] if e @ h[j, :3] > 0 else poly)
+            v, f = _polygons_mesh(polys)
+            out[name] = _mi_mesh(mi, name, v, f, mi.load_dict(bsdf), medium=mi.load_dict(interior))
+        else:
+            out[name] = _mi_mesh(mi, name, v, f, mi.load_dict(bsdf))
     return out
+
+
+def has_media(scene) -> bool:
+    """Whether a drawn object holds a participating medium (a liquid: the integrator is then
+    ``volpath``)."""
+    return any(o.surface_appearance() == "liquid" for o in scene.objects)
 
 
 # ------------------------------------------------------------------------- lights, environment
@@ -558,8 +594,8 @@ def scene_dict(mi, scene, state, params, *, max_depth: int, foam=None) -> dict:
     size = max(ext, float(np.linalg.norm(pos - centre)), 1e-9)
     d = {
         "type": "scene",
-        "integrator": {"type": "path", "max_depth": int(max_depth), "rr_depth": int(max_depth),
-                       "hide_emitters": False},
+        "integrator": {"type": "volpath" if has_media(scene) else "path", "max_depth": int(max_depth),
+                       "rr_depth": int(max_depth), "hide_emitters": False},
         "sensor": {
             "type": "perspective", "fov": float(cam["fov"]), "fov_axis": "y",
             "near_clip": 1e-4 * size, "far_clip": 1e4 * size,
@@ -608,7 +644,8 @@ def render_reference_resolved(scene, state, params, *, max_depth=None, variant=N
 
     img = apply_exposure(img, params.exposure)
     info = ReferenceInfo(var, depth, depth, int(params.seed), str(mi.__version__),
-                         0 if foam is None else len(foam.faces), t1 - t0, t2 - t1, t3 - t2)
+                         0 if foam is None else len(foam.faces), t1 - t0, t2 - t1, t3 - t2,
+                         "volpath" if has_media(scene) else "path")
     return img, info
 
 

@@ -28,7 +28,7 @@ Vec3 = tuple[float, float, float]
 Positive = Annotated[float, Meta(gt=0)]
 NonNegative = Annotated[float, Meta(ge=0)]
 Unit = Annotated[float, Meta(ge=0, le=1)]
-Appearance = Literal["opaque", "glass", "hidden"]
+Appearance = Literal["opaque", "glass", "liquid", "hidden"]
 
 
 class _Strict(Struct, forbid_unknown_fields=True, omit_defaults=False):
@@ -82,6 +82,9 @@ class _Object(_Strict, tag_field="kind"):
     k_a: Optional[NonNegative] = None
     appearance: Optional[Appearance] = None
     color: Optional[tuple[Unit, Unit, Unit]] = None
+    ior: Optional[Annotated[float, Meta(ge=1, le=3)]] = None
+    distance: Optional[Positive] = None
+    simulate: bool = True
 
     is_container = False
 
@@ -90,6 +93,22 @@ class _Object(_Strict, tag_field="kind"):
 
     def surface_color(self) -> tuple[float, float, float]:
         return self.color or (0.8, 0.8, 0.8)
+
+    def surface_ior(self) -> Optional[float]:
+        """The object's index of refraction: ``ior``, else 1.33 for a liquid, else None (glass: the
+        render section's ``glass_ior``, 1.5 by default)."""
+        if self.ior is not None:
+            return float(self.ior)
+        return 1.33 if self.surface_appearance() == "liquid" else None
+
+    def absorption(self) -> tuple[float, float, float]:
+        """A liquid's absorption coefficient per scene unit (Beer-Lambert): ``-ln(color) /
+        distance`` per channel (``distance`` 1 by default); 0 for every other appearance. A
+        channel of colour 0 absorbs everything (a large finite coefficient)."""
+        if self.surface_appearance() != "liquid":
+            return (0.0, 0.0, 0.0)
+        d = float(self.distance) if self.distance is not None else 1.0
+        return tuple(-math.log(max(float(c), 1e-30)) / d for c in self.surface_color())
 
 
 class Plane(_Object, tag="plane"):
@@ -251,6 +270,11 @@ class Scene(_Strict):
     def initial_state(self) -> FoamState:
         return make_initial_state(self.foam.initial)
 
+    def simulated_objects(self) -> list:
+        """The objects the simulation and the geometry see: all but the render-only ones
+        (``simulate: false``)."""
+        return [o for o in self.objects if o.simulate]
+
     # -- validation beyond types
     def _check(self) -> None:
         if self.version != PRESET_VERSION:
@@ -347,7 +371,7 @@ def _plain_words(what: str) -> str:
 
 
 _CHOICES = {
-    "appearance": ("opaque", "glass", "hidden"),
+    "appearance": ("opaque", "glass", "liquid", "hidden"),
     "accuracy": ("draft", "balanced", "accurate", "or an object of settings"),
     "level": ("draft", "balanced", "accurate"),
     "integrator": ("euler", "heun", "rk23", "rk45"),
@@ -415,6 +439,9 @@ def _unit(v) -> np.ndarray:
 
 
 def _check_object(o, path):
+    if o.appearance == "liquid" and isinstance(o, Plane):
+        raise PresetError(path + ".appearance", "a plane cannot be liquid (a liquid needs a closed "
+                          "body: a sphere or a container)")
     if isinstance(o, Plane) and not np.linalg.norm(o.normal) > 0:
         raise PresetError(path + ".normal", "must be a non-zero vector")
     if isinstance(o, Box):

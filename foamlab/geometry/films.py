@@ -150,11 +150,11 @@ def _check_state(state):
 
 def _object_constraints(scene, time):
     """(half-spaces (H, 4) rows m, o with free side m . x >= o (unit m), obstacles (S, 4) c, R)."""
-    if scene is None or not scene.objects:
+    if scene is None or not scene.simulated_objects():
         return np.zeros((0, 4)), np.zeros((0, 4))
     from .surfaces import HALFSPACE, compile_surfaces
 
-    s = compile_surfaces(scene.objects, 1.0, 0.0)
+    s = compile_surfaces(scene.simulated_objects(), 1.0, 0.0)
     g = np.asarray(s.at(float(time)), float)
     hs = g[s.kind == HALFSPACE].copy()
     if len(hs):

@@ -60,7 +60,7 @@ def flatten_spheres(scene, positions: np.ndarray, radii: np.ndarray, time: float
     n = len(r)
     keep = np.ones(n, dtype=bool)
     rows: list[list[np.ndarray]] = [[] for _ in range(n)]
-    for obj in scene.objects:
+    for obj in scene.simulated_objects():
         if isinstance(obj, Sphere):
             c, R = sphere_obstacle_at(obj, time)
             v = p - c

@@ -10,7 +10,20 @@ Each object is drawn as its preset ``appearance`` says (``Scene`` objects' ``sur
   (the same formula as a liquid film, §5.1) of the environment and of the lights; the ray goes on
   with transmittance ``1 - R``. A glass container gives a pane where the ray enters and where it
   leaves.
+- ``glass`` on a sphere: a solid glass ball (``APP_SOLID``). The §5 image draws its surface as two
+  panes, as a glass pane (entry and exit); path mode refracts at it (foamlab/render/path.py).
+- ``liquid`` (a sphere or a container, ``APP_LIQUID``): an absorbing dielectric of index ``ior``
+  with the absorption coefficient ``sigma = -ln(color) / distance`` per channel (Beer-Lambert:
+  ``color`` is what white light keeps after ``distance``). The §5 image shades the surface where
+  the ray enters, ``R E(r) + (1 - R) color^(chord / distance) E(d)`` (``R`` the single-interface
+  Fresnel reflectance, ``chord`` the ray's length inside the body, ``E(r)`` with the lights'
+  highlights), and ends the ray there; path mode refracts and absorbs. A liquid blocks the shadow
+  rays of opaque objects.
 - ``hidden``: not drawn (it still flattens the bubbles, §4.6).
+
+Solid and liquid bodies are found by :func:`object_hits` in the glass list as panes are (their
+entry and exit), with *outward* unit normals, so the side a ray meets is ``d . n < 0`` entering.
+Render-only objects (``simulate: false``) are drawn as any other.
 
 Moving objects sit at their preset position plus ``velocity * state.time`` (docs/model.md).
 """
@@ -29,20 +42,30 @@ OBJ_PLANE = 0
 OBJ_SPHERE = 1
 OBJ_CONVEX = 2
 APP_OPAQUE = 0
-APP_GLASS = 1
-_APP = {"opaque": APP_OPAQUE, "glass": APP_GLASS}
+APP_GLASS = 1  # a thin pane: planes and containers
+APP_SOLID = 2  # a glass sphere: a solid refracting ball
+APP_LIQUID = 3  # a liquid sphere or container: an absorbing dielectric
+_APP = {"opaque": APP_OPAQUE, "glass": APP_GLASS, "liquid": APP_LIQUID}
+# the material array's columns: ior (0: the render section's glass_ior), sigma r, g, b
+M_IOR = 0
+M_SIGMA = 1
 
 
 def pack_objects(scene, time: float):
     """The drawn objects as arrays: (kind, appearance, colour (K,3), sphere (K,4), hs_start (K+1,),
-    hs (H,4)). Hidden objects are left out."""
-    kinds, apps, cols, sph, hs, start = [], [], [], [], [], [0]
+    hs (H,4), material (K,4): ior, sigma r, g, b). Hidden objects are left out."""
+    kinds, apps, cols, sph, hs, start, mat = [], [], [], [], [], [0], []
     for obj in scene.objects:
         app = obj.surface_appearance()
         if app == "hidden":
             continue
-        apps.append(_APP[app])
+        code = _APP[app]
+        if code == APP_GLASS and isinstance(obj, Sphere):
+            code = APP_SOLID
+        apps.append(code)
         cols.append(obj.surface_color())
+        ior = obj.surface_ior()
+        mat.append([0.0 if ior is None else ior, *obj.absorption()])
         if isinstance(obj, Sphere):
             c, r = sphere_obstacle_at(obj, time)
             kinds.append(OBJ_SPHERE)
@@ -56,7 +79,8 @@ def pack_objects(scene, time: float):
             start.append(start[-1] + len(h))
     return (np.array(kinds, dtype=np.int64), np.array(apps, dtype=np.int64),
             np.array(cols, dtype=np.float64).reshape(-1, 3), np.array(sph, dtype=np.float64).reshape(-1, 4),
-            np.array(start, dtype=np.int64), np.array(hs, dtype=np.float64).reshape(-1, 4))
+            np.array(start, dtype=np.int64), np.array(hs, dtype=np.float64).reshape(-1, 4),
+            np.array(mat, dtype=np.float64).reshape(-1, 4))
 
 
 @njit(cache=True, _nrt=False)
@@ -124,7 +148,7 @@ def object_hits(ox, oy, oz, dx, dy, dz, tmin, tmax, objs, g_t, g_n, g_obj, op_n)
     Returns ``(t_opaque, k_opaque, n_glass)``: the nearest opaque hit (``inf``, -1 if none; its
     unit normal in ``op_n``) and the glass panes before it, sorted, in ``g_t``, ``g_n``, ``g_obj``.
     """
-    kind, app, col, sph, hs_start, hs = objs
+    kind, app, col, sph, hs_start, hs, mat = objs
     t_op = tmax
     k_op = -1
     ng = 0
@@ -174,11 +198,13 @@ def object_hits(ox, oy, oz, dx, dy, dz, tmin, tmax, objs, g_t, g_n, g_obj, op_n)
                     k_op = k
                     op_n[0], op_n[1], op_n[2] = hs[f_out, 0], hs[f_out, 1], hs[f_out, 2]
             else:
+                sg = 1.0 if app[k] == APP_GLASS else -1.0  # a body's normals face outward
                 if f_in >= 0 and tmin < t_in < t_op:
-                    ng = _add_glass(t_in, hs[f_in, 0], hs[f_in, 1], hs[f_in, 2], k, g_t, g_n, g_obj, ng)
+                    ng = _add_glass(t_in, sg * hs[f_in, 0], sg * hs[f_in, 1], sg * hs[f_in, 2], k, g_t,
+                                    g_n, g_obj, ng)
                 if f_out >= 0 and tmin < t_out < t_op:
-                    ng = _add_glass(t_out, hs[f_out, 0], hs[f_out, 1], hs[f_out, 2], k, g_t, g_n,
-                                    g_obj, ng)
+                    ng = _add_glass(t_out, sg * hs[f_out, 0], sg * hs[f_out, 1], sg * hs[f_out, 2], k,
+                                    g_t, g_n, g_obj, ng)
     # glass panes behind the opaque hit are not seen
     while ng > 0 and g_t[ng - 1] >= t_op:
         ng -= 1
@@ -189,9 +215,18 @@ def object_hits(ox, oy, oz, dx, dy, dz, tmin, tmax, objs, g_t, g_n, g_obj, op_n)
 
 @njit(cache=True, _nrt=False)
 def occluded(px, py, pz, lx, ly, lz, dist, eps, objs):
-    """True when an opaque object blocks the segment from p towards the light (unit l, length dist)."""
-    kind, app, col, sph, hs_start, hs = objs
+    """True when an opaque object or a liquid blocks the segment from p towards the light (unit l,
+    length dist)."""
+    kind, app, col, sph, hs_start, hs, mat = objs
     for k in range(len(kind)):
+        if app[k] == APP_LIQUID:
+            if kind[k] == OBJ_SPHERE:
+                ta, tb = _sphere_span(px, py, pz, lx, ly, lz, sph[k])
+            else:
+                ta, f_in, tb, f_out = _convex_span(px, py, pz, lx, ly, lz, hs, hs_start[k], hs_start[k + 1])
+            if ta < tb and ta < dist and tb > eps:
+                return True
+            continue
         if app[k] != APP_OPAQUE:
             continue
         if kind[k] == OBJ_SPHERE:
@@ -211,3 +246,13 @@ def occluded(px, py, pz, lx, ly, lz, dist, eps, objs):
             if t_in < t_out and f_out >= 0 and eps < t_out < dist:
                 return True
     return False
+
+
+@njit(cache=True, _nrt=False)
+def body_span(k, ox, oy, oz, dx, dy, dz, objs):
+    """(t_in, t_out) of the ray through the solid or liquid body ``k`` (t_in > t_out: missed)."""
+    kind, app, col, sph, hs_start, hs, mat = objs
+    if kind[k] == OBJ_SPHERE:
+        return _sphere_span(ox, oy, oz, dx, dy, dz, sph[k])
+    t_in, f_in, t_out, f_out = _convex_span(ox, oy, oz, dx, dy, dz, hs, hs_start[k], hs_start[k + 1])
+    return t_in, t_out

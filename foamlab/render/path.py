@@ -25,6 +25,16 @@ Path mode is that step. It walks the same shading points with the same rules (:f
   ``plateau_color`` (the liquid's absorption across a border). The §5.2 diffusion term is not
   used: the multiple scattering it stands for is now simulated.
 - **Opaque objects**: Lambertian, ``albedo / pi``, cosine-sampled.
+- **Glass balls and liquids** (``RULE_BODY``, foamlab/render/objects.py): one smooth dielectric
+  interface between air (index 1) and the body's ``ior``, entering when ``d . n < 0`` for the
+  body's outward normal ``n``. The path reflects with the exact unpolarised Fresnel reflectance
+  ``F = (r_s^2 + r_p^2) / 2`` (shading.fresnel; ``F = 1`` under total internal reflection), else
+  refracts (Snell) with weight 1 either way. The path tracks the body it is in (-1 for air): inside
+  a liquid its weight is multiplied by ``exp(-sigma t)`` per channel along each segment (``t`` the
+  distance to the next event). No ``n^2`` radiance factor is applied: the bodies are closed and
+  every path enters and leaves them (the factors cancel), as no light or environment is inside one.
+  Bodies are not nested (a body inside a body is treated as entered from air). Each such event
+  counts towards ``max_depth``.
 - **The environment** ends the path with its radiance.
 
 Next-event estimation at every border and opaque object: towards each light (point and
@@ -35,7 +45,7 @@ direction drawn from the environment's luminance (:func:`env_sample`: piecewise 
 texels, times their solid angle), combined with the direction sampling by the power heuristic
 (Veach 1997). A shadow ray is a walk in *shadow* mode: opaque objects block it and every film,
 border and glass pane it passes multiplies its transmittance by ``1 - R`` (per channel), so a
-foam casts a soft, coloured shadow. Films reflect lights only through such paths: a point or
+foam casts a soft, coloured shadow; glass balls and liquids block it (as Mitsuba's do). Films reflect lights only through such paths: a point or
 directional light has no extent, so its mirror image in a film is not seen (as in the reference).
 
 The path ends after ``max_depth`` scattering events (reflections, border and object bounces;
@@ -55,8 +65,10 @@ from numba import njit, prange
 
 from .lights import ENV_MAP, environment_lookup, light_travel
 from .sampling import cosine_hemisphere, hash_uniform, orthonormal, pixel_ray
-from .shading import (BACKGROUND, FILM, MODE_EVENT, MODE_SHADOW, OBJECT, P_COS_POWER, P_EPS, P_MAX_DEPTH,
-                      P_PC_R, P_PHASE_NORM, P_RR_DEPTH, PLATEAU_BORDER, RULE_GLASS, SEPARATING_FILM,
+from .objects import M_IOR, M_SIGMA
+from .shading import (BACKGROUND, FILM, MODE_EVENT, MODE_SHADOW, OBJECT, P_COS_POWER, P_EPS, P_GLASS_IOR,
+                      P_MAX_DEPTH, P_PC_R, P_PHASE_NORM, P_RR_DEPTH, PLATEAU_BORDER, RULE_BODY, RULE_GLASS,
+                      SEPARATING_FILM, fresnel,
                       T_EV_KIND, T_EV_N, T_EV_OBJ, T_EV_Q, T_EV_RULE, T_EV_T, T_EV_W, T_MODE, T_U, make_record_nb,
                       make_work_nb, walk_ray)
 
@@ -235,6 +247,7 @@ def trace_path(ox, oy, oz, dx, dy, dz, geo, grid, objs, lights, env, envd, prm, 
     tmp, acc = work[10], work[11]
     light_kind, light_vec, light_rgb = lights
     col = objs[2]
+    mat = objs[6]
     env_kind, env_cols, env_up, env_tex, _env_irr = env
     env_is = envd[0][0] == 1
     n_cos = prm[P_COS_POWER]
@@ -247,6 +260,7 @@ def trace_path(ox, oy, oz, dx, dy, dz, geo, grid, objs, lights, env, envd, prm, 
     tmin = 0.0
     last_pdf = 0.0  # density of the last direction (0: the camera or a mirror, a delta)
     depth = 0
+    med = -1  # the body the path is in (-1: air)
     while True:
         tmp[T_MODE] = MODE_EVENT
         tmp[T_U] = first[0] if depth == 0 else _next(key)
@@ -255,6 +269,14 @@ def trace_path(ox, oy, oz, dx, dy, dz, geo, grid, objs, lights, env, envd, prm, 
         bg *= acc[1] * tmp[T_EV_W + 1]
         bb *= acc[2] * tmp[T_EV_W + 2]
         kind = int(tmp[T_EV_KIND])
+        if med >= 0:  # Beer-Lambert along the segment inside a liquid
+            if kind == BACKGROUND:
+                med = -1  # left the body unseen (a grazing exit): no segment to absorb along
+            else:
+                seg = tmp[T_EV_T]
+                br *= math.exp(-mat[med, M_SIGMA] * seg)
+                bg *= math.exp(-mat[med, M_SIGMA + 1] * seg)
+                bb *= math.exp(-mat[med, M_SIGMA + 2] * seg)
         if kind == BACKGROUND:
             environment_lookup(env_kind, env_cols, env_up, env_tex, dx, dy, dz, tmp[8:11])
             w = 1.0
@@ -273,6 +295,28 @@ def trace_path(ox, oy, oz, dx, dy, dz, geo, grid, objs, lights, env, envd, prm, 
         if kind == FILM or kind == SEPARATING_FILM or (kind == OBJECT and rule == RULE_GLASS):
             dn = dx * nx + dy * ny + dz * nz
             dx, dy, dz = dx - 2.0 * dn * nx, dy - 2.0 * dn * ny, dz - 2.0 * dn * nz
+            last_pdf = 0.0
+        elif kind == OBJECT and rule == RULE_BODY:  # a dielectric interface: Fresnel, Snell
+            k_obj = int(tmp[T_EV_OBJ])
+            ior = mat[k_obj, M_IOR] if mat[k_obj, M_IOR] > 0.0 else prm[P_GLASS_IOR]
+            dn = dx * nx + dy * ny + dz * nz  # n: the body's outward normal
+            entering = dn < 0.0
+            n1, n2 = (1.0, ior) if entering else (ior, 1.0)
+            F, ct = fresnel(dn, n1, n2)
+            u = first[3] if depth == 0 else _next(key)
+            if u < F:  # reflect (always under total internal reflection, F = 1)
+                dx, dy, dz = dx - 2.0 * dn * nx, dy - 2.0 * dn * ny, dz - 2.0 * dn * nz
+            else:  # refract: d' = eta d + (eta |cos_i| - cos_t) m, m the normal on the incoming side
+                eta = n1 / n2
+                ci = abs(dn)
+                sgn = 1.0 if entering else -1.0  # m = n entering, -n leaving
+                f = eta * ci - ct
+                rx = eta * dx + f * sgn * nx
+                ry = eta * dy + f * sgn * ny
+                rz = eta * dz + f * sgn * nz
+                rn = math.sqrt(rx * rx + ry * ry + rz * rz)
+                dx, dy, dz = rx / rn, ry / rn, rz / rn
+                med = k_obj if entering else -1
             last_pdf = 0.0
         elif kind == PLATEAU_BORDER:
             qx, qy, qz = tmp[T_EV_Q], tmp[T_EV_Q + 1], tmp[T_EV_Q + 2]

@@ -37,6 +37,11 @@ point taking it with its probability ``p`` (``R`` of a film or pane, ``plateau_o
 border, 1 for an opaque object or the environment), and leaves what it stopped at in
 ``tmp[T_EV_*]``; *shadow* mode multiplies the transmittance by ``1 - R`` per channel at every
 point and by 0 at an opaque object, and lets the environment through.
+
+Solid glass spheres and liquid bodies (foamlab/render/objects.py) meet the walk as points of rule
+9 (``RULE_BODY``): the §5 image draws a glass sphere's as panes and shades a liquid's entry
+(``_liquid``, ending the ray); in event mode each is an event with probability 1 (trace_path
+refracts or reflects there; ``T_EV_N`` is the body's *outward* normal), in shadow mode it blocks.
 """
 
 from __future__ import annotations
@@ -49,7 +54,7 @@ from numba import njit
 from .accel import clipped_interval, ray_box
 from .interference import lookup_rgb
 from .lights import ENV_MAP, environment_lookup, light_travel, map_texel
-from .objects import object_hits, occluded
+from .objects import APP_LIQUID, APP_SOLID, M_IOR, M_SIGMA, body_span, object_hits, occluded
 
 # kinds of shading points (``shading_points`` names them)
 FILM = 0
@@ -58,10 +63,12 @@ PLATEAU_BORDER = 2
 OBJECT = 3
 BACKGROUND = 4
 KIND_NAMES = ("film", "separating_film", "plateau_border", "object", "background")
-# which rule made a point: 1..5 as above, 6 glass pane, 7 opaque object, 8 environment
+# which rule made a point: 1..5 as above, 6 glass pane, 7 opaque object, 8 environment, 9 the
+# surface of a solid glass or liquid body (a dielectric interface)
 RULE_GLASS = 6
 RULE_OPAQUE = 7
 RULE_BACKGROUND = 8
+RULE_BODY = 9
 
 # the render parameters as the kernel reads them (a float64 array, params.py fills it)
 P_WIDTH = 0
@@ -297,6 +304,40 @@ def _reflective(px, py, pz, nx, ny, nz, dx, dy, dz, ior, lights, env, prm, tmp):
 
 
 @njit(cache=True, _nrt=False)
+def fresnel(cos_i, n1, n2):
+    """Unpolarised reflectance of one smooth interface from index ``n1`` into ``n2`` at incidence
+    ``cos_i`` (its absolute value); 1 under total internal reflection. Returns (R, cos_t)."""
+    c = min(abs(cos_i), 1.0)
+    eta = n1 / n2
+    s2 = eta * eta * (1.0 - c * c)
+    if s2 >= 1.0:
+        return 1.0, 0.0
+    ct = math.sqrt(1.0 - s2)
+    rs = (n1 * c - n2 * ct) / (n1 * c + n2 * ct)
+    rp = (n2 * c - n1 * ct) / (n2 * c + n1 * ct)
+    return 0.5 * (rs * rs + rp * rp), ct
+
+
+@njit(cache=True, _nrt=False)
+def _liquid(k_obj, ox, oy, oz, px, py, pz, nx, ny, nz, dx, dy, dz, objs, lights, env, prm, tmp):
+    """§5 image, a liquid's surface where the ray enters: ``R (E(r) + highlights) + (1 - R) tint
+    E(d)``, ``tint = exp(-sigma chord)`` (= ``color^(chord / distance)``), ending the ray."""
+    mat = objs[6]
+    R, _ct = fresnel(dx * nx + dy * ny + dz * nz, 1.0, mat[k_obj, M_IOR])
+    ta, tb = body_span(k_obj, ox, oy, oz, dx, dy, dz, objs)
+    t0 = (px - ox) * dx + (py - oy) * dy + (pz - oz) * dz
+    chord = max(tb - t0, 0.0)
+    mr, mg, mb = _mirrored(px, py, pz, nx, ny, nz, dx, dy, dz, lights, env, prm, tmp)
+    env_kind, env_cols, env_up, env_tex, env_irr = env
+    environment_lookup(env_kind, env_cols, env_up, env_tex, dx, dy, dz, tmp[8:11])
+    q = 1.0 - R
+    cr = R * mr + q * math.exp(-mat[k_obj, M_SIGMA] * chord) * tmp[8]
+    cg = R * mg + q * math.exp(-mat[k_obj, M_SIGMA + 1] * chord) * tmp[9]
+    cb = R * mb + q * math.exp(-mat[k_obj, M_SIGMA + 2] * chord) * tmp[10]
+    return cr, cg, cb, 1.0
+
+
+@njit(cache=True, _nrt=False)
 def _iridescent(px, py, pz, nx, ny, nz, dx, dy, dz, t_nm, film_rgb, lights, env, prm, tmp):
     """A film of thickness ``t_nm`` with interference colours: ``R_rgb (E(r) + sum_l I_l
     max(0, r . -l)^h)`` per channel, ``a`` the luminance of ``R_rgb`` (see the module docstring)."""
@@ -350,7 +391,8 @@ def _diffuse(k_obj, px, py, pz, nx, ny, nz, objs, lights, env, prm, tmp):
 
 
 @njit(cache=True, _nrt=False)
-def _path_point(kind, rule, t, dx, dy, dz, nx, ny, nz, qx, qy, qz, s0, s1, k_obj, films, env, prm, tmp, acc):
+def _path_point(kind, rule, t, dx, dy, dz, nx, ny, nz, qx, qy, qz, s0, s1, k_obj, objs, films, env, prm, tmp,
+                acc):
     """A shading point in event or shadow mode (the module docstring's last paragraph)."""
     if acc[3] <= 0.0:  # the walk has already stopped at an event
         return
@@ -363,7 +405,7 @@ def _path_point(kind, rule, t, dx, dy, dz, nx, ny, nz, qx, qy, qz, s0, s1, k_obj
     elif kind == PLATEAU_BORDER:
         rr = rg = rb = prm[P_PB_OPACITY]
     elif kind == OBJECT:
-        rr = rg = rb = film_R(dx * nx + dy * ny + dz * nz, prm[P_GLASS_IOR])
+        rr = rg = rb = film_R(dx * nx + dy * ny + dz * nz, _pane_ior(k_obj, objs, prm))
     elif len(films[0]) > 0:
         t_nm = films[0][s0] if kind == FILM else 0.5 * (films[0][s0] + films[0][s1])
         rr, rg, rb = lookup_rgb(films[1], prm[P_FILM_TMAX], t_nm, dx * nx + dy * ny + dz * nz)
@@ -410,7 +452,7 @@ def _path_point(kind, rule, t, dx, dy, dz, nx, ny, nz, qx, qy, qz, s0, s1, k_obj
         tmp[T_EV_KIND] = kind
         tmp[T_EV_RULE] = rule
         tmp[T_EV_T] = t
-        if kind == OBJECT and nx * dx + ny * dy + nz * dz > 0.0:
+        if kind == OBJECT and rule != RULE_BODY and nx * dx + ny * dy + nz * dz > 0.0:
             nx, ny, nz = -nx, -ny, -nz
         tmp[T_EV_N] = nx
         tmp[T_EV_N + 1] = ny
@@ -436,8 +478,8 @@ def _emit(kind, rule, t, ox, oy, oz, dx, dy, dz, nx, ny, nz, qx, qy, qz, s0, s1,
     record it when asked. ``n`` is the surface normal, ``q`` a Plateau border's principal
     direction. Returns the new record count. In event and shadow mode: :func:`_path_point`."""
     if pm is not None:
-        _path_point(kind, rule, t, dx, dy, dz, nx, ny, nz, qx, qy, qz, s0, s1, k_obj, films, env, prm, tmp,
-                    acc)
+        _path_point(kind, rule, t, dx, dy, dz, nx, ny, nz, qx, qy, qz, s0, s1, k_obj, objs, films, env, prm,
+                    tmp, acc)
         return nrec
     if t == np.inf:
         px, py, pz = np.inf, np.inf, np.inf
@@ -452,8 +494,17 @@ def _emit(kind, rule, t, ox, oy, oz, dx, dy, dz, nx, ny, nz, qx, qy, qz, s0, s1,
     elif kind == PLATEAU_BORDER:
         cr, cg, cb, a = _plateau(px, py, pz, qx, qy, qz, dx, dy, dz, lights, prm)
     elif kind == OBJECT and rule == RULE_GLASS:
-        cr, cg, cb, a = _reflective(px, py, pz, nx, ny, nz, dx, dy, dz, prm[P_GLASS_IOR], lights, env,
+        cr, cg, cb, a = _reflective(px, py, pz, nx, ny, nz, dx, dy, dz, _pane_ior(k_obj, objs, prm), lights,
+                                    env, prm, tmp)
+    elif kind == OBJECT and rule == RULE_BODY:
+        if objs[1][k_obj] == APP_SOLID:  # the §5 image draws a glass sphere as panes
+            cr, cg, cb, a = _reflective(px, py, pz, nx, ny, nz, dx, dy, dz, _pane_ior(k_obj, objs, prm),
+                                        lights, env, prm, tmp)
+        elif nx * dx + ny * dy + nz * dz < 0.0:  # a liquid, entering
+            cr, cg, cb, a = _liquid(k_obj, ox, oy, oz, px, py, pz, nx, ny, nz, dx, dy, dz, objs, lights, env,
                                     prm, tmp)
+        else:  # a liquid left (the ray started inside): nothing drawn
+            cr, cg, cb, a = 0.0, 0.0, 0.0, 0.0
     elif kind == OBJECT:
         if nx * dx + ny * dy + nz * dz > 0.0:
             nx, ny, nz = -nx, -ny, -nz
@@ -482,12 +533,22 @@ def _emit(kind, rule, t, ox, oy, oz, dx, dy, dz, nx, ny, nz, qx, qy, qz, s0, s1,
 
 
 @njit(cache=True, _nrt=False)
+def _pane_ior(k_obj, objs, prm):
+    """A glass pane's index: the object's ``ior``, else the render section's ``glass_ior``."""
+    ior = objs[6][k_obj, M_IOR]
+    return ior if ior > 0.0 else prm[P_GLASS_IOR]
+
+
+@njit(cache=True, _nrt=False)
 def _flush_glass(t_limit, gh, ng, ox, oy, oz, dx, dy, dz, objs, films, lights, env, prm, work, rec, rec_on,
                  nrec, pm):
     """Composite the glass panes in front of ``t_limit``; returns (next pane, record count)."""
     g_t, g_n, g_obj, tmp, acc = work[7], work[8], work[9], work[10], work[11]
+    app = objs[1]
     while gh < ng and g_t[gh] < t_limit and acc[3] >= prm[P_MIN_T]:
-        nrec = _emit(OBJECT, RULE_GLASS, g_t[gh], ox, oy, oz, dx, dy, dz, g_n[gh, 0], g_n[gh, 1],
+        k = g_obj[gh]
+        rule = RULE_BODY if app[k] == APP_SOLID or app[k] == APP_LIQUID else RULE_GLASS
+        nrec = _emit(OBJECT, rule, g_t[gh], ox, oy, oz, dx, dy, dz, g_n[gh, 0], g_n[gh, 1],
                      g_n[gh, 2], 0.0, 0.0, 0.0, g_obj[gh], -1, -1, g_obj[gh], objs, films, lights, env, prm,
                      tmp, acc, rec, rec_on, nrec, pm)
         gh += 1

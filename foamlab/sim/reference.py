@@ -128,7 +128,7 @@ def _surfaces(scene: Scene, positions: np.ndarray, time: float):
     """
     out = []
     n_b = len(positions)
-    for obj in scene.objects:
+    for obj in scene.simulated_objects():
         w = np.asarray(obj.velocity, dtype=float)
         if isinstance(obj, Sphere):
             c = np.asarray(obj.center, dtype=float) + w * time

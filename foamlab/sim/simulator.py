@@ -160,7 +160,7 @@ class Simulator:
         acc = _accuracy.resolve(scene.accuracy)
         self.accuracy = acc
         self._control = StepControl(acc.integrator, acc.dt, acc.tol, acc.max_move, acc.cfl)
-        self._surf = compile_surfaces(scene.objects, f.k_r, f.k_a)
+        self._surf = compile_surfaces(scene.simulated_objects(), f.k_r, f.k_a)
         self._gravity = np.array(f.gravity, float)
         skin = acc.skin * self._length
         # without attraction and viscosity nothing needs the contact graph: each pair once will do

@@ -676,7 +676,7 @@ class FoamLab:
             if mesh is None:
                 continue
             color = tuple(int(255 * c) for c in obj.surface_color())
-            glass = obj.surface_appearance() == "glass"
+            glass = obj.surface_appearance() in ("glass", "liquid")  # see-through
             h = self.server.scene.add_mesh_simple(
                 f"/objects/{i}-{type(obj).__name__.lower()}", np.asarray(mesh.vertices, np.float32),
                 np.asarray(mesh.faces, np.uint32), color=color, opacity=0.25 if glass else None,

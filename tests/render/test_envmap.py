@@ -399,7 +399,7 @@ def test_paper_mode_diffuse_under_a_map_takes_its_irradiance(tmp_path):
     (not the map's radiance straight up)."""
     from foamlab.render.lights import irradiance_map
 
-    tex = write_hdr(tmp_path / "m.hdr", test_map(h=17, w=32))
+    write_hdr(tmp_path / "m.hdr", test_map(h=17, w=32))
     env = map_env(tmp_path / "m.hdr")
     sc = Scene.from_dict({"objects": [{"kind": "plane", "point": [0, 0, 0], "normal": [0, 0, 1],
                                        "color": [0.5, 0.5, 0.5]}],

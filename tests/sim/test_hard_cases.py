@@ -194,7 +194,7 @@ def test_k_r_at_slider_maximum_longest_frame(name, level):
     sim.set_params(k_r=k_max)
     sim.advance(0.0)
     assert sim.scene.foam.k_r == k_max
-    cont = [o.halfspaces() for o in sc.objects if o.is_container]
+    cont = [o.halfspaces() for o in sc.simulated_objects() if o.is_container]
     m = Monitor(sim, halfspaces=np.vstack(cont) if cont else None)
     frame = 1.0 / sc.frame_rate
     m.run(frame, max_steps=fixed_step_bound(sim, frame))
