@@ -22,3 +22,14 @@ class Parser(argparse.ArgumentParser):
 
     def error(self, message):
         raise UsageError(message, self.prog)
+
+
+def positive_ints(text: str, what: str, prog: str = "") -> tuple[int, ...]:
+    """A comma-separated list of integers >= 1 (``--spp 1,4,16``); UsageError naming ``what``."""
+    try:
+        out = tuple(int(x) for x in text.split(",") if x.strip())
+    except ValueError:
+        raise UsageError(f"{what}: must be comma-separated integers, got {text!r}", prog) from None
+    if not out or any(x < 1 for x in out):
+        raise UsageError(f"{what}: must be integers >= 1, got {text!r}", prog)
+    return out

@@ -43,7 +43,7 @@ import types
 
 import numpy as np
 
-from ..cliutil import Parser, UsageError
+from ..cliutil import Parser, UsageError, positive_ints
 
 PROG = "foamlab bench look"
 REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
@@ -535,13 +535,7 @@ def write_image(path, row) -> None:
 # ------------------------------------------------------------------------------------ command
 
 def _ints(text, what):
-    try:
-        vals = [int(s) for s in text.split(",") if s.strip()]
-    except ValueError:
-        raise UsageError(f"{what}: comma-separated integers, got {text!r}", PROG) from None
-    if any(v < 1 for v in vals):
-        raise UsageError(f"{what}: every value must be >= 1, got {text!r}", PROG)
-    return tuple(vals)
+    return positive_ints(text, what, PROG)
 
 
 def _names(text, what):

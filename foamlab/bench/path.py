@@ -34,7 +34,7 @@ import time
 
 import numpy as np
 
-from ..cliutil import Parser, UsageError
+from ..cliutil import Parser, UsageError, positive_ints
 
 PROG = "foamlab bench path"
 REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
@@ -50,13 +50,7 @@ TARGET_S = 10.0  # the issue's budget for a converged-looking 800x630 frame on t
 
 
 def _ints(text, what):
-    try:
-        out = tuple(int(x) for x in text.split(",") if x.strip())
-    except ValueError:
-        raise UsageError(f"{what}: must be comma-separated integers, got {text!r}", PROG) from None
-    if not out or any(x < 1 for x in out):
-        raise UsageError(f"{what}: must be integers >= 1, got {text!r}", PROG)
-    return out
+    return positive_ints(text, what, PROG)
 
 
 def parse(argv):

@@ -63,6 +63,7 @@ import numpy as np
 from numba import njit, prange
 
 
+from .image import luminance
 from .lights import ENV_MAP, environment_lookup, light_travel
 from .sampling import cosine_hemisphere, hash_uniform, orthonormal, pixel_ray
 from .objects import M_IOR, M_SIGMA
@@ -159,7 +160,7 @@ def env_distribution(env):
         z = np.zeros((1, 2))
         return (np.zeros(1, np.int64), np.array([0.0, 1.0]), z, np.ones((1, 1)))
     h, w = tex.shape[0], tex.shape[1]
-    lum = (0.2126 * tex[..., 0] + 0.7152 * tex[..., 1] + 0.0722 * tex[..., 2]).astype(np.float64)
+    lum = luminance(tex)
     lum = lum + 1e-3 * max(float(lum.mean()), 1e-12)
     d = math.pi / (h - 1)
     th = np.arange(h) * d

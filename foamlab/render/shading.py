@@ -149,6 +149,12 @@ def film_reflectance(cos_theta, ior=1.33):
     return float(out) if out.ndim == 0 else out
 
 
+@njit(cache=True, _nrt=False)
+def _luma(r, g, b):
+    """Rec. 709 luminance of linear RGB (image.LUMA)."""
+    return 0.2126 * r + 0.7152 * g + 0.0722 * b
+
+
 # ----------------------------------------------------------------------- §5.2 Plateau borders
 
 @njit(cache=True, _nrt=False)
@@ -343,7 +349,7 @@ def _iridescent(px, py, pz, nx, ny, nz, dx, dy, dz, t_nm, film_rgb, lights, env,
     max(0, r . -l)^h)`` per channel, ``a`` the luminance of ``R_rgb`` (see the module docstring)."""
     rr, rg, rb = lookup_rgb(film_rgb, prm[P_FILM_TMAX], t_nm, dx * nx + dy * ny + dz * nz)
     cr, cg, cb = _mirrored(px, py, pz, nx, ny, nz, dx, dy, dz, lights, env, prm, tmp)
-    a = min(max(0.2126 * rr + 0.7152 * rg + 0.0722 * rb, 0.0), 1.0)
+    a = min(max(_luma(rr, rg, rb), 0.0), 1.0)
     return rr * cr, rg * cg, rb * cb, a
 
 
@@ -428,15 +434,15 @@ def _path_point(kind, rule, t, dx, dy, dz, nx, ny, nz, qx, qy, qz, s0, s1, k_obj
     if rr == rg and rg == rb:
         p = min(max(rr, 0.0), 1.0)
     else:
-        p = min(max(0.2126 * rr + 0.7152 * rg + 0.0722 * rb, 0.0), 1.0)
+        p = min(max(_luma(rr, rg, rb), 0.0), 1.0)
     if (kind == FILM or kind == SEPARATING_FILM or kind == OBJECT) and 0.0 < p < 1.0:
         env_kind, env_cols, env_up, env_tex, env_irr = env
         dn = dx * nx + dy * ny + dz * nz
         environment_lookup(env_kind, env_cols, env_up, env_tex, dx - 2.0 * dn * nx, dy - 2.0 * dn * ny,
                            dz - 2.0 * dn * nz, tmp[8:11])
-        em = 0.2126 * tmp[8] + 0.7152 * tmp[9] + 0.0722 * tmp[10]
+        em = _luma(tmp[8], tmp[9], tmp[10])
         environment_lookup(env_kind, env_cols, env_up, env_tex, dx, dy, dz, tmp[8:11])
-        ed = 0.2126 * tmp[8] + 0.7152 * tmp[9] + 0.0722 * tmp[10]
+        ed = _luma(tmp[8], tmp[9], tmp[10])
         a = p * em
         b = (1.0 - p) * ed
         if a + b > 0.0:
