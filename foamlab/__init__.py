@@ -4,6 +4,10 @@ Data flow: ``Scene`` (a preset) -> ``Simulator`` -> ``FoamState`` -> ``foamlab.r
 """
 
 from .errors import PresetError, SimulationError
+from .kernel_cache import invalidate_stale
+
+invalidate_stale()  # numba's cache misses edits in other files than a kernel's own (kernel_cache.py)
+
 from .scene import Scene
 from .state import FoamState
 
