@@ -394,8 +394,12 @@ def map_texel(frame, tex, dx, dy, dz, out):
     fx = u * w - 0.5
     x0 = math.floor(fx)
     ax = fx - x0
-    i0 = int(x0) % w
-    i1 = (i0 + 1) % w
+    i0 = int(x0)  # -1 .. w - 1 (u in [0, 1)): wrapped without an integer modulo
+    if i0 < 0:
+        i0 += w
+    i1 = i0 + 1
+    if i1 >= w:
+        i1 -= w
     fy = theta * (1.0 / math.pi) * (h - 1)
     j0 = min(int(fy), max(h - 2, 0))
     ay = fy - j0

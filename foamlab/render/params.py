@@ -99,6 +99,7 @@ def kernel_params(p: RenderParams, scale: float) -> np.ndarray:
     a[S.P_IOR] = p.ior
     a[S.P_GLASS_IOR] = p.glass_ior
     a[S.P_HIGHLIGHT] = p.highlight_power
+    a[S.P_HIGHLIGHT_MIN] = S.HIGHLIGHT_FLOOR ** (1.0 / p.highlight_power)  # c^h < floor below it
     a[S.P_MIN_T] = p.min_transmittance
     a[S.P_FILM_TMAX] = 1.0
     a[S.P_EPS] = 1e-7 * max(scale, 1e-12)

@@ -85,7 +85,11 @@ P_MAX_DEPTH = 10  # path mode (foamlab/render/path.py): scattering events on a p
 P_RR_DEPTH = 11  # path mode: Russian roulette from this depth on
 P_PHASE_NORM = 12  # path mode: C_n, the integral of cos^n over (-pi/2, pi/2) (the border's spread)
 P_PC_R = 13  # path mode: plateau_color (3 entries)
-N_PARAMS = 16
+P_HIGHLIGHT_MIN = 16  # the cosine below which a highlight c^h is under HIGHLIGHT_FLOOR (skipped)
+N_PARAMS = 17
+# a light's highlight ``c^h`` below this fraction of its intensity is not added: it could not change
+# a float64 sum that holds any environment radiance above about 1e-4 (its last bit is 1.1e-16 of it)
+HIGHLIGHT_FLOOR = 1e-20
 
 # what a walk does at its shading points, in the per-ray scratch ``tmp[T_MODE]`` (work[10]):
 # composite them (the §5 image), stop at the first one a path scatters at (path mode), or only
@@ -275,6 +279,18 @@ def cos_power(theta, n):
     return c ** n
 
 
+@njit(cache=True, _nrt=False)
+def cone_cos_power(cv, sv, cl, n):
+    """``cos^n(theta)`` of :func:`plateau_theta` without its arc cosines: with ``cv = v . d``,
+    ``sv = sqrt(1 - cv^2)`` and ``cl = l . d``, ``cos theta = cos(acos cv - acos cl) = cv cl + sv sl``;
+    0 where ``cos theta <= 0``."""
+    cl = min(max(cl, -1.0), 1.0)
+    c = cv * cl + sv * math.sqrt(1.0 - cl * cl)
+    if c <= 0.0:
+        return 0.0
+    return c ** n
+
+
 # --------------------------------------------------------------------------- local shading
 
 @njit(cache=True, _nrt=False)
@@ -290,10 +306,11 @@ def _mirrored(px, py, pz, nx, ny, nz, dx, dy, dz, lights, env, prm, tmp):
     environment_lookup(env_kind, env_cols, env_up, env_tex, rx, ry, rz, tmp[8:11])
     cr, cg, cb = tmp[8], tmp[9], tmp[10]
     h = prm[P_HIGHLIGHT]
+    c_min = prm[P_HIGHLIGHT_MIN]
     for k in range(len(light_kind)):
         lx, ly, lz, dist = light_travel(light_kind, light_vec, k, px, py, pz)
         c = -(rx * lx + ry * ly + rz * lz)
-        if c > 0.0:
+        if c > c_min:
             s = c ** h
             cr += s * light_rgb[k, 0]
             cg += s * light_rgb[k, 1]
@@ -362,9 +379,11 @@ def _plateau(px, py, pz, ddx, ddy, ddz, dx, dy, dz, lights, prm):
     cr = 0.0
     cg = 0.0
     cb = 0.0
+    cv = min(max(-(dx * ddx + dy * ddy + dz * ddz), -1.0), 1.0)
+    sv = math.sqrt(1.0 - cv * cv)
     for k in range(len(light_kind)):
         lx, ly, lz, dist = light_travel(light_kind, light_vec, k, px, py, pz)
-        w = diff + cos_power(plateau_theta(-dx, -dy, -dz, lx, ly, lz, ddx, ddy, ddz), n)
+        w = diff + cone_cos_power(cv, sv, lx * ddx + ly * ddy + lz * ddz, n)
         cr += w * light_rgb[k, 0]
         cg += w * light_rgb[k, 1]
         cb += w * light_rgb[k, 2]
