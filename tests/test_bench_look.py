@@ -219,3 +219,50 @@ def test_quick_bench_with_the_real_reference_on_a_tiny_image(tmp_path):
     for flip_mean, s in ((float(cells[8]), float(cells[9])), (float(cells[12]), float(cells[13]))):
         assert 0 < flip_mean <= 1 and -1 <= s < 1
     assert (tmp_path / "img" / "look-dry.png").is_file()
+
+
+@needs_flip
+@needs_ssim
+@needs_pil
+def test_reference_cache_reuses_the_same_reference_and_only_that(tmp_path, monkeypatch):
+    calls = []
+
+    def stand_in(scene, state, width, height, samples, max_depth=None, seed=0):
+        calls.append((width, height, samples, seed))
+        rng = np.random.default_rng(seed)
+        return 0.3 + 0.1 * rng.random((height, width, 3))
+
+    monkeypatch.setattr(look, "default_reference", lambda: stand_in)
+    cache = tmp_path / "cache"
+    base = ["bench", "look", "--quick", "--presets", "dry", "--width", "24", "--height", "18",
+            "--sweep-presets", ""]
+    runs = []
+
+    def run(*extra, cached=True):
+        runs.append(1)
+        out = tmp_path / f"out{len(runs)}"
+        out.mkdir()
+        calls.clear()
+        assert cli.main([*base, "--out", str(out), *extra, *(["--ref-cache", str(cache)] if cached else [])]) == 0
+        return [c for c in calls if c[:2] == (24, 18)], (out / "look.md").read_text()
+
+    first, md1 = run()
+    assert [c[2:] for c in first] == [(look.QUICK["ref_samples"], 0)] and len(os.listdir(cache)) == 1
+    again, md2 = run()
+    assert again == [] and "from the cache" in md2  # the same reference: not rendered again
+    row = [line for line in md2.splitlines() if line.startswith("| dry | ")][0].split("|")
+    row1 = [line for line in md1.splitlines() if line.startswith("| dry | ")][0].split("|")
+    assert row[5] == row1[5] and row[8] == row1[8]  # its time and paper mode's FLIP against it
+    more, _ = run("--ref-samples", "2")  # other settings: another reference
+    assert [c[2:] for c in more] == [(2, 0)] and len(os.listdir(cache)) == 2
+    fresh, _ = run("--no-ref-cache", cached=False)
+    assert len(fresh) == 1
+
+
+def test_reference_cache_options_are_checked(tmp_path, capsys):
+    f = tmp_path / "file"
+    f.write_text("")
+    assert cli.main(["bench", "look", "--ref-cache", str(f)]) == 2
+    assert "--ref-cache" in capsys.readouterr().err
+    assert cli.main(["bench", "look", "--ref-cache", str(tmp_path), "--no-ref-cache"]) == 2
+    assert "choose one" in capsys.readouterr().err

@@ -48,6 +48,7 @@ from ..cliutil import Parser, UsageError, positive_ints
 PROG = "foamlab bench look"
 REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 INSTALL = "pip install -e '.[reference]'"
+DEFAULT_CACHE = os.path.join(REPO, "out", "look-cache")  # /out/ is git-ignored
 
 PRESETS = ("slide", "slide-3000", "glass", "wet", "dry")
 # simulated seconds before the compared frame: long enough for the foam to settle (slide) and for
@@ -283,6 +284,60 @@ def call_reference(reference, scene, state, width, height, samples, max_depth, s
     return img
 
 
+def reference_key(reference, scene, state, width, height, samples, max_depth, seed) -> str:
+    """What makes a reference image: the scene, the foam, the settings, the renderer (its
+    description: Mitsuba's version and variant) and the source of foamlab's reference and geometry
+    modules; the key of :func:`cached_reference`."""
+    import hashlib
+    import json
+
+    h = hashlib.sha256()
+    h.update(json.dumps(scene.to_dict(), sort_keys=True, default=str).encode())
+    for a in (state.positions, state.radii):
+        h.update(np.ascontiguousarray(a, dtype="<f8").tobytes())
+    h.update(repr((float(state.time), width, height, samples, max_depth, seed,
+                   describe_reference(reference))).encode())
+    pkg = os.path.join(REPO, "foamlab")
+    for d in ("", "geometry"):
+        folder = os.path.join(pkg, d)
+        for f in sorted(os.listdir(folder)):
+            if f.endswith(".py") and (d or f == "reference.py"):
+                with open(os.path.join(folder, f), "rb") as fh:
+                    h.update(fh.read())
+    return h.hexdigest()[:32]
+
+
+def cached_reference(cache, reference, scene, state, width, height, samples, max_depth, seed, repeats,
+                     budget_s):
+    """The reference image with its median wall time and number of runs, from ``cache`` (a folder,
+    or None for no cache) when it holds one for the same key, else rendered (timed as
+    :func:`timed`) and stored there (atomically). Returns (image, seconds, runs, date rendered)."""
+    from ..state import atomic_write_bytes
+
+    key = reference_key(reference, scene, state, width, height, samples, max_depth, seed) if cache else ""
+    path = os.path.join(cache, f"ref-{key}.npz") if cache else ""
+    if path and os.path.isfile(path):
+        try:
+            with np.load(path) as z:
+                img = np.array(z["image"], dtype=np.float64)
+                if img.shape == (height, width, 3):
+                    return img, float(z["wall_s"]), int(z["runs"]), str(z["date"])
+        except (OSError, ValueError, KeyError):
+            pass  # unreadable: render again
+    img, t, n = timed(lambda: call_reference(reference, scene, state, width, height, samples, max_depth,
+                                             seed=seed), repeats, budget_s)
+    date = datetime.datetime.now().strftime("%Y-%m-%d %H:%M")
+    if path:
+        import io
+
+        os.makedirs(cache, exist_ok=True)
+        buf = io.BytesIO()
+        np.savez_compressed(buf, image=img.astype(np.float32), wall_s=t, runs=n, date=date)
+        atomic_write_bytes(path, buf.getvalue())
+        img = img.astype(np.float32).astype(np.float64)  # as a later run reads it back
+    return img, t, n, date
+
+
 def compare(ref_srgb, test_srgb) -> dict:
     mean, p95, err = flip_stats(ref_srgb, test_srgb)
     return {"flip": mean, "flip_p95": p95, "ssim": ssim(ref_srgb, test_srgb), "err": err}
@@ -323,8 +378,9 @@ def measure_preset(name, scene, state, cfg, reference) -> dict:
     scene, p = framed(scene, state, w, h)
     paper, t_paper, n_paper = timed(lambda: render(scene, state, width=w, height=h, samples=cfg["samples"]),
                                     cfg["repeats"], cfg["budget_s"])
-    ref, t_ref, n_ref = timed(lambda: call_reference(reference, scene, state, w, h, cfg["ref_samples"],
-                                                     cfg["max_depth"]), cfg["repeats"], cfg["budget_s"])
+    ref, t_ref, n_ref, ref_date = cached_reference(cfg.get("ref_cache"), reference, scene, state, w, h,
+                                                   cfg["ref_samples"], cfg["max_depth"], 0, cfg["repeats"],
+                                                   cfg["budget_s"])
     budget = min(t_paper, t_ref / 10.0)
     spp = cfg.get("path_samples") or path_samples(scene, state, w, h, budget)
 
@@ -344,7 +400,7 @@ def measure_preset(name, scene, state, cfg, reference) -> dict:
            "tonemap": p.tonemap, "camera": p.camera, "exposure": stops, "samples": cfg["samples"],
            "ref_samples": cfg["ref_samples"], "path_samples": spp, "budget_s": budget,
            "paper_s": t_paper, "paper_runs": n_paper, "path_s": t_path, "path_runs": n_path,
-           "ref_s": t_ref, "ref_runs": n_ref, "scene": scene, "ref_srgb": ref_s,
+           "ref_s": t_ref, "ref_runs": n_ref, "ref_date": ref_date, "scene": scene, "ref_srgb": ref_s,
            "paper_srgb": to_srgb(paper * gain, p.tonemap), "path_srgb": to_srgb(path * gain, p.tonemap)}
     for mode in ("paper", "path"):
         row.update({f"{mode}_{k}": v for k, v in compare(ref_s, row[f"{mode}_srgb"]).items()})
@@ -367,9 +423,8 @@ def spp_sweep(row, state, cfg, reference) -> list[dict]:
             r = compare(row["ref_srgb"], to_srgb(img * gain, kind))
             out.append({"preset": row["preset"], "what": f"foamlab {mode}", "samples": spp, "wall_s": t,
                         "runs": n, **r})
-    t0 = time.perf_counter()
-    other = call_reference(reference, scene, state, w, h, cfg["ref_samples"], cfg["max_depth"], seed=1)
-    t = time.perf_counter() - t0
+    other, t, _n, _date = cached_reference(cfg.get("ref_cache"), reference, scene, state, w, h,
+                                           cfg["ref_samples"], cfg["max_depth"], 1, 1, 0.0)
     other_s = to_srgb(other * gain, kind)
     r = compare(row["ref_srgb"], other_s)
     same = bool(np.array_equal(other_s, row["ref_srgb"]))
@@ -459,7 +514,11 @@ def header(cfg, info) -> str:
             f"- wall times: median of up to {cfg['repeats']} warm renders (one small render of each "
             f"renderer first compiles foamlab's kernels and loads Mitsuba; no new repeat once "
             f"{cfg['budget_s']:g} s are spent), including each renderer's scene setup\n"
-            f"- FLIP: `flip-evaluator` {info['flip_version']}, LDR, default 67 pixels per degree, "
+            + (f"- reference images and their wall times from the cache (`--ref-cache`), rendered "
+               f"{', '.join(sorted(set(info['ref_dates'])))}; the key is the scene, the foam, the "
+               "settings, Mitsuba's version and variant and foamlab's reference and geometry code\n"
+               if info.get("ref_dates") else "")
+            + f"- FLIP: `flip-evaluator` {info['flip_version']}, LDR, default 67 pixels per degree, "
             f"on the tone-mapped sRGB images; SSIM: scikit-image {info['skimage_version']}, "
             "`channel_axis=-1`, `data_range=1.0`, same images\n")
 
@@ -564,6 +623,11 @@ def parse(argv):
     ap.add_argument("--sweep-presets", help="presets of the sweep ('' for none)")
     ap.add_argument("--repeats", type=int, help="timed renders per figure (median)")
     ap.add_argument("--max-depth", type=int, help="the reference's maximum path depth")
+    ap.add_argument("--ref-cache", metavar="DIR",
+                    help="keep the reference's images and times here and reuse them while the scene, "
+                         "foam, settings, Mitsuba and foamlab's reference code are the same (default "
+                         "out/look-cache; --quick: none)")
+    ap.add_argument("--no-ref-cache", action="store_true", help="render every reference afresh")
     a = ap.parse_args(argv)
     cfg = dict(QUICK if a.quick else FULL)
     for key in ("width", "height", "samples", "ref_samples", "path_samples", "repeats", "max_depth"):
@@ -584,6 +648,11 @@ def parse(argv):
     if a.out is not None and not os.path.isdir(a.out):
         raise UsageError(f"--out: folder {a.out} does not exist", PROG)
     out = a.out or (None if a.quick else os.path.join(REPO, "docs"))  # None: a temporary folder
+    if a.no_ref_cache and a.ref_cache:
+        raise UsageError("--ref-cache and --no-ref-cache: choose one", PROG)
+    cfg["ref_cache"] = None if a.no_ref_cache else (a.ref_cache or (None if a.quick else DEFAULT_CACHE))
+    if cfg["ref_cache"] and os.path.exists(cfg["ref_cache"]) and not os.path.isdir(cfg["ref_cache"]):
+        raise UsageError(f"--ref-cache: {cfg['ref_cache']} is not a folder", PROG)
     return a, cfg, out
 
 
@@ -596,6 +665,8 @@ def run(argv: list[str], reference=None) -> int:
         require(("flip_evaluator", "skimage"))
         if reference is None:
             reference = default_reference()
+        elif a.ref_cache is None:
+            cfg["ref_cache"] = None  # a stand-in reference (tests) is cached only where asked
     except UsageError as e:
         print(e.line(), file=sys.stderr)
         return 2
@@ -651,7 +722,8 @@ def _run(a, cfg, out, argv, reference) -> int:
             "machine": machine(), "reference": describe_reference(reference),
             "max_depth": reference_max_depth(reference, cfg["max_depth"]),
             "flip_version": _version("flip-evaluator"), "skimage_version": _version("scikit-image"),
-            "total_s": time.perf_counter() - t_start, "load": (load0[0], os.getloadavg()[0])}
+            "total_s": time.perf_counter() - t_start, "load": (load0[0], os.getloadavg()[0]),
+            "ref_dates": [r["ref_date"] for r in rows] if cfg.get("ref_cache") else []}
     say("")
     say(look_table(rows))
     if sweep:
