@@ -72,7 +72,8 @@ def simulate(argv: list[str]) -> int:
 
 def bench(argv: list[str]) -> int:
     p = Parser(prog="foamlab bench", description="Benchmarks that print tables.", add_help=False)
-    p.add_argument("what", choices=["sim", "render", "app", "accuracy", "soak", "look", "geometry", "path"])
+    p.add_argument("what", choices=["sim", "render", "app", "accuracy", "soak", "look", "geometry", "path",
+                                    "animate"])
     a, rest = p.parse_known_args(argv)
     if a.what == "sim":
         from .bench import sim as mod
@@ -88,6 +89,8 @@ def bench(argv: list[str]) -> int:
         from .bench import geometry as mod
     elif a.what == "path":
         from .bench import path as mod
+    elif a.what == "animate":
+        from .bench import animate as mod
     else:
         from .bench import accuracy as mod
     return mod.run(rest)
@@ -99,16 +102,23 @@ def render(argv: list[str]) -> int:
     return command.run(argv)
 
 
-COMMANDS = {"simulate": simulate, "render": render, "bench": bench}
+def animate(argv: list[str]) -> int:
+    from .animation import command
+
+    return command.run(argv)
+
+
+COMMANDS = {"simulate": simulate, "render": render, "animate": animate, "bench": bench}
 
 
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     if not argv or argv[0] in ("-h", "--help"):
-        print("usage: python -m foamlab {simulate,render,bench} ...\n"
+        print("usage: python -m foamlab {simulate,render,animate,bench} ...\n"
               "  simulate PRESET --seconds S [--accuracy LEVEL] [--out FILE.npz]\n"
               "  render PRESET [--state FILE.npz --frame K | --seconds S] --out IMAGE.png [--reference]\n"
-              "  bench {sim,render,app,accuracy,soak,look,geometry,path} [--quick]")
+              "  animate PRESET --seconds S --out FILE.mp4 [--fps F] [--workers N | --scheduler ADDR] [--gif]\n"
+              "  bench {sim,render,app,accuracy,soak,look,geometry,path,animate} [--quick]")
         return 0 if argv else 2
     cmd = COMMANDS.get(argv[0])
     try:

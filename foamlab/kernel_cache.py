@@ -9,7 +9,8 @@ an editable checkout where one file is edited is not, and would render or simula
 kernels until the caller's file is touched too.
 
 :func:`invalidate_stale` fixes that: it fingerprints every ``.py`` file of the package (relative
-path, size, modification time) and, when the fingerprint differs from the one stored beside the
+path, size, modification time; only the files that mention numba, the kernel modules) and, when
+the fingerprint differs from the one stored beside the
 cache, deletes the package's cached kernels (``*.nbi`` index and ``*.nbc`` code files) so each is
 compiled afresh once. They are where numba puts them: in each source folder's ``__pycache__``, or,
 where ``NUMBA_CACHE_DIR`` is set, in its ``<folder name>_<sha1 of the folder's absolute path>``
@@ -29,14 +30,25 @@ STAMP = "foamlab-kernels.stamp"
 _done: set[str] = set()
 
 
+def _kernel_file(path: str) -> bool:
+    """A file that compiles or imports kernels: it mentions numba (a kernel module; constants that
+    kernels read are defined in kernel modules too)."""
+    try:
+        with open(path, "rb") as f:
+            return b"numba" in f.read()
+    except OSError:
+        return True
+
+
 def fingerprint(root: str) -> str:
-    """A digest of (relative path, size, mtime in ns) of every ``.py`` file under ``root``."""
+    """A digest of (relative path, size, mtime in ns) of every kernel ``.py`` file under ``root``
+    (one that mentions numba: editing the command line or the docs keeps the compiled kernels)."""
     h = hashlib.sha256()
     for d, dirs, files in os.walk(root):
         dirs[:] = sorted(x for x in dirs if x != "__pycache__" and not x.startswith("."))
         for f in sorted(files):
-            if f.endswith(".py"):
-                p = os.path.join(d, f)
+            p = os.path.join(d, f)
+            if f.endswith(".py") and _kernel_file(p):
                 st = os.stat(p)
                 h.update(f"{os.path.relpath(p, root)}\0{st.st_size}\0{st.st_mtime_ns}\n".encode())
     return h.hexdigest()

@@ -128,10 +128,8 @@ def to_srgb8(image, tonemap_kind: str = "aces", exposure=0.0) -> np.ndarray:
     return np.round(linear_to_srgb(y) * 255.0).astype(np.uint8)
 
 
-def save_png(path, image, metadata=None, tonemap_kind: str = "aces") -> None:
-    """Write ``image`` (uint8 sRGB, or linear floats converted with :func:`to_srgb8`) as a PNG with
-    ``metadata`` (JSON-able: the scene and the render parameters) in an iTXt chunk named
-    ``foamlab``; atomic (temporary file in the same folder, then rename)."""
+def png_bytes(image, metadata=None, tonemap_kind: str = "aces") -> bytes:
+    """The PNG file :func:`save_png` writes, as bytes (a render worker sends these back)."""
     from PIL import Image, PngImagePlugin
 
     a = np.asarray(image)
@@ -144,7 +142,14 @@ def save_png(path, image, metadata=None, tonemap_kind: str = "aces") -> None:
         info.add_itxt(PNG_KEY, json.dumps(metadata, default=_json_default), zip=True)
     buf = io.BytesIO()
     Image.fromarray(a, "RGB").save(buf, format="PNG", pnginfo=info)
-    atomic_write_bytes(path, buf.getvalue())
+    return buf.getvalue()
+
+
+def save_png(path, image, metadata=None, tonemap_kind: str = "aces") -> None:
+    """Write ``image`` (uint8 sRGB, or linear floats converted with :func:`to_srgb8`) as a PNG with
+    ``metadata`` (JSON-able: the scene and the render parameters) in an iTXt chunk named
+    ``foamlab``; atomic (temporary file in the same folder, then rename)."""
+    atomic_write_bytes(path, png_bytes(image, metadata, tonemap_kind))
     umask = os.umask(0)
     os.umask(umask)
     os.chmod(path, 0o666 & ~umask)  # the temporary file was private; the image is not
