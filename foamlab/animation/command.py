@@ -29,11 +29,10 @@ import time
 import numpy as np
 
 from ..cliutil import Parser, UsageError
-from .frames import FramePlan, check_fps, frame_count, frame_key
+from .frames import check_fps
 
 PROG = "foamlab animate"
 SCHEDULER_TIMEOUT_S = 10.0  # how long --scheduler waits for the cluster to answer
-MAX_IN_FLIGHT_PER_WORKER = 3  # simulated frames waiting for a worker (bounds the memory they hold)
 
 
 def _parser() -> Parser:
@@ -158,28 +157,9 @@ def _make_farm(a):
 
 
 def _fixed_render(scene, state, a) -> dict:
-    """The render overrides every frame shares: size, samples, mode, the camera resolved on the
-    first frame and an ``auto`` exposure metered on it (a quarter-size render)."""
-    from ..render import render
-    from ..render.image import resolve_exposure
-    from ..render.params import resolve
+    from .clip import fixed_render
 
-    over = {}
-    for k in ("width", "height", "samples", "mode"):
-        v = getattr(a, k)
-        if v is not None:
-            over[k] = v
-    p = resolve(scene, state, overrides=over)
-    over["camera"] = {k: [float(x) for x in v] if isinstance(v, (list, tuple, np.ndarray)) else float(v)
-                      for k, v in p.camera.items()}
-    over.update(width=p.width, height=p.height, samples=p.samples, mode=p.mode)
-    if p.exposure == "auto":
-        w, h = max(8, p.width // 2), max(6, p.height // 2)
-        probe = render(scene, state, params={**over, "width": w, "height": h, "samples": 1, "exposure": 0.0})
-        over["exposure"] = round(float(resolve_exposure(probe, "auto")), 4)
-    else:
-        over["exposure"] = float(p.exposure)
-    return over
+    return fixed_render(scene, state, width=a.width, height=a.height, samples=a.samples, mode=a.mode)
 
 
 def _animate(a, folder) -> int:
@@ -193,33 +173,49 @@ def _animate(a, folder) -> int:
     else:
         start, start_name = scene.initial_state(), "preset"
     # a cluster named by address is reached first: a wrong address is a bad argument, found before any work
-    early = _make_farm(a) if a.scheduler else None
+    farm = _make_farm(a) if a.scheduler else None
     try:
-        return _plan_and_run(a, folder, scene, start, start_name, early)
+        return _plan_and_run(a, folder, scene, start, start_name, farm)
     finally:
-        if early is not None:
-            early.close()
+        if farm is not None:
+            farm.close()
 
 
-def _plan_and_run(a, folder, scene, start, start_name, early) -> int:
+def _plan_and_run(a, folder, scene, start, start_name, farm) -> int:
+    from tqdm import tqdm
+
+    from .clip import FrameFailed, plan_clip, render_frames
+    from .encode import EncoderUnavailable, encode_gif, encode_mp4
+
     fps = check_fps(a.fps if a.fps is not None else scene.frame_rate)
-    n = frame_count(a.seconds, fps)
-    os.makedirs(folder, exist_ok=True)
-    plan = FramePlan(folder, float(start.time), fps, n)
     render = _fixed_render(scene, start, a)
-    scene_dict = scene.to_dict()
-    keys = [frame_key(scene_dict, render, start_name, a.seed, k, plan.time(k)) for k in range(n)]
-    todo = set(plan.missing(keys))
+    plan, keys, todo = plan_clip(scene, start, start_name, a.seed, a.seconds, fps, render, folder)
+    n = plan.count
     _say(a, f"{n} frames at {fps:g} fps ({render['width']}x{render['height']}, {render['samples']} spp, "
             f"{render['mode']} mode, exposure {render['exposure']:+.2f}); {n - len(todo)} already in {folder}, "
             f"{len(todo)} to render")
     t_start = time.perf_counter()
     if todo:
-        status = _simulate_and_render(a, scene, start, plan, keys, todo, render, start_name, fps, early)
-        if status:
-            return status
-    from .encode import EncoderUnavailable, encode_gif, encode_mp4
-
+        own = farm is None
+        farm = farm or _make_farm(a)
+        _say(a, f"rendering on {farm.kind}")
+        bars = [tqdm(total=max(todo) + 1, desc="simulated", unit="frame", file=sys.stderr, disable=a.quiet,
+                     position=0, dynamic_ncols=True),
+                tqdm(total=len(todo), desc="rendered ", unit="frame", file=sys.stderr, disable=a.quiet,
+                     position=1, dynamic_ncols=True)]
+        try:
+            render_frames(scene, start, start_name, a.seed, plan, keys, todo, render, farm,
+                          on_simulated=lambda k: bars[0].update(1), on_rendered=lambda k: bars[1].update(1))
+        except FrameFailed as e:
+            for b in bars:
+                b.close()
+            print(f"{PROG}: error: {e}", file=sys.stderr)
+            return 1
+        finally:
+            for b in bars:
+                b.close()
+            if own:
+                farm.close()
     try:
         m = encode_mp4(plan.paths(), a.out, fps)
         gif = None
@@ -235,66 +231,3 @@ def _plan_and_run(a, folder, scene, start, start_name, early) -> int:
     _say(a, f"wrote {a.out} ({m} frames, {m / fps:.2f} s)" + (f" and {gif}" if gif else "")
             + f"; {time.perf_counter() - t_start:.1f} s")
     return 0
-
-
-def _simulate_and_render(a, scene, start, plan, keys, todo, render, start_name, fps, farm=None) -> int:
-    from tqdm import tqdm
-
-    from ..sim.simulator import Simulator
-    from ..state import atomic_write_bytes
-    from .farm import FrameJob
-
-    farm = farm or _make_farm(a)
-    _say(a, f"rendering on {farm.kind}")
-    scene_json = scene.to_json()
-    last = max(todo)
-    bars = [tqdm(total=last + 1, desc="simulated", unit="frame", file=sys.stderr, disable=a.quiet,
-                 position=0, dynamic_ncols=True),
-            tqdm(total=len(todo), desc="rendered ", unit="frame", file=sys.stderr, disable=a.quiet,
-                 position=1, dynamic_ncols=True)]
-    failed = []
-
-    def take(results):
-        for job, res, err in results:
-            if err is not None:
-                failed.append((job.k, err))
-                continue
-            atomic_write_bytes(plan.path(job.k), res["png"])
-            _public(plan.path(job.k))
-            bars[1].update(1)
-
-    try:
-        sim = Simulator(scene, seed=a.seed, state=start)
-        limit = MAX_IN_FLIGHT_PER_WORKER * farm.workers
-        for k in range(last + 1):
-            if k > 0:
-                sim.advance(plan.time(k) - sim.time)
-            bars[0].update(1)
-            if k in todo:
-                st = sim.state
-                farm.submit(FrameJob(k, keys[k], scene_json, st.positions, st.radii, st.ids, plan.time(k), render,
-                                     meta={"frame": k, "fps": fps, "start": start_name, "seed": a.seed,
-                                           "frames": plan.count}))
-            take(farm.collect(block=False))
-            while farm.pending >= limit and not failed:
-                take(farm.collect(block=True))
-            if failed:
-                break
-        while farm.pending and not failed:
-            take(farm.collect(block=True))
-    finally:
-        for b in bars:
-            b.close()
-        farm.close()
-    if failed:
-        k, err = min(failed, key=lambda x: x[0])
-        print(f"{PROG}: error: frame {k} failed: {type(err).__name__}: {err}; the finished frames are kept "
-              f"in {plan.folder}", file=sys.stderr)
-        return 1
-    return 0
-
-
-def _public(path) -> None:
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(path, 0o666 & ~umask)

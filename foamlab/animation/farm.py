@@ -177,6 +177,16 @@ class DaskFarm:
                 out.append((job, None, e))
         return out
 
+    def run_all(self, fn, jobs) -> list:
+        """``[fn(*job, threads=...) for job in jobs]`` on the workers, in order (for independent
+        runs such as ``bench accuracy``'s settings); the first error is raised here."""
+        futs = [self.client.submit(fn, *job, threads=self.threads, pure=False, retries=0) for job in jobs]
+        try:
+            return self.client.gather(futs)
+        finally:
+            for f in futs:
+                f.release()
+
     def close(self) -> None:
         for _, fut in list(self._futures.values()):
             fut.cancel()

@@ -215,7 +215,45 @@ def pareto(rows, xkey="wall_s", ykey="rms_err"):
 
 # -------------------------------------------------------------------------------- studies
 
-def sim_study(cfg, say):
+_WARMED: set = set()  # scenes whose kernels this process has compiled (a Dask worker's, too)
+
+
+def setting_row(name, scene_json, method, label, acc, T, repeats, ref_arrays, ref_phys, threads=None):
+    """One row of the simulation study: ``acc`` run ``repeats`` times for ``T`` seconds on the
+    scene, timed and measured against the reference's state (``ref_arrays``: positions, radii, ids,
+    time) and physical figures. Runs here or on a Dask worker (``bench accuracy --workers`` or
+    ``--scheduler``); ``threads``: numba's threads for it."""
+    from ..state import FoamState
+
+    if threads:
+        import numba
+
+        numba.set_num_threads(max(1, min(int(threads), numba.config.NUMBA_NUM_THREADS)))
+    scene = Scene.from_json(scene_json)
+    if name not in _WARMED:
+        warm_up(scene)
+        _WARMED.add(name)
+    ref_state = FoamState(ref_arrays[0], ref_arrays[1], None, ref_arrays[2], ref_arrays[3])
+    wall, sim = measure(scene, acc, T, repeats)
+    row = {"scene": name, "method": method, "setting": label, "seconds": T, "wall_s": wall}
+    if sim is None:
+        row.update(steps=0, rejected=0, mean_step=math.nan, rms_err=math.inf,
+                   residual=math.nan, overlap=math.nan, contacts=math.nan,
+                   d_overlap=math.nan, d_contacts=math.nan, failed=True)
+    else:
+        ph = physical(scene, sim)
+        st = sim.stats
+        row.update(steps=st["steps"], rejected=st["rejected_steps"],
+                   mean_step=T / max(st["steps"], 1), rms_err=rms_error(sim.state, ref_state),
+                   residual=ph["residual"], overlap=ph["overlap"], contacts=ph["contacts"],
+                   d_overlap=abs(ph["overlap"] - ref_phys["overlap"]),
+                   d_contacts=abs(ph["contacts"] - ref_phys["contacts"]), failed=False)
+    return row
+
+
+def sim_study(cfg, say, farm=None):
+    """The simulation study; ``farm`` (foamlab.animation.farm.DaskFarm) runs the settings of each
+    scene in parallel on its workers, the reference runs stay in this process."""
     from .. import Simulator  # noqa: F401  (import errors surface before the long work)
 
     results, refs = [], {}
@@ -233,23 +271,15 @@ def sim_study(cfg, say):
         say(f"  {name}: N = {refs[name]['n']}, reference rk45 tol {cfg['ref_tol']:g}: "
             f"{ref_w:.1f} s, {ref.stats['steps']} steps ({ref.stats['rejected_steps']} rejected); "
             f"tol {cfg['check_tol']:g} differs by {refs[name]['check_err']:.2g} r")
-        for method, label, acc in settings(cfg):
-            wall, sim = measure(scene, acc, T, cfg["repeats"])
-            row = {"scene": name, "method": method, "setting": label, "seconds": T,
-                   "wall_s": wall}
-            if sim is None:
-                row.update(steps=0, rejected=0, mean_step=math.nan, rms_err=math.inf,
-                           residual=math.nan, overlap=math.nan, contacts=math.nan,
-                           d_overlap=math.nan, d_contacts=math.nan, failed=True)
-            else:
-                ph = physical(scene, sim)
-                st = sim.stats
-                row.update(steps=st["steps"], rejected=st["rejected_steps"],
-                           mean_step=T / max(st["steps"], 1), rms_err=rms_error(sim.state, ref.state),
-                           residual=ph["residual"], overlap=ph["overlap"], contacts=ph["contacts"],
-                           d_overlap=abs(ph["overlap"] - ref_phys["overlap"]),
-                           d_contacts=abs(ph["contacts"] - ref_phys["contacts"]), failed=False)
-            results.append(row)
+        rs = ref.state
+        ref_arrays = (rs.positions, rs.radii, rs.ids, rs.time)
+        _WARMED.add(name)
+        jobs = [(name, scene.to_json(), method, label, acc, T, cfg["repeats"], ref_arrays, ref_phys)
+                for method, label, acc in settings(cfg)]
+        if farm is None:
+            results += [setting_row(*j) for j in jobs]
+        else:
+            results += farm.run_all(setting_row, jobs)
         say(f"  {name}: {len(settings(cfg))} settings in {time.perf_counter() - t0:.0f} s")
     return results, refs
 
@@ -527,7 +557,15 @@ def _parse(argv):
     ap.add_argument("--out", default=os.path.join(REPO, "docs"),
                     help="folder for accuracy.csv, accuracy.md and img/ (default docs/)")
     ap.add_argument("--no-render", action="store_true", help="skip the render study")
+    where = ap.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=int, metavar="N",
+                       help="run the simulation study's settings on a local Dask cluster of N worker "
+                            "processes (the farm extra; each gets cores / N threads)")
+    where.add_argument("--scheduler", metavar="tcp://HOST:PORT",
+                       help="run them on this Dask cluster")
     a = ap.parse_args(argv)
+    if a.workers is not None and a.workers < 1:
+        raise UsageError(f"--workers: must be a positive integer, got {a.workers}", "foamlab bench accuracy")
     if not os.path.isdir(a.out):
         raise UsageError(f"--out: folder {a.out} does not exist", "foamlab bench accuracy")
     return a
@@ -547,7 +585,22 @@ def run(argv: list[str]) -> int:
     say(f"foamlab bench accuracy{' --quick' if a.quick else ''}: load average at start "
         f"{load0[0]:.2f}, {os.cpu_count()} CPUs; {cfg['seconds']:g} s simulated per run, "
         f"{cfg['repeats']} repeat(s)")
-    results, refs = sim_study(cfg, say)
+    farm = None
+    if a.workers or a.scheduler:
+        from ..animation.farm import DaskFarm, FarmUnavailable
+
+        try:
+            farm = DaskFarm(workers=a.workers, address=a.scheduler)
+        except FarmUnavailable as e:
+            print(f"foamlab bench accuracy: {'--scheduler: ' if a.scheduler else ''}{e}", file=sys.stderr)
+            return 2
+        say(f"simulation study's settings on {farm.kind}: each run's wall time is that worker's, with "
+            f"{farm.threads or 'its own'} numba thread(s); compare the rows of one run")
+    try:
+        results, refs = sim_study(cfg, say, farm)
+    finally:
+        if farm is not None:
+            farm.close()
     orders = {}
     for name in refs:
         rows = [r for r in results if r["scene"] == name]

@@ -179,7 +179,7 @@ def overhead(scene, render_over, cfg) -> dict:
 
 
 def _run(a, cfg, out, argv) -> int:
-    from ..animation.command import _fixed_render
+    from ..animation.clip import fixed_render
     from ..animation.frames import frame_count
     from ..render import render
     from ..scene import Scene
@@ -191,10 +191,8 @@ def _run(a, cfg, out, argv) -> int:
     scene = Scene.load(preset)
     n = frame_count(cfg["seconds"], cfg["fps"])
 
-    class A:  # the render settings animate would fix
-        width, height, samples, mode = cfg["width"], cfg["height"], cfg["samples"], "paper"
-
-    over = _fixed_render(scene, scene.initial_state(), A)
+    over = fixed_render(scene, scene.initial_state(), width=cfg["width"], height=cfg["height"],
+                        samples=cfg["samples"], mode="paper")
     render(scene, scene.initial_state(), params={**over, "width": 16, "height": 12})  # kernels warm
     from .. import Simulator
 
