@@ -9,7 +9,7 @@ an editable checkout where one file is edited is not, and would render or simula
 kernels until the caller's file is touched too.
 
 :func:`invalidate_stale` fixes that: it fingerprints every ``.py`` file of the package (relative
-path, size, modification time; only the files that mention numba, the kernel modules) and, when
+path, size, modification time; only the modules that define kernels) and, when
 the fingerprint differs from the one stored beside the
 cache, deletes the package's cached kernels (``*.nbi`` index and ``*.nbc`` code files) so each is
 compiled afresh once. They are where numba puts them: in each source folder's ``__pycache__``, or,
@@ -30,19 +30,23 @@ STAMP = "foamlab-kernels.stamp"
 _done: set[str] = set()
 
 
+KERNEL_MARKS = (b"@njit", b"njit(", b"@numba.", b"@kernel")  # kernel definitions (sim/_jit.py's kernel too)
+
+
 def _kernel_file(path: str) -> bool:
-    """A file that compiles or imports kernels: it mentions numba (a kernel module; constants that
-    kernels read are defined in kernel modules too)."""
+    """A module that defines compiled kernels (one of :data:`KERNEL_MARKS` in its text); the
+    constants kernels read live in such modules too. Editing the command line, the viewer or the
+    docs keeps the compiled kernels."""
     try:
         with open(path, "rb") as f:
-            return b"numba" in f.read()
+            text = f.read()
     except OSError:
         return True
+    return any(m in text for m in KERNEL_MARKS)
 
 
 def fingerprint(root: str) -> str:
-    """A digest of (relative path, size, mtime in ns) of every kernel ``.py`` file under ``root``
-    (one that mentions numba: editing the command line or the docs keeps the compiled kernels)."""
+    """A digest of (relative path, size, mtime in ns) of every kernel module under ``root``."""
     h = hashlib.sha256()
     for d, dirs, files in os.walk(root):
         dirs[:] = sorted(x for x in dirs if x != "__pycache__" and not x.startswith("."))

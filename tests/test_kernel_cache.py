@@ -64,7 +64,7 @@ def test_unchanged_sources_keep_their_cache(tmp_path, monkeypatch):
     monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)
     pkg = tmp_path / "p"
     (pkg / "__pycache__").mkdir(parents=True)
-    (pkg / "a.py").write_text("import numba\nx = 1\n")
+    (pkg / "a.py").write_text("from numba import njit\nf = njit(lambda: 1)\n")
     invalidate_stale(str(pkg))
     kept = pkg / "__pycache__" / "a.f-1.py311.nbi"
     kept.write_text("index")
@@ -72,10 +72,10 @@ def test_unchanged_sources_keep_their_cache(tmp_path, monkeypatch):
 
     kernel_cache._done.clear()  # a new process
     assert invalidate_stale(str(pkg)) == 0 and kept.exists()
-    (pkg / "b.py").write_text("y = 1  # no kernels: the cache stays\n")
+    (pkg / "b.py").write_text("import numba  # no kernels defined: the cache stays\n")
     kernel_cache._done.clear()
     assert invalidate_stale(str(pkg)) == 0 and kept.exists()
-    (pkg / "a.py").write_text("import numba\nx = 22\n")
+    (pkg / "a.py").write_text("from numba import njit\nf = njit(lambda: 22)\n")
     kernel_cache._done.clear()
     assert invalidate_stale(str(pkg)) == 1 and not kept.exists()
     with open(stamp_path(str(pkg))) as f:
@@ -83,12 +83,12 @@ def test_unchanged_sources_keep_their_cache(tmp_path, monkeypatch):
 
 
 def test_fingerprint_ignores_caches_and_sees_new_files(tmp_path):
-    (tmp_path / "a.py").write_text("import numba\n")
+    (tmp_path / "a.py").write_text("@njit\ndef f(): pass\n")
     a = fingerprint(str(tmp_path))
     (tmp_path / "__pycache__").mkdir()
     (tmp_path / "__pycache__" / "a.nbi").write_text("")
     assert fingerprint(str(tmp_path)) == a
-    (tmp_path / "b.py").write_text("from numba import njit\n")
+    (tmp_path / "b.py").write_text("@njit\ndef g(): pass\n")
     assert fingerprint(str(tmp_path)) != a
     os.remove(tmp_path / "b.py")
     assert fingerprint(str(tmp_path)) == a

@@ -102,6 +102,9 @@ class InProcessFarm:
         out, self._done = self._done, []
         return out
 
+    def reset(self) -> None:
+        self._done = []
+
     def close(self) -> None:
         pass
 
@@ -176,6 +179,16 @@ class DaskFarm:
             except Exception as e:  # noqa: BLE001  (the frame's own error, or KilledWorker)
                 out.append((job, None, e))
         return out
+
+    def reset(self) -> None:
+        """Forget the jobs still pending (cancelled on the cluster): after a cancelled or failed
+        clip, so the farm can serve the next one."""
+        from distributed import as_completed
+
+        for _, fut in list(self._futures.values()):
+            fut.cancel()
+        self._futures.clear()
+        self._ready = as_completed()
 
     def run_all(self, fn, jobs) -> list:
         """``[fn(*job, threads=...) for job in jobs]`` on the workers, in order (for independent

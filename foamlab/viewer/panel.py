@@ -15,6 +15,8 @@ import numpy as np
 ACCURACY_LEVELS = ("draft", "balanced", "accurate")
 COLOR_MODES = ("size", "speed")
 RENDER_LIMITS = {"width": (16, 4096), "height": (16, 4096), "samples": (1, 1024)}
+RECORD_LIMITS = {"seconds": (0.04, 60.0), "fps": (1.0, 120.0), "width": (16, 1920), "height": (16, 1080),
+                 "samples": (1, 64)}
 
 
 # ------------------------------------------------------------------------------ slider ranges
@@ -230,6 +232,40 @@ class Panel:
             @self.snapshot.on_click
             def _(event):
                 lab.save_snapshot(event.client)
+
+        # --------------------------------------------------------------------------- record
+        with gui.add_folder("Record a clip", expand_by_default=False):
+            self.record_fields = {}
+            record_defaults = {"seconds": 4.0, "fps": float(scene.frame_rate),
+                               "width": min(int(render_defaults["width"]), 800),
+                               "height": min(int(render_defaults["height"]), 630), "samples": 1}
+            for key in ("seconds", "fps", "width", "height", "samples"):
+                lo, hi = RECORD_LIMITS[key]
+                step = 1 if key in ("width", "height", "samples") else 0.01
+                h = gui.add_number({"fps": "FPS"}.get(key, key.capitalize()),
+                                   initial_value=min(max(record_defaults[key], lo), hi), min=lo, max=hi,
+                                   step=step)
+                self.record_fields[key] = h
+            self.record_button = gui.add_button("Record", hint="Simulate a clip from the current foam and "
+                                                "render every frame from your camera; the live view keeps "
+                                                "running")
+            self.record_cancel = gui.add_button("Cancel recording", disabled=True)
+            self.record_progress = gui.add_progress_bar(0.0, visible=False)
+            self.record_info = gui.add_markdown("")
+            self.record_player = gui.add_html("", visible=False)
+            self.record_download = gui.add_button("Download video", disabled=True)
+
+            @self.record_button.on_click
+            def _(event):
+                lab.request_record(event.client)
+
+            @self.record_cancel.on_click
+            def _(event):
+                lab.cancel_record()
+
+            @self.record_download.on_click
+            def _(event):
+                lab.download_record(event.client)
 
     # ---------------------------------------------------------------- writes (UI thread only)
     def show_scene(self, scene) -> None:

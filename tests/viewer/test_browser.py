@@ -67,6 +67,14 @@ def test_browser_slider_render_and_tabs(make_lab):
             assert lab.render_result is not None
             sent = lab.frames_sent
             wait_until(lambda: lab.frames_sent > sent, what="frames after the render")
+
+            # Record a short clip from the panel; the video plays in the panel.
+            for key, v in {"seconds": 0.08, "width": 32, "height": 24, "samples": 1}.items():
+                lab.panel.record_fields[key].value = v
+            page.get_by_text("Record a clip").click()
+            page.get_by_role("button", name="Record", exact=True).click()
+            page.locator("video[src^='data:video/mp4']").first.wait_for(timeout=180_000)
+            assert lab.record_result is not None and lab.record_result.frames == 2
         finally:
             ctx.close()
     assert lab.sim.alive and lab.wait_for_frame(lab.wait_for_frame().seq, timeout=30) is not None

@@ -229,3 +229,48 @@ def test_first_browser_sees_the_scene_from_its_start(make_lab):
     lab._client_connected(None)  # a second tab does not restart the scene
     wait_until(lambda: lab.wait_for_frame().state.time > 0.3, what="the foam to run on")
     assert lab.wait_for_frame().generation == 1
+
+
+# ------------------------------------------------------------------------------- record
+
+def _small_record(lab, **values):
+    for key, v in values.items():
+        lab.panel.record_fields[key].value = v
+
+
+def test_record_makes_a_clip_beside_the_live_view(make_lab, tmp_path):
+    from foamlab.animation.encode import count_video_frames
+
+    lab = make_lab()
+    lab.wait_for_frame()
+    _small_record(lab, seconds=0.12, fps=25.0, width=32, height=24, samples=1)
+    seq = lab.wait_for_frame().seq
+    lab.panel.record_button.value = True
+    wait_until(lambda: lab.recording or lab.record_result is not None, what="the recording to start")
+    assert lab.wait_for_frame(seq, timeout=120) is not None  # the live simulation goes on meanwhile
+    wait_until(lambda: lab.record_result is not None, timeout=180, what="the clip")
+    clip = lab.record_result
+    assert clip.video.startswith(str(tmp_path / "snapshots")) and clip.video.endswith(".mp4")
+    assert count_video_frames(clip.video) == 3
+    wait_until(lambda: lab.panel.record_player.visible, what="the player in the panel")
+    assert "data:video/mp4;base64," in lab.panel.record_player.content
+    assert not lab.panel.record_download.disabled and not lab.panel.record_button.disabled
+    assert "Recorded 3 frames" in lab.panel.record_info.content
+
+
+def test_record_refuses_bad_values_and_can_be_cancelled(make_lab):
+    lab = make_lab()
+    lab.wait_for_frame()
+    assert not lab.request_record(seconds=0)
+    assert "record seconds" in lab.messages[-1][1]
+    assert not lab.request_record(width=20.5)
+    assert "record width" in lab.messages[-1][1]
+    assert lab.request_record(seconds=20.0, fps=25.0, width=48, height=32, samples=4)
+    assert not lab.request_record()  # one at a time
+    wait_until(lambda: lab.panel.record_progress.value > 0, timeout=120, what="a first frame")
+    lab.panel.record_cancel.value = True
+    wait_until(lambda: not lab.recording and "cancelled" in lab.panel.record_info.content, timeout=60,
+               what="the cancel")
+    assert lab.record_result is None
+    assert lab.request_record(seconds=0.04, fps=25.0, width=32, height=24, samples=1)  # the next one works
+    wait_until(lambda: lab.record_result is not None, timeout=120, what="the next clip")
