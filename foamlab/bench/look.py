@@ -108,7 +108,12 @@ def describe_reference(fn) -> str:
         try:
             import mitsuba as mi
 
-            return f"Mitsuba {mi.__version__}, variant {mi.variant()}"
+            variant = mi.variant()
+            if variant is None:  # none set yet: the one the reference will choose (a stable cache key)
+                from ..reference import choose_variant
+
+                variant = choose_variant()
+            return f"Mitsuba {mi.__version__}, variant {variant}"
         except Exception:  # noqa: BLE001 - a description only
             return "foamlab.reference (Mitsuba)"
     return f"stand-in {getattr(fn, '__name__', type(fn).__name__)} (not Mitsuba)"
