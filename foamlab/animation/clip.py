@@ -112,6 +112,13 @@ def render_frames(scene, start, start_name, seed, plan, keys, todo, render, farm
 
     sim = Simulator(scene, seed=seed, state=start)
     limit = MAX_IN_FLIGHT_PER_WORKER * farm.workers
+    if getattr(farm, "local", False):
+        # the workers render on this machine's cores: the simulation (a few per cent of the work) takes
+        # one thread, so that its threads do not spin on the cores the renders need (numba's count is
+        # per thread: the caller's other threads keep theirs)
+        import numba
+
+        numba.set_num_threads(1)
     for k in range(last + 1):
         check()
         if k > 0:

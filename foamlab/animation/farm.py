@@ -129,6 +129,7 @@ class DaskFarm:
         self._cluster = None
         self._futures: dict = {}
         self.threads = None
+        self.local = address is None  # the workers share this machine's cores
         try:
             if address:
                 self.kind = f"the Dask scheduler at {address}"
