@@ -279,18 +279,6 @@ def cos_power(theta, n):
     return c ** n
 
 
-@njit(cache=True, _nrt=False)
-def cone_cos_power(cv, sv, cl, n):
-    """``cos^n(theta)`` of :func:`plateau_theta` without its arc cosines: with ``cv = v . d``,
-    ``sv = sqrt(1 - cv^2)`` and ``cl = l . d``, ``cos theta = cos(acos cv - acos cl) = cv cl + sv sl``;
-    0 where ``cos theta <= 0``."""
-    cl = min(max(cl, -1.0), 1.0)
-    c = cv * cl + sv * math.sqrt(1.0 - cl * cl)
-    if c <= 0.0:
-        return 0.0
-    return c ** n
-
-
 # --------------------------------------------------------------------------- local shading
 
 @njit(cache=True, _nrt=False)
@@ -379,11 +367,12 @@ def _plateau(px, py, pz, ddx, ddy, ddz, dx, dy, dz, lights, prm):
     cr = 0.0
     cg = 0.0
     cb = 0.0
-    cv = min(max(-(dx * ddx + dy * ddy + dz * ddz), -1.0), 1.0)
-    sv = math.sqrt(1.0 - cv * cv)
+    # plateau_theta's arc cosine of the view direction, once for all lights (the same numbers)
+    a_v = math.acos(min(max(-dx * ddx + -dy * ddy + -dz * ddz, -1.0), 1.0))
     for k in range(len(light_kind)):
         lx, ly, lz, dist = light_travel(light_kind, light_vec, k, px, py, pz)
-        w = diff + cone_cos_power(cv, sv, lx * ddx + ly * ddy + lz * ddz, n)
+        a_l = math.acos(min(max(lx * ddx + ly * ddy + lz * ddz, -1.0), 1.0))
+        w = diff + cos_power(abs(a_v - a_l), n)
         cr += w * light_rgb[k, 0]
         cg += w * light_rgb[k, 1]
         cb += w * light_rgb[k, 2]
