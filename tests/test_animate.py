@@ -50,8 +50,12 @@ def animate(*argv):
 
 @needs_dask
 def test_local_cluster_renders_every_frame_and_a_rerun_only_what_is_missing(tiny, tmp_path, capsys):
+    import numba
+
     out = tmp_path / "clip.mp4"
+    threads = numba.get_num_threads()
     assert animate(tiny, "--seconds", 0.24, "--out", out, "--workers", 2, "--gif") == 0
+    assert numba.get_num_threads() == threads  # the simulation's one thread given back
     err = capsys.readouterr().err
     assert "a local Dask cluster of 2 worker processes" in err
     folder = tmp_path / "clip_frames"

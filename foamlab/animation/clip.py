@@ -86,9 +86,7 @@ def render_frames(scene, start, start_name, seed, plan, keys, todo, render, farm
     """Simulate up to the last frame in ``todo`` and render those frames on ``farm``, each PNG
     written as it arrives. Raises :class:`FrameFailed` (the lowest failed frame) or
     :class:`ClipCancelled`; the farm is left open (the caller closes it)."""
-    from ..sim.simulator import Simulator
     from ..state import atomic_write_bytes
-    from .farm import FrameJob
 
     if not todo:
         return
@@ -110,15 +108,31 @@ def render_frames(scene, start, start_name, seed, plan, keys, todo, render, farm
         if cancel is not None and cancel.is_set():
             raise ClipCancelled("recording cancelled")
 
-    sim = Simulator(scene, seed=seed, state=start)
-    limit = MAX_IN_FLIGHT_PER_WORKER * farm.workers
+    import numba
+
+    threads = numba.get_num_threads()
     if getattr(farm, "local", False):
         # the workers render on this machine's cores: the simulation (a few per cent of the work) takes
         # one thread, so that its threads do not spin on the cores the renders need (numba's count is
-        # per thread: the caller's other threads keep theirs)
-        import numba
-
+        # per thread, and the caller's is given back at the end)
         numba.set_num_threads(1)
+    try:
+        _simulate_and_send(scene, start, start_name, seed, plan, keys, todo, render, farm, scene_json, last,
+                           failed, take, check, on_simulated)
+    finally:
+        numba.set_num_threads(threads)
+    if failed:
+        k, err = min(failed, key=lambda x: x[0])
+        raise FrameFailed(k, err, plan.folder)
+
+
+def _simulate_and_send(scene, start, start_name, seed, plan, keys, todo, render, farm, scene_json, last,
+                       failed, take, check, on_simulated):
+    from ..sim.simulator import Simulator
+    from .farm import FrameJob
+
+    sim = Simulator(scene, seed=seed, state=start)
+    limit = MAX_IN_FLIGHT_PER_WORKER * farm.workers
     for k in range(last + 1):
         check()
         if k > 0:
@@ -139,9 +153,6 @@ def render_frames(scene, start, start_name, seed, plan, keys, todo, render, farm
     while farm.pending and not failed:
         check()
         take(farm.collect(block=True))
-    if failed:
-        k, err = min(failed, key=lambda x: x[0])
-        raise FrameFailed(k, err, plan.folder)
 
 
 def make_clip(scene, start, *, seconds, fps, render, folder, out, farm, seed=0, start_name="preset",

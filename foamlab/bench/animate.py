@@ -11,9 +11,9 @@ On ``slide-3000`` (4 s at 25 fps, 800x630, 1 spp, paper mode; ``--quick``: ``sli
    cluster of 1 and of 2 worker processes; each wall time from the command's start to its last
    frame written, including the cluster's start (encoding apart, timed once). Frames per second,
    and the ratio to the serial loop.
-3. **Dask's overhead per frame**: the same simulated frames rendered by ``render_job`` in this
-   process and sent through a local cluster of one worker (with every core's threads), all submitted
-   at once: the difference a frame; and the bytes a frame sends (the pickled job) and gets back (the
+3. **Dask's overhead per frame**: each simulated frame rendered by ``render_job`` in this process
+   and then sent through a local cluster of one worker (with every core's threads) and awaited: the
+   median difference of the pairs (pairs, so that the machine's drift cancels); and the bytes a frame sends (the pickled job) and gets back (the
    PNG).
 4. **Scaling on paper**: from these figures, the frame rate with ``W`` workers on a network is at
    most ``min(W / t_render, 1 / t_sim, link / bytes, 1 / t_client)``.
@@ -161,18 +161,21 @@ def overhead(scene, render_over, cfg) -> dict:
         st = sim.state
         jobs.append(FrameJob(k, f"k{k}", scene.to_json(), st.positions, st.radii, st.ids, st.time, render_over))
     render_job(jobs[0])  # warm
-    t0 = time.perf_counter()
-    results = [render_job(j) for j in jobs]
-    t_here = time.perf_counter() - t0
+    here, there, results = [], [], []
     with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None,
                       silence_logs=logging.ERROR) as cluster, Client(cluster) as client:
         client.submit(render_job, jobs[0], pure=False).result()  # the worker's kernels loaded
-        t0 = time.perf_counter()
-        futs = [client.submit(render_job, j, pure=False) for j in jobs]
-        client.gather(futs)
-        t_dask = time.perf_counter() - t0
+        for j in jobs:  # paired, one frame at a time: the machine's drift cancels in each pair
+            t0 = time.perf_counter()
+            results.append(render_job(j))
+            here.append(time.perf_counter() - t0)
+            t0 = time.perf_counter()
+            client.submit(render_job, j, pure=False).result()
+            there.append(time.perf_counter() - t0)
+    t_here, t_dask = sum(here), sum(there)
+    per_frame = statistics.median(b - a for a, b in zip(here, there))
     return {"frames": len(jobs), "here_s": t_here, "dask_s": t_dask,
-            "per_frame_ms": 1e3 * (t_dask - t_here) / len(jobs),
+            "per_frame_ms": 1e3 * per_frame,
             "job_bytes": statistics.median(len(pickle.dumps(j, protocol=5)) for j in jobs),
             "png_bytes": statistics.median(len(r["png"]) for r in results),
             "render_s": t_here / len(jobs)}
@@ -246,8 +249,9 @@ def _run(a, cfg, out, argv) -> int:
     lines += ["", "## Going through Dask\n",
               f"{ov['frames']} simulated frames rendered one after another in this process took "
               f"{ov['here_s']:.2f} s; the same jobs through a local cluster of one worker (all cores' "
-              f"threads), all submitted at once, {ov['dask_s']:.2f} s: **{ov['per_frame_ms']:.0f} ms a "
-              f"frame** of overhead (serialising, the scheduler, sending the PNG back). A frame sends "
+              f"threads), each sent and awaited right after its render here, {ov['dask_s']:.2f} s: "
+              f"**{ov['per_frame_ms']:.0f} ms a frame** of overhead, the median of the pairs (serialising, "
+              f"the scheduler, sending the PNG back). A frame sends "
               f"{ov['job_bytes'] / 1024:.0f} KiB (the pickled job: the scene's JSON and 56 bytes a "
               f"bubble) and gets back {ov['png_bytes'] / 1024:.0f} KiB (the PNG).\n",
               "## How it would scale\n",
