@@ -94,10 +94,12 @@ def test_local_cluster_renders_every_frame_and_a_rerun_only_what_is_missing(tiny
 def test_a_worker_killed_mid_run_still_gives_every_frame(tiny, tmp_path):
     import logging
 
-    from distributed import Client, LocalCluster
+    from distributed import LocalCluster
 
+    # no Client of the test's own: animate's Client is the only one in this process (two clients on
+    # different event loops in one process trip over each other in distributed)
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None,
-                      silence_logs=logging.ERROR) as cluster, Client(cluster) as client:
+                      silence_logs=logging.ERROR) as cluster:
         folder = tmp_path / "clip_frames"
         killed = []
 
@@ -105,8 +107,7 @@ def test_a_worker_killed_mid_run_still_gives_every_frame(tiny, tmp_path):
             deadline = time.time() + 120
             while time.time() < deadline and not (folder.is_dir() and frames_of(folder)):
                 time.sleep(0.05)
-            pids = client.run(os.getpid)
-            pid = sorted(pids.values())[0]
+            pid = sorted(n.process.pid for n in cluster.workers.values())[0]  # the Nanny's worker process
             os.kill(pid, signal.SIGKILL)
             killed.append(pid)
 
