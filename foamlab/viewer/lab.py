@@ -1083,6 +1083,9 @@ def serve(preset=None, *, host: str = "127.0.0.1", port: int = 8080, **options) 
     print(f"foamlab: open {lab.url} in a browser (Ctrl-C to stop)", flush=True)
     stop = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    # Ctrl-C stops the lab even where the parent left SIGINT ignored (a shell's background job, or
+    # a CI runner started with '&'): Python keeps an inherited SIG_IGN and would never see it
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
         while not stop.wait(0.5):
             pass
