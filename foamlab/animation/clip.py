@@ -86,7 +86,11 @@ def render_frames(scene, start, start_name, seed, plan, keys, todo, render, farm
     """Simulate up to the last frame in ``todo`` and render those frames on ``farm``, each PNG
     written as it arrives. Raises :class:`FrameFailed` (the lowest failed frame) or
     :class:`ClipCancelled`; the farm is left open (the caller closes it)."""
+    import numba
+
+    from ..sim.simulator import Simulator
     from ..state import atomic_write_bytes
+    from .farm import FrameJob
 
     if not todo:
         return
@@ -100,15 +104,12 @@ def render_frames(scene, start, start_name, seed, plan, keys, todo, render, farm
                 failed.append((job.k, err))
                 continue
             atomic_write_bytes(plan.path(job.k), res["png"])
-            public(plan.path(job.k))
             if on_rendered:
                 on_rendered(job.k)
 
     def check():
         if cancel is not None and cancel.is_set():
             raise ClipCancelled("recording cancelled")
-
-    import numba
 
     threads = numba.get_num_threads()
     if getattr(farm, "local", False):
@@ -117,8 +118,28 @@ def render_frames(scene, start, start_name, seed, plan, keys, todo, render, farm
         # per thread, and the caller's is given back at the end)
         numba.set_num_threads(1)
     try:
-        _simulate_and_send(scene, start, start_name, seed, plan, keys, todo, render, farm, scene_json, last,
-                           failed, take, check, on_simulated)
+        sim = Simulator(scene, seed=seed, state=start)
+        limit = MAX_IN_FLIGHT_PER_WORKER * farm.workers
+        for k in range(last + 1):
+            check()
+            if k > 0:
+                sim.advance(plan.time(k) - sim.time)
+            if on_simulated:
+                on_simulated(k)
+            if k in todo:
+                st = sim.state
+                farm.submit(FrameJob(k, keys[k], scene_json, st.positions, st.radii, st.ids, plan.time(k), render,
+                                     meta={"frame": k, "fps": plan.fps, "start": start_name, "seed": seed,
+                                           "frames": plan.count}))
+            take(farm.collect(block=False))
+            while farm.pending >= limit and not failed:
+                check()
+                take(farm.collect(block=True))
+            if failed:
+                break
+        while farm.pending and not failed:
+            check()
+            take(farm.collect(block=True))
     finally:
         numba.set_num_threads(threads)
     if failed:
@@ -126,54 +147,26 @@ def render_frames(scene, start, start_name, seed, plan, keys, todo, render, farm
         raise FrameFailed(k, err, plan.folder)
 
 
-def _simulate_and_send(scene, start, start_name, seed, plan, keys, todo, render, farm, scene_json, last,
-                       failed, take, check, on_simulated):
-    from ..sim.simulator import Simulator
-    from .farm import FrameJob
+def encode_clip(plan, out, gif=False) -> tuple[int, str | None]:
+    """The plan's frames as the MP4 ``out`` and with ``gif`` a GIF beside it (same name, ``.gif``):
+    (frames encoded, the GIF's path or None)."""
+    from .encode import encode_gif, encode_mp4
 
-    sim = Simulator(scene, seed=seed, state=start)
-    limit = MAX_IN_FLIGHT_PER_WORKER * farm.workers
-    for k in range(last + 1):
-        check()
-        if k > 0:
-            sim.advance(plan.time(k) - sim.time)
-        if on_simulated:
-            on_simulated(k)
-        if k in todo:
-            st = sim.state
-            farm.submit(FrameJob(k, keys[k], scene_json, st.positions, st.radii, st.ids, plan.time(k), render,
-                                 meta={"frame": k, "fps": plan.fps, "start": start_name, "seed": seed,
-                                       "frames": plan.count}))
-        take(farm.collect(block=False))
-        while farm.pending >= limit and not failed:
-            check()
-            take(farm.collect(block=True))
-        if failed:
-            break
-    while farm.pending and not failed:
-        check()
-        take(farm.collect(block=True))
+    m = encode_mp4(plan.paths(), out, plan.fps)
+    gif_path = None
+    if gif:
+        gif_path = os.path.splitext(out)[0] + ".gif"
+        encode_gif(plan.paths(), gif_path, plan.fps)
+    return m, gif_path
 
 
 def make_clip(scene, start, *, seconds, fps, render, folder, out, farm, seed=0, start_name="preset",
               gif=False, on_simulated=None, on_rendered=None, cancel=None) -> Clip:
     """The whole clip: plan, render what is missing on ``farm``, encode ``out`` (MP4) and with
     ``gif`` a GIF beside it."""
-    from .encode import encode_gif, encode_mp4
-
     t0 = time.perf_counter()
     plan, keys, todo = plan_clip(scene, start, start_name, seed, seconds, fps, render, folder)
     render_frames(scene, start, start_name, seed, plan, keys, todo, render, farm, on_simulated=on_simulated,
                   on_rendered=on_rendered, cancel=cancel)
-    m = encode_mp4(plan.paths(), out, fps)
-    gif_path = None
-    if gif:
-        gif_path = os.path.splitext(out)[0] + ".gif"
-        encode_gif(plan.paths(), gif_path, fps)
+    m, gif_path = encode_clip(plan, out, gif)
     return Clip(out, gif_path, m, len(todo), fps, time.perf_counter() - t0, folder)
-
-
-def public(path) -> None:
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(path, 0o666 & ~umask)

@@ -156,12 +156,6 @@ def _make_farm(a):
         raise UsageError(f"--scheduler: {e}" if a.scheduler else str(e)) from None
 
 
-def _fixed_render(scene, state, a) -> dict:
-    from .clip import fixed_render
-
-    return fixed_render(scene, state, width=a.width, height=a.height, samples=a.samples, mode=a.mode)
-
-
 def _animate(a, folder) -> int:
     from ..scene import Scene
 
@@ -184,11 +178,11 @@ def _animate(a, folder) -> int:
 def _plan_and_run(a, folder, scene, start, start_name, farm) -> int:
     from tqdm import tqdm
 
-    from .clip import FrameFailed, plan_clip, render_frames
-    from .encode import EncoderUnavailable, encode_gif, encode_mp4
+    from .clip import FrameFailed, encode_clip, fixed_render, plan_clip, render_frames
+    from .encode import EncoderUnavailable
 
     fps = check_fps(a.fps if a.fps is not None else scene.frame_rate)
-    render = _fixed_render(scene, start, a)
+    render = fixed_render(scene, start, width=a.width, height=a.height, samples=a.samples, mode=a.mode)
     plan, keys, todo = plan_clip(scene, start, start_name, a.seed, a.seconds, fps, render, folder)
     n = plan.count
     _say(a, f"{n} frames at {fps:g} fps ({render['width']}x{render['height']}, {render['samples']} spp, "
@@ -203,25 +197,22 @@ def _plan_and_run(a, folder, scene, start, start_name, farm) -> int:
                      position=0, dynamic_ncols=True),
                 tqdm(total=len(todo), desc="rendered ", unit="frame", file=sys.stderr, disable=a.quiet,
                      position=1, dynamic_ncols=True)]
+        failed = None
         try:
             render_frames(scene, start, start_name, a.seed, plan, keys, todo, render, farm,
                           on_simulated=lambda k: bars[0].update(1), on_rendered=lambda k: bars[1].update(1))
         except FrameFailed as e:
-            for b in bars:
-                b.close()
-            print(f"{PROG}: error: {e}", file=sys.stderr)
-            return 1
+            failed = e
         finally:
             for b in bars:
                 b.close()
             if own:
                 farm.close()
+        if failed is not None:
+            print(f"{PROG}: error: {failed}", file=sys.stderr)
+            return 1
     try:
-        m = encode_mp4(plan.paths(), a.out, fps)
-        gif = None
-        if a.gif:
-            gif = os.path.splitext(a.out)[0] + ".gif"
-            encode_gif(plan.paths(), gif, fps)
+        m, gif = encode_clip(plan, a.out, a.gif)
     except EncoderUnavailable as e:
         print(f"{PROG}: error: {e}", file=sys.stderr)
         return 2

@@ -1,25 +1,23 @@
 """Encoding a clip's PNG frames: MP4 (H.264, yuv420p: plays in every browser) and GIF.
 
-MP4 goes through ``imageio-ffmpeg`` (the ``farm`` extra): its wheel carries a static FFmpeg with
-libx264, so nothing has to be installed on the system, and it streams raw frames into FFmpeg's pipe
+MP4 goes through ``imageio-ffmpeg`` (a dependency of foamlab): its wheel carries a static FFmpeg
+with libx264, so nothing has to be installed on the system, and it streams raw frames into FFmpeg's pipe
 one at a time (a long clip never sits in memory). PyAV would do as well but binds FFmpeg's libraries
 into the process, a larger install for no gain here. yuv420p needs even sizes: an odd width or height
 is padded by one row or column repeating the edge. GIF is written by Pillow (a palette per frame),
-at most ``max_width`` pixels wide. Both are written to a temporary file in the target's folder and
-then renamed, so a failed encode never leaves half a video under the final name.
+at most ``max_width`` pixels wide. Both are written atomically (foamlab/state.py ``atomic_path``),
+so a failed encode never leaves half a video under the final name.
 """
 
 from __future__ import annotations
 
 import io
-import os
-import tempfile
 
 import numpy as np
 
-from ..state import atomic_write_bytes
+from ..state import atomic_path, atomic_write_bytes
 
-INSTALL = "pip install -e '.[farm]'"
+INSTALL = "pip install imageio-ffmpeg (a dependency of foamlab: pip install -e . installs it)"
 
 
 class EncoderUnavailable(RuntimeError):
@@ -54,10 +52,7 @@ def encode_mp4(paths, out, fps: float, quality: float = 8.0) -> int:
         raise ValueError("encode_mp4: no frames")
     first = _even(read_frame(paths[0]))
     h, w = first.shape[:2]
-    folder = os.path.dirname(os.path.abspath(out))
-    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=".mp4", dir=folder)
-    os.close(fd)
-    try:
+    with atomic_path(out, ".mp4") as tmp:
         writer = imageio_ffmpeg.write_frames(tmp, (w, h), fps=float(fps), codec="libx264",
                                              pix_fmt_in="rgb24", pix_fmt_out="yuv420p", quality=quality,
                                              macro_block_size=2, ffmpeg_log_level="error",
@@ -73,12 +68,7 @@ def encode_mp4(paths, out, fps: float, quality: float = 8.0) -> int:
                 n += 1
         finally:
             writer.close()
-        os.replace(tmp, out)
-        _public(out)
-        return n
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+    return n
 
 
 def encode_gif(paths, out, fps: float, max_width: int = 480) -> int:
@@ -99,14 +89,7 @@ def encode_gif(paths, out, fps: float, max_width: int = 480) -> int:
     frames[0].save(buf, format="GIF", save_all=True, append_images=frames[1:], loop=0,
                    duration=max(2, round(100.0 / fps)) * 10, disposal=1)
     atomic_write_bytes(out, buf.getvalue())
-    _public(out)
     return len(frames)
-
-
-def _public(path) -> None:
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(path, 0o666 & ~umask)
 
 
 def count_video_frames(path) -> int:

@@ -53,24 +53,30 @@ class FrameJob:
                 + len(repr(self.render)) + len(repr(self.meta)))
 
 
+def use_threads(threads: int | None) -> None:
+    """numba's threads for the calling thread (a worker's task), at most what numba started; None
+    leaves the worker's own setting."""
+    if threads:
+        import numba
+
+        numba.set_num_threads(max(1, min(int(threads), numba.config.NUMBA_NUM_THREADS)))
+
+
 def render_job(job: FrameJob) -> dict:
     """Render ``job`` (on a worker or here): ``{"k", "png" (bytes), "seconds", "bubbles",
     "exposure"}``. Runs wherever foamlab is importable."""
-    from ..render import render
+    from ..render import prepare, render_frame
     from ..render.image import png_bytes
     from ..render.params import resolve
     from ..scene import Scene
     from ..state import FoamState
 
-    if job.threads:
-        import numba
-
-        numba.set_num_threads(max(1, min(int(job.threads), numba.config.NUMBA_NUM_THREADS)))
+    use_threads(job.threads)
     scene = Scene.from_json(job.scene_json)
     state = FoamState(job.positions, job.radii, None, job.ids, job.time)
     params = resolve(scene, state, overrides=job.render)
     t0 = time.perf_counter()
-    img = render(scene, state, params=job.render)
+    img = render_frame(prepare(scene, state, params))  # what foamlab.render.render does, resolved once
     dt = time.perf_counter() - t0
     meta = {"scene": scene.to_dict(), "render": params.to_dict(), "state_time": state.time,
             "bubbles": int(state.count), "seconds": dt, "exposure": params.exposure, **job.meta,
@@ -202,9 +208,8 @@ class DaskFarm:
                 f.release()
 
     def close(self) -> None:
-        for _, fut in list(self._futures.values()):
-            fut.cancel()
-        self._futures.clear()
+        if self._futures:
+            self.reset()
         for thing in (getattr(self, "client", None), self._cluster):
             if thing is not None:
                 try:

@@ -223,12 +223,10 @@ def setting_row(name, scene_json, method, label, acc, T, repeats, ref_arrays, re
     scene, timed and measured against the reference's state (``ref_arrays``: positions, radii, ids,
     time) and physical figures. Runs here or on a Dask worker (``bench accuracy --workers`` or
     ``--scheduler``); ``threads``: numba's threads for it."""
+    from ..animation.farm import use_threads
     from ..state import FoamState
 
-    if threads:
-        import numba
-
-        numba.set_num_threads(max(1, min(int(threads), numba.config.NUMBA_NUM_THREADS)))
+    use_threads(threads)
     scene = Scene.from_json(scene_json)
     if name not in _WARMED:
         warm_up(scene)

@@ -8,9 +8,9 @@ On ``slide-3000`` (4 s at 25 fps, 800x630, 1 spp, paper mode; ``--quick``: ``sli
    ``render`` (numba's threads on every core) and ``save_png``: the straightforward loop, with the
    kernels warm and the camera and exposure fixed as ``animate`` fixes them.
 2. **The pipeline**, ``foamlab animate``: in this process (``--serial``), and on a local Dask
-   cluster of 1 and of 2 worker processes; each wall time from the command's start to its last
-   frame written, including the cluster's start (encoding apart, timed once). Frames per second,
-   and the ratio to the serial loop.
+   cluster of 1 and of 2 worker processes; each wall time the whole command's, from its start
+   (with the cluster's) to its video written (the encode is also timed apart, once, on the same
+   frames: the serial loop writes PNGs only). Frames per second, and the ratio to the serial loop.
 3. **Dask's overhead per frame**: each simulated frame rendered by ``render_job`` in this process
    and then sent through a local cluster of one worker (with every core's threads) and awaited: the
    median difference of the pairs (pairs, so that the machine's drift cancels); and the bytes a frame sends (the pickled job) and gets back (the
@@ -94,7 +94,8 @@ def serial_loop(scene, render_over, cfg, folder) -> float:
 
 
 def pipeline(preset_path, cfg, folder, how) -> tuple[float, float]:
-    """``foamlab animate`` (frames only: the encode is timed apart); (wall s, encode s)."""
+    """``foamlab animate``, the whole command (its MP4 encode included); (wall s, the encode of the same
+    frames timed again apart, s)."""
     from ..animation import command
     from ..animation.encode import encode_mp4
 
@@ -238,8 +239,9 @@ def _run(a, cfg, out, argv) -> int:
              f"{cfg['width']}x{cfg['height']}, {cfg['samples']} spp, paper mode, camera and exposure fixed "
              "(as `animate` fixes them). Each wall time runs from the start to the last frame written, "
              "with the simulation, the cluster's start and the workers' first kernel load; the ratio is "
-             f"to the median of the two serial loops ({base:.1f} s). Encoding the MP4 took {enc:.2f} s "
-             f"more, the same for every row. Starting a local cluster of two workers and getting a first "
+             f"to the median of the two serial loops ({base:.1f} s). The `animate` rows also include "
+             f"encoding the MP4, {enc:.2f} s (timed again apart on the same frames; the serial loop "
+             f"writes PNGs only). Starting a local cluster of two workers and getting a first "
              f"frame back takes {t_up:.1f} s of each Dask row.\n",
              "| run | wall s | frames/s | x serial loop |", "| --- | --- | --- | --- |"]
     for label, wall, _ in rows:

@@ -36,11 +36,10 @@ import io
 import json
 import math
 import os
-import tempfile
 
 import numpy as np
 
-from ..state import atomic_write_bytes
+from ..state import atomic_path, atomic_write_bytes
 from .params import TONEMAPS
 
 PNG_KEY = "foamlab"
@@ -150,9 +149,6 @@ def save_png(path, image, metadata=None, tonemap_kind: str = "aces") -> None:
     ``metadata`` (JSON-able: the scene and the render parameters) in an iTXt chunk named
     ``foamlab``; atomic (temporary file in the same folder, then rename)."""
     atomic_write_bytes(path, png_bytes(image, metadata, tonemap_kind))
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(path, 0o666 & ~umask)  # the temporary file was private; the image is not
 
 
 def read_png_metadata(path) -> dict:
@@ -184,23 +180,8 @@ def save_exr(path, image, metadata=None) -> None:
     if metadata is not None:
         header[EXR_KEY] = json.dumps(metadata, default=_json_default)
     pixels = np.ascontiguousarray(a, dtype=np.float32)
-    path = os.fspath(path)
-    folder = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=".exr", dir=folder)
-    os.close(fd)
-    try:
-        with OpenEXR.File(header, {"RGB": pixels}) as f:
-            f.write(tmp)
-        with open(tmp, "rb+") as f:
-            os.fsync(f.fileno())
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    with atomic_path(path, ".exr") as tmp, OpenEXR.File(header, {"RGB": pixels}) as f:
+        f.write(tmp)
 
 
 def read_exr_metadata(path) -> dict:

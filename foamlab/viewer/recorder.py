@@ -14,7 +14,6 @@ from __future__ import annotations
 import os
 import threading
 
-from .panel import RECORD_LIMITS  # noqa: F401  (the fields' ranges, declared with the panel)
 
 
 class Recorder:
