@@ -31,7 +31,8 @@ def test_sliders_change_the_running_simulation(make_lab):
     assert lab.scene.foam.k_r == 2.5  # what an export would write
     frame = lab.wait_for_frame(lab.wait_for_frame().seq)
     assert frame.state.time > 0 and frame.stats["count"] == 50
-    assert lab.frames_sent > 0
+    # frames go out from the UI thread, throttled to max_fps: the first may trail the frame above
+    wait_until(lambda: lab.frames_sent > 0, what="a frame to reach the scene")
 
 
 def test_slider_ranges_suit_the_preset(make_lab):
