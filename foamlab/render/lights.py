@@ -379,6 +379,46 @@ def environment_lookup(env_kind, env_cols, env_up, env_tex, dx, dy, dz, out):
         environment(env_kind, env_cols, env_up, dx, dy, dz, out)
 
 
+# Polynomial arc cosine and arc tangent for the map lookup (fitted here to the float64 functions by
+# reweighted least squares; max errors 1.3e-8 and 6e-9 rad, a ten-thousandth of a texel of a 4,096-wide
+# map): about a third of the libm calls' time, and the lookup runs for every film a ray passes.
+_ACOS_C = (1.5707963152780515, -0.21459995623221612, 0.0890002070822235, -0.050318379718973835,
+           0.03135172177987196, -0.01783350648661198, 0.007263897496157752, -0.0014469455021743974)
+_ATAN_C = (0.9999998932268979, -0.33332622771213943, 0.19986210463126983, -0.14162894609722745,
+           0.10503887350242938, -0.07243280789869294, 0.03986370911741953, -0.014444472576525187,
+           0.0024660426509789364)
+
+
+@njit(cache=True, _nrt=False)
+def acos_fast(x):
+    """``acos(x)`` for x in [-1, 1] (clamped), within 1.3e-8: ``sqrt(1 - |x|) P(|x|)``, degree 7."""
+    a = min(abs(x), 1.0)
+    c = _ACOS_C
+    p = c[0] + a * (c[1] + a * (c[2] + a * (c[3] + a * (c[4] + a * (c[5] + a * (c[6] + a * c[7]))))))
+    r = math.sqrt(1.0 - a) * p
+    return r if x >= 0.0 else math.pi - r
+
+
+@njit(cache=True, _nrt=False)
+def atan2_fast(y, x):
+    """``atan2(y, x)`` within 6e-9 (0 for y = x = 0): ``t Q(t^2)`` on ``t = min/max`` of |x|, |y|,
+    degree 8 in t^2, then the octant."""
+    ax, ay = abs(x), abs(y)
+    hi = max(ax, ay)
+    if hi == 0.0:
+        return 0.0
+    t = min(ax, ay) / hi
+    s = t * t
+    c = _ATAN_C
+    r = t * (c[0] + s * (c[1] + s * (c[2] + s * (c[3] + s * (c[4] + s * (c[5] + s * (c[6] + s * (c[7]
+                                                                                             + s * c[8]))))))))
+    if ay > ax:
+        r = 0.5 * math.pi - r
+    if x < 0.0:
+        r = math.pi - r
+    return r if y >= 0.0 else -r
+
+
 @njit(cache=True, _nrt=False)
 def map_texel(frame, tex, dx, dy, dz, out):
     """Bilinear lookup of the lat-long texture ``tex`` (H, W, 3) in world direction d (unit):
@@ -387,8 +427,8 @@ def map_texel(frame, tex, dx, dy, dz, out):
     vy = frame[1, 0] * dx + frame[1, 1] * dy + frame[1, 2] * dz
     vz = frame[2, 0] * dx + frame[2, 1] * dy + frame[2, 2] * dz
     h, w = tex.shape[0], tex.shape[1]
-    theta = math.acos(max(-1.0, min(1.0, vy)))
-    phi = math.atan2(vx, -vz)
+    theta = acos_fast(vy)
+    phi = atan2_fast(vx, -vz)
     u = phi * (0.5 / math.pi)
     u -= math.floor(u)
     fx = u * w - 0.5

@@ -271,6 +271,31 @@ def plateau_theta(vx, vy, vz, lx, ly, lz, px, py, pz):
 
 
 @njit(cache=True, _nrt=False)
+def power(c, n, n_int):
+    """``c ** n`` for ``c > 0``; by repeated squaring when ``n_int >= 0`` (then ``n == n_int``, see
+    :func:`int_exponent`): a few multiplications instead of a library ``pow``, equal to rounding."""
+    if n_int < 0:
+        return c ** n
+    r = 1.0
+    b = c
+    e = n_int
+    while e > 0:
+        if e & 1:
+            r *= b
+        b *= b
+        e >>= 1
+    return r
+
+
+@njit(cache=True, _nrt=False)
+def int_exponent(n):
+    """``n`` as an integer for :func:`power` when it is one from 0 to 1024, else -1."""
+    if 0.0 <= n <= 1024.0 and n == math.floor(n):
+        return int(n)
+    return -1
+
+
+@njit(cache=True, _nrt=False)
 def cos_power(theta, n):
     """``cos^n(theta)``, 0 where ``cos theta <= 0`` (theta beyond 90 degrees)."""
     c = math.cos(theta)
@@ -295,11 +320,12 @@ def _mirrored(px, py, pz, nx, ny, nz, dx, dy, dz, lights, env, prm, tmp):
     cr, cg, cb = tmp[8], tmp[9], tmp[10]
     h = prm[P_HIGHLIGHT]
     c_min = prm[P_HIGHLIGHT_MIN]
+    h_int = int_exponent(h)
     for k in range(len(light_kind)):
         lx, ly, lz, dist = light_travel(light_kind, light_vec, k, px, py, pz)
         c = -(rx * lx + ry * ly + rz * lz)
         if c > c_min:
-            s = c ** h
+            s = power(c, h, h_int)
             cr += s * light_rgb[k, 0]
             cg += s * light_rgb[k, 1]
             cb += s * light_rgb[k, 2]
@@ -367,12 +393,16 @@ def _plateau(px, py, pz, ddx, ddy, ddz, dx, dy, dz, lights, prm):
     cr = 0.0
     cg = 0.0
     cb = 0.0
-    # plateau_theta's arc cosine of the view direction, once for all lights (the same numbers)
-    a_v = math.acos(min(max(-dx * ddx + -dy * ddy + -dz * ddz, -1.0), 1.0))
+    # cos(theta) of plateau_theta without its arc cosines: cos(a_v - a_l) = c_v c_l + s_v s_l
+    # (angles in [0, pi], so the sines are the non-negative roots); the same numbers to rounding
+    c_v = min(max(-dx * ddx + -dy * ddy + -dz * ddz, -1.0), 1.0)
+    s_v = math.sqrt(1.0 - c_v * c_v)
+    n_int = int_exponent(n)
     for k in range(len(light_kind)):
         lx, ly, lz, dist = light_travel(light_kind, light_vec, k, px, py, pz)
-        a_l = math.acos(min(max(lx * ddx + ly * ddy + lz * ddz, -1.0), 1.0))
-        w = diff + cos_power(abs(a_v - a_l), n)
+        c_l = min(max(lx * ddx + ly * ddy + lz * ddz, -1.0), 1.0)
+        c = c_v * c_l + s_v * math.sqrt(1.0 - c_l * c_l)
+        w = diff + (power(c, n, n_int) if c > 0.0 else 0.0)
         cr += w * light_rgb[k, 0]
         cg += w * light_rgb[k, 1]
         cb += w * light_rgb[k, 2]

@@ -1,14 +1,15 @@
 """Environment maps (``render.environment`` kind ``map``): the RGBE and EXR readers, the lookup's
-convention, validation, the unchanged sky and constant images, the Mitsuba reference and the CLI.
+convention, validation, paper mode's unchanged images, the Mitsuba reference and the CLI.
 
-Every image file here is written by the test itself (tmp_path)."""
+Every image file here is written by the test itself (tmp_path), but for the stored arrays of paper
+mode's images in tests/render/data."""
 
-import hashlib
 import json
 import math
 import os
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -116,24 +117,51 @@ def lookup(env_tuple, d):
 SKY = {"kind": "sky", "zenith": [0.1, 0.2, 0.5], "horizon": [0.6, 0.5, 0.4], "ground": [0.1, 0.08, 0.05],
        "up": [0.2, 0.1, 1.0], "intensity": 1.3}
 CONSTANT = {"kind": "constant", "color": [0.3, 0.4, 0.5], "intensity": 0.9}
-# sha256 of the little images below, rendered before environment maps were added (the linear image:
-# exposure 0, the default then)
-BEFORE = {"sky": "0e87f6f645050b4b42ef5ffe0259e1b3a837e5b1b0cee5609331ba043a92d7e9",
-          "constant": "9299ee8434e39bf6da3275c67fd5a5a7e4b46062bad8b567f8267d7c4bd6abc3"}
+# paper mode's images as they were: tests/render/data/paper-{sky,constant}.npy are the little images below
+# rendered before environment maps were added (the linear image: exposure 0, the default then; their
+# sha256 were 0e87f6f6... and 9299ee84...), paper-studio.npy a 64-bubble foam under the studio (its box
+# lights, films, borders and map lookups) rendered before the §5.2 cone angle and the map lookup lost
+# their library trig calls. They must agree to rounding (the speed-ups changed the last bits only); a
+# changed shading rule moves pixels by far more than the tolerance.
+DATA = Path(__file__).parent / "data"
 
 
-@pytest.mark.parametrize("name", ["sky", "constant"])
-def test_sky_and_constant_images_are_unchanged(name):
-    sc = Scene.from_dict({"objects": [{"kind": "plane", "point": [0, 0, -0.7], "normal": [0, 0, 1],
-                                       "color": [0.7, 0.6, 0.5]}],
-                          "render": {"environment": SKY if name == "sky" else CONSTANT, "width": 24,
-                                     "height": 18, "samples": 2,
-                                     "camera": {"position": [3.0, -2.5, 1.5], "look_at": [0, 0, 0],
-                                                "fov": 50}, "exposure": 0}})
-    st = FoamState(np.array([[0, 0, 0], [0.8, 0, 0], [0.3, 0.6, 0.2]], float), np.array([0.6, 0.5, 0.45]))
-    img = render(sc, st)
-    got = hashlib.sha256(np.ascontiguousarray(img, dtype="<f8").tobytes()).hexdigest()
-    assert got == BEFORE[name]
+def little_scene(name):
+    return Scene.from_dict({"objects": [{"kind": "plane", "point": [0, 0, -0.7], "normal": [0, 0, 1],
+                                         "color": [0.7, 0.6, 0.5]}],
+                            "render": {"environment": SKY if name == "sky" else CONSTANT, "width": 24,
+                                       "height": 18, "samples": 2,
+                                       "camera": {"position": [3.0, -2.5, 1.5], "look_at": [0, 0, 0],
+                                                  "fov": 50}, "exposure": 0}})
+
+
+def studio_foam():
+    """64 overlapping bubbles on a jittered 4x4x4 lattice (no random numbers: the same everywhere)."""
+    k = np.arange(64)
+    ijk = np.stack([k % 4, (k // 4) % 4, k // 16], axis=1).astype(float)
+    pos = 0.9 * ijk + 0.12 * np.sin(np.stack([1.3 * k, 2.1 * k + 1, 0.7 * k + 2], axis=1))
+    return FoamState(pos, 0.55 + 0.06 * np.sin(3.1 * k))
+
+
+def studio_scene():
+    return Scene.from_dict({"objects": [{"kind": "plane", "point": [0, 0, -0.6], "normal": [0, 0, 1],
+                                         "color": [0.6, 0.6, 0.6]}],
+                            "render": {"environment": {"kind": "studio", "rotation": -30}, "width": 64,
+                                       "height": 48, "samples": 1,
+                                       "camera": {"position": [-6.0, -7.0, 4.5], "look_at": [1.35, 1.35, 1.2],
+                                                  "fov": 40}, "exposure": 0}})
+
+
+@pytest.mark.parametrize("name", ["sky", "constant", "studio"])
+def test_paper_mode_images_are_unchanged(name):
+    if name == "studio":
+        img = render(studio_scene(), studio_foam())
+    else:
+        st = FoamState(np.array([[0, 0, 0], [0.8, 0, 0], [0.3, 0.6, 0.2]], float), np.array([0.6, 0.5, 0.45]))
+        img = render(little_scene(name), st)
+    want = np.load(DATA / f"paper-{name}.npy")
+    assert img.shape == want.shape and want.std() > 0
+    np.testing.assert_allclose(img, want, rtol=1e-6, atol=1e-9)
 
 
 # ----------------------------------------------------------------------------------- readers
@@ -411,3 +439,21 @@ def test_paper_mode_diffuse_under_a_map_takes_its_irradiance(tmp_path):
     np.testing.assert_allclose(img.reshape(-1, 3).mean(axis=0), want, rtol=1e-5)
     straight_up = 0.5 * lookup(et, np.array([0.0, 0.0, 1.0]))
     assert not np.allclose(want, straight_up, rtol=1e-2)
+
+
+def test_fast_arc_functions_match_the_library():
+    """The map lookup's polynomial acos and atan2 (lights.py) within their stated errors, everywhere."""
+    from foamlab.render.lights import acos_fast, atan2_fast
+
+    x = np.concatenate([np.linspace(-1, 1, 20001), [-1.0, -0.0, 0.0, 1.0, 1 - 1e-15, -1 + 1e-15]])
+    err = max(abs(acos_fast(v) - math.acos(v)) for v in x)
+    assert err < 1.5e-8
+    assert acos_fast(1.5) == acos_fast(1.0) and acos_fast(-1.5) == acos_fast(-1.0)  # clamped
+    phi = np.linspace(-math.pi, math.pi, 20001)
+    for r in (1e-12, 1.0, 3e5):
+        ys, xs = r * np.sin(phi), r * np.cos(phi)
+        err = max(abs(atan2_fast(a, b) - math.atan2(a, b)) for a, b in zip(ys, xs)
+                  if abs(abs(math.atan2(a, b)) - math.pi) > 1e-9)  # +-pi: the same direction
+        assert err < 1e-8
+    assert atan2_fast(0.0, 0.0) == 0.0 and atan2_fast(0.0, -1.0) == pytest.approx(math.pi)
+    assert atan2_fast(1.0, 0.0) == pytest.approx(math.pi / 2) and atan2_fast(-1.0, 0.0) == pytest.approx(-math.pi / 2)

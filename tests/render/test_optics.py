@@ -128,3 +128,14 @@ def test_principal_direction_from_three_normals():
     # degenerate: one repeated normal gives any perpendicular direction
     d = np.array(smallest_eigenvector(np.outer([0, 1, 0], [0, 1, 0]) * 3))
     assert abs(d @ [0, 1, 0]) < 1e-12 and abs(np.linalg.norm(d) - 1) < 1e-12
+
+
+def test_power_by_squaring_equals_pow():
+    from foamlab.render.shading import int_exponent, power
+
+    c = np.linspace(1e-3, 1.0, 997)
+    for n in (0.0, 1.0, 8.0, 37.0, 300.0, 1024.0, 8.5, 2000.0):
+        ni = int_exponent(n)
+        assert (ni >= 0) == (n <= 1024 and n == int(n)), n
+        got = np.array([power(x, n, ni) for x in c])
+        np.testing.assert_allclose(got, c ** n, rtol=1e-12 * max(n, 1.0), atol=1e-300)
