@@ -49,3 +49,37 @@ def test_the_window_against_lammps_keeps_simulated_time():
                                unit=bench.DT)
     assert res["sim"].time == pytest.approx(8 * bench.DT)
     assert res["steps"] == 2  # 0.08 s at draft's 0.04 s step
+
+
+def test_warm_and_cold_reference_agree_to_the_solver_tolerance(equal_accuracy):
+    """The baseline's warm start changes only where CG starts: both runs follow one trajectory."""
+    r = equal_accuracy
+    assert abs(r["cold_error"] - r["reference_error"]) < 1e-2 * r["reference_error"]
+
+
+def test_reference_warm_start_needs_fewer_iterations_and_cold_equals_step():
+    import numpy as np
+
+    from foamlab import Simulator
+    from foamlab.sim import reference
+
+    scene = bench.foam_scene(400)
+    sim = Simulator(scene, seed=0)
+    sim.advance(0.05)
+    st = sim.state
+    warm = reference.EulerCG(scene, st.radii, st.ids, warm=True)
+    cold = reference.EulerCG(scene, st.radii, st.ids, warm=False)
+    p_w = p_c = st.positions
+    its_w, its_c = [], []
+    for k in range(4):
+        t = st.time + k * bench.DT
+        expect = reference.step(scene, p_c, st.radii, st.ids, t, dt=bench.DT)  # from zero: cold
+        p_c = cold.step(p_c, t, bench.DT)
+        np.testing.assert_array_equal(p_c, expect)
+        p_w = warm.step(p_w, t, bench.DT)
+        its_w.append(warm.iterations)
+        its_c.append(cold.iterations)
+    assert its_w[0] == its_c[0]  # nothing to start from on the first step
+    assert sum(its_w[1:]) < sum(its_c[1:])
+    scale = np.abs(p_c - st.positions).max()
+    assert np.abs(p_w - p_c).max() < 1e-3 * scale

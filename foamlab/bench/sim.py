@@ -5,10 +5,13 @@ the same run on the same machine (figures vary by up to 25% between runs; see
 ``shared/notes/anchors.md`` beside the repository). Nothing here asserts a time. Sections:
 
 1. per-step cost (ms a step, ns a bubble-step) at each accuracy level, for a foam like anchors.md's;
-2. the same foam stepped by the plain numpy/scipy reference (``foamlab.sim.reference.step``, explicit
-   Euler + Jacobi-preconditioned CG to 1e-6), and reference / foamlab (target >= 20x at N = 10,000);
+2. the same foam stepped by the plain numpy/scipy reference (``foamlab.sim.reference.EulerCG``,
+   explicit Euler + Jacobi-preconditioned CG to 1e-6 warm-started from the last step's velocities;
+   the cold start from zero shown beside it), and reference / foamlab (target: a draft step >= 25x
+   at N = 10,000);
    2b. at N = 10,000, the reference and foamlab runs over the same simulated time with their
-   errors against a fine solution: what foamlab costs at the reference's accuracy;
+   errors against a fine solution, from the relaxed foam and from the fresh packing: what foamlab
+   costs at the reference's accuracy (target >= 20x on both);
 3. scaling: ns a bubble-step at the largest N over that at 3,000 (target <= 1.5);
 4. effects: the step with one effect switched off (or on) at a time, with the phase split;
 5. frame cost of each preset in ``presets/*.json`` at ``balanced`` (target: slide-3000 <= 40 ms);
@@ -133,21 +136,24 @@ def time_simulator(scene: Scene, repeats: int, steps: int, warmup_s: float = 0.0
             "n": len(sim.state.radii), "sim": sim}
 
 
-def time_reference(scene: Scene, state, repeats: int):
-    """``repeats`` explicit-Euler steps of ``foamlab.sim.reference.step`` (CG, rtol 1e-6) from
-    ``state``; median ms a step, the contacts / forces / solve split and CG iterations a step."""
+def time_reference(scene: Scene, state, repeats: int, warm: bool = True):
+    """``repeats`` explicit-Euler steps of the numpy reference (``foamlab.sim.reference.EulerCG``,
+    CG to rtol 1e-6) from ``state``; ``warm``: each solve starts from the last step's velocities
+    (one untimed solve first gives the first step its start, as any step of a running loop has),
+    else from zero. Median ms a step, the contacts / forces / solve split and CG iterations a step."""
     from ..sim import reference
 
-    p, r, ids, t = state.positions.copy(), state.radii, state.ids, state.time
+    p, t = state.positions.copy(), state.time
+    stepper = reference.EulerCG(scene, state.radii, state.ids, warm=warm)
+    if warm:
+        stepper.velocities(p, t)
     walls, timings, iters = [], {}, []
     for _ in range(repeats):
-        info = {}
         t0 = time.perf_counter()
-        v = reference.velocities_cg(scene, p, r, ids, t, timings=timings, info=info)
-        p = p + DT * v
+        p = stepper.step(p, t, DT, timings=timings)
         walls.append(time.perf_counter() - t0)
         t += DT
-        iters.append(info.get("iterations", 0))
+        iters.append(stepper.iterations)
     split = {k: v * 1e3 / repeats for k, v in timings.items()}
     return {"ms_step": statistics.median(walls) * 1e3, "split": split,
             "iterations": statistics.mean(iters)}
@@ -274,7 +280,8 @@ def section_steps(rep: Report, sizes, repeats):
 
 
 def section_reference(rep: Report, sizes, repeats, sim_results):
-    """2: the numpy reference on the same foam, and reference / foamlab."""
+    """2: the numpy reference on the same foam (warm-started CG, and cold for comparison), and
+    reference / foamlab against the warm start."""
     from .. import Simulator
 
     rows = []
@@ -283,11 +290,13 @@ def section_reference(rep: Report, sizes, repeats, sim_results):
         scene = foam_scene(n, "balanced")
         sim = Simulator(scene, seed=0)
         sim.advance(0.05)  # the same relaxed foam foamlab is timed on
-        ref = time_reference(scene, sim.state, max(1, min(repeats, 3) if n >= 30_000 else repeats))
+        reps = max(1, min(repeats, 3) if n >= 30_000 else repeats)
+        ref = time_reference(scene, sim.state, reps, warm=True)
+        cold = time_reference(scene, sim.state, reps, warm=False)
         matched = time_simulator(foam_scene(n, MATCHED), repeats, _steps_for(n))
         sp = ref["split"]
-        row = [n, ref["ms_step"], f"{sp.get('contacts', 0):.1f} / {sp.get('forces', 0):.1f} / "
-               f"{sp.get('solve', 0):.1f}", ref["iterations"] / 3, matched["ms_step"],
+        row = [n, ref["ms_step"], cold["ms_step"], f"{sp.get('contacts', 0):.1f} / {sp.get('forces', 0):.1f} / "
+               f"{sp.get('solve', 0):.1f}", ref["iterations"] / 3, cold["iterations"] / 3, matched["ms_step"],
                ref["ms_step"] / matched["ms_step"]]
         ratios[(n, "matched")] = ref["ms_step"] / matched["ms_step"]
         for level in LEVELS:
@@ -295,17 +304,20 @@ def section_reference(rep: Report, sizes, repeats, sim_results):
             ratios[(n, level)] = r
             row.append(r)
         rows.append(row)
-    notes = ["reference = foamlab.sim.reference.step (cKDTree + scipy.sparse Jacobi-preconditioned "
-             "CG to 1e-6, explicit Euler, dt 0.01); matched = foamlab with the same method "
-             "(euler, CG 1e-6, dt 0.01). Ratios are reference ms / foamlab ms (larger: foamlab "
-             "faster); a balanced step (Heun) evaluates the velocities twice."]
+    notes = ["reference = foamlab.sim.reference.EulerCG (cKDTree + scipy.sparse Jacobi-preconditioned "
+             "CG to 1e-6, explicit Euler, dt 0.01), warm: each CG solve starts from the last step's "
+             "velocities (the baseline); cold: from zero (shown for comparison only). matched = foamlab "
+             "with the same method (euler, CG 1e-6, dt 0.01). Ratios are warm reference ms / foamlab ms "
+             "(larger: foamlab faster); a balanced step (Heun) evaluates the velocities twice."]
     if EFFECTS_N in sizes:
-        notes.append("Target >= 20x at N = {:,}: ".format(EFFECTS_N) + ", ".join(
-            f"{k} {ratios[(EFFECTS_N, k)]:.1f}x ({_verdict(ratios[(EFFECTS_N, k)], 20, False)})"
-            for k in ("matched", "draft", "balanced")) + ".")
+        notes.append(f"Targets at N = {EFFECTS_N:,}: a draft step >= 25x, equal accuracy >= 20x (section 2b): "
+                     + ", ".join(
+            f"{k} {ratios[(EFFECTS_N, k)]:.1f}x" for k in ("matched", "draft", "balanced"))
+            + f"; draft {_verdict(ratios[(EFFECTS_N, 'draft')], 25, False)}.")
     rep.table("2. Numpy reference vs foamlab",
-              ["N", "reference ms/step", "contacts / forces / solve ms", "CG its/component",
-               "matched ms/step", "ref/matched", "ref/draft", "ref/balanced", "ref/accurate"],
+              ["N", "reference ms/step (warm)", "cold ms/step", "warm contacts / forces / solve ms",
+               "CG its/component warm", "cold", "matched ms/step", "ref/matched", "ref/draft", "ref/balanced",
+               "ref/accurate"],
               rows, notes)
     return ratios
 
@@ -328,16 +340,19 @@ EQUAL_RUNS = (  # (label, accuracy): the levels, the reference's own step, and s
 )
 
 
-def section_equal_accuracy(rep: Report, n: int, repeats: int):
+def section_equal_accuracy(rep: Report, n: int, repeats: int, start: str = "relaxed"):
     """2b: the reference and foamlab runs over the same simulated time, each with its position
-    error against a fine solution: what foamlab costs at the reference's accuracy."""
+    error against a fine solution: what foamlab costs at the reference's accuracy. ``start``:
+    ``"relaxed"`` (the foam of sections 1-2, after 0.05 s) or ``"fresh"`` (the random packing
+    itself, the first 0.2 s, where contacts change most)."""
     from .. import FoamState, Simulator
     from ..sim import reference
     from .accuracy import rms_error  # matched by id, over the mean radius
 
     scene = foam_scene(n, "balanced")
     sim = Simulator(scene, seed=0)
-    sim.advance(0.05)  # the relaxed foam of sections 1 and 2
+    if start == "relaxed":
+        sim.advance(0.05)  # the relaxed foam of sections 1 and 2
     st0 = sim.state
 
     def foamlab_run(acc, reps):
@@ -353,18 +368,27 @@ def section_equal_accuracy(rep: Report, n: int, repeats: int):
     coarser, _, _ = foamlab_run(dict(FINE, dt=2 * FINE["dt"]), 1)
     fine_bound = rms_error(coarser, fine)
     steps = int(round(EQUAL_T / DT))
-    walls = []
-    for _ in range(max(1, min(repeats, 3))):
-        p = st0.positions.copy()
-        t0 = time.perf_counter()
-        for k in range(steps):
-            p = reference.step(scene, p, st0.radii, st0.ids, st0.time + k * DT, dt=DT)
-        walls.append(time.perf_counter() - t0)
-    ref_wall = statistics.median(walls)
-    ref_state = FoamState(p, st0.radii, ids=st0.ids, time=st0.time + EQUAL_T)
+
+    def reference_run(warm):
+        walls = []
+        for _ in range(max(1, min(repeats, 3))):
+            p = st0.positions.copy()
+            stepper = reference.EulerCG(scene, st0.radii, st0.ids, warm=warm)
+            t0 = time.perf_counter()
+            for k in range(steps):
+                p = stepper.step(p, st0.time + k * DT, DT)
+            walls.append(time.perf_counter() - t0)
+        return FoamState(p, st0.radii, ids=st0.ids, time=st0.time + EQUAL_T), statistics.median(walls)
+
+    ref_state, ref_wall = reference_run(True)
+    cold_state, cold_wall = reference_run(False)
     ref_err = rms_error(ref_state, fine)
-    rows = [["numpy reference", "euler, dt 0.01, CG 1e-6", ref_wall * 1e3, ref_wall * 1e3 * DT / EQUAL_T,
-             ref_err, 1.0, 1.0, "yes", steps]]
+    cold_err = rms_error(cold_state, fine)
+    rows = [["numpy reference, warm CG (the baseline)", "euler, dt 0.01, CG 1e-6", ref_wall * 1e3,
+             ref_wall * 1e3 * DT / EQUAL_T, ref_err, 1.0, 1.0, "yes", steps],
+            ["numpy reference, cold CG", "euler, dt 0.01, CG 1e-6 from zero", cold_wall * 1e3,
+             cold_wall * 1e3 * DT / EQUAL_T, cold_err, cold_err / ref_err, ref_wall / cold_wall,
+             "yes" if cold_err <= ref_err else "no", steps]]
     best, errors, same_step = None, {}, math.nan
     for label, acc in EQUAL_RUNS:
         out, wall, st = foamlab_run(acc, repeats)
@@ -378,26 +402,29 @@ def section_equal_accuracy(rep: Report, n: int, repeats: int):
         errors[label] = err
         if acc is MATCHED:  # the same method as the reference: the same trajectory
             same_step = rms_error(out, ref_state)
-    notes = [f"N = {n:,}, the relaxed foam of sections 1-2, advanced {EQUAL_T} s by each run; "
+    what = ("the relaxed foam of sections 1-2" if start == "relaxed"
+            else "the fresh random packing (t = 0: the first 0.2 s, where contacts change most)")
+    notes = [f"N = {n:,}, {what}, advanced {EQUAL_T} s by each run; "
              f"error = RMS position error / mean radius against a fine solution (heun, dt "
              f"{FINE['dt']}, CG 1e-10), which differs by {fine_bound:.1e} from the same at twice "
              f"the step. Walls: medians of {repeats} runs (the reference: "
              f"{max(1, min(repeats, 3))}); ms per 0.01 s = the cost of one reference step's "
-             "worth of simulated time. 'as accurate' = error <= the reference's."]
-    levels = [r for r in rows[1:4] if r[7] == "yes"]
+             "worth of simulated time. 'as accurate' = error <= the warm reference's; ratios against "
+             "the warm reference's wall."]
+    levels = [r for r in rows[2:5] if r[7] == "yes"]
     if best is not None:
         notes.append(
             f"At the reference's accuracy or better over the same simulated time: fastest "
-            f"foamlab run '{best[0]}' {ref_wall / best[1]:.1f}x the reference; of the levels, "
+            f"foamlab run '{best[0]}' {ref_wall / best[1]:.1f}x the warm reference; of the levels, "
             + (", ".join(f"{r[0].split()[-1]} {r[6]:.1f}x" for r in levels) or "none")
             + f" (target >= 20x: {_verdict(ref_wall / best[1], 20, False)}).")
-    rep.table(f"2b. Equal accuracy at N = {n:,}: the same simulated time, error against a fine "
-              "solution", ["run", "settings", "wall ms", "ms per 0.01 s simulated", "rms err (r)",
-                           "err / reference's", "reference wall / wall", "as accurate",
-                           "steps"], rows, notes)
-    return {"reference_error": ref_err, "errors": errors, "best": best,
+    rep.table(f"2b. Equal accuracy at N = {n:,} from the {start} foam: the same simulated time, error "
+              "against a fine solution", ["run", "settings", "wall ms", "ms per 0.01 s simulated",
+                                          "rms err (r)", "err / reference's", "reference wall / wall",
+                                          "as accurate", "steps"], rows, notes)
+    return {"reference_error": ref_err, "cold_error": cold_err, "errors": errors, "best": best,
             "fine_bound": fine_bound, "same_step_difference": same_step,
-            "kept_inside": fine_stats["kept_inside"]}
+            "kept_inside": fine_stats["kept_inside"], "reference_wall": ref_wall, "cold_wall": cold_wall}
 
 
 def _accuracy_label(acc) -> str:
@@ -834,7 +861,8 @@ def run(argv: list[str]) -> int:
         if 2 not in a.skip:
             section_reference(rep, a.sizes, a.repeats, results)
             if EFFECTS_N in a.sizes:
-                section_equal_accuracy(rep, EFFECTS_N, a.repeats)
+                section_equal_accuracy(rep, EFFECTS_N, a.repeats, "relaxed")
+                section_equal_accuracy(rep, EFFECTS_N, a.repeats, "fresh")
         if 3 not in a.skip:
             section_scaling(rep, a.sizes, results)
         if 4 not in a.skip:

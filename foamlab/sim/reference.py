@@ -15,9 +15,9 @@ GI 2002, §4):
   ``b_i = F^ra_i + g_i + F_g``.
 
 Public functions: :func:`contacts`, :func:`object_contacts`, :func:`evaluate`,
-:func:`potential_energy`, :func:`velocities_cg`, :func:`step`. The last two are the
+:func:`potential_energy`, :func:`velocities_cg`, :func:`step`, :class:`EulerCG`. The last is the
 "straightforward cKDTree + scipy.sparse Jacobi-preconditioned CG" baseline that the benchmark
-(``foamlab/bench/sim.py``) measures foamlab against.
+(``foamlab/bench/sim.py``) measures foamlab against, warm-started as a competent user would.
 """
 
 from __future__ import annotations
@@ -33,7 +33,7 @@ from scipy.spatial import cKDTree
 from ..scene import Box, Convex, Plane, Prism, Scene, Sphere
 
 __all__ = [
-    "Evaluation", "ObjectContacts", "contacts", "coincident_direction", "object_contacts",
+    "EulerCG", "Evaluation", "ObjectContacts", "contacts", "coincident_direction", "object_contacts",
     "evaluate", "potential_energy", "velocity_matrix", "velocities_cg", "step",
 ]
 
@@ -356,17 +356,47 @@ def velocities_cg(scene: Scene, positions, radii, ids=None, time: float = 0.0, r
 
 
 def step(scene: Scene, positions, radii, ids=None, time: float = 0.0, dt: float = 0.01,
-         solver: str = "cg", timings=None) -> np.ndarray:
+         solver: str = "cg", timings=None, x0=None) -> np.ndarray:
     """One explicit Euler step ``p(t + dt) = p(t) + dt v(p(t))`` (§4.4: ``v = dp/dt``).
 
-    ``solver`` is ``"cg"`` (:func:`velocities_cg`, rtol 1e-6: the benchmark baseline) or
-    ``"direct"`` (:func:`evaluate`'s sparse LU). Returns the new positions (N, 3).
+    ``solver`` is ``"cg"`` (:func:`velocities_cg`, rtol 1e-6, from ``x0`` or, without it, from
+    zero: the *cold* start) or ``"direct"`` (:func:`evaluate`'s sparse LU). Returns the new
+    positions (N, 3). The benchmark's baseline is :class:`EulerCG`, which warm-starts.
     """
     p = np.asarray(positions, dtype=float).reshape(-1, 3)
     if solver == "cg":
-        v = velocities_cg(scene, p, radii, ids, time, timings=timings)
+        v = velocities_cg(scene, p, radii, ids, time, timings=timings, x0=x0)
     elif solver == "direct":
         v = evaluate(scene, p, radii, ids, time).velocities
     else:
         raise ValueError(f"solver must be 'cg' or 'direct', got {solver!r}")
     return p + dt * v
+
+
+class EulerCG:
+    """The benchmark baseline as a competent numpy/scipy user writes it: explicit Euler steps
+    (:func:`step`) whose CG solves start from the previous step's velocities (the velocities of a
+    massless foam change little between steps, so the solve starts close to its answer).
+    ``warm=False`` starts every solve from zero instead: the *cold* start, kept for comparison.
+
+    ``stepper = EulerCG(scene, radii, ids); p = stepper.step(p, t, dt)``; ``last_velocities``
+    holds the last solve's answer, ``iterations`` its CG iterations (all three components).
+    """
+
+    def __init__(self, scene: Scene, radii, ids=None, rtol: float = 1e-6, warm: bool = True):
+        self.scene, self.radii, self.ids = scene, np.asarray(radii, float), ids
+        self.rtol, self.warm = float(rtol), bool(warm)
+        self.last_velocities = None
+        self.iterations = 0
+
+    def velocities(self, positions, time: float, timings=None) -> np.ndarray:
+        info = {}
+        x0 = self.last_velocities if self.warm else None
+        v = velocities_cg(self.scene, positions, self.radii, self.ids, time, rtol=self.rtol, x0=x0,
+                          timings=timings, info=info)
+        self.last_velocities, self.iterations = v, info.get("iterations", 0)
+        return v
+
+    def step(self, positions, time: float, dt: float, timings=None) -> np.ndarray:
+        p = np.asarray(positions, dtype=float).reshape(-1, 3)
+        return p + dt * self.velocities(p, time, timings)
