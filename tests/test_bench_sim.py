@@ -83,3 +83,26 @@ def test_reference_warm_start_needs_fewer_iterations_and_cold_equals_step():
     assert sum(its_w[1:]) < sum(its_c[1:])
     scale = np.abs(p_c - st.positions).max()
     assert np.abs(p_w - p_c).max() < 1e-3 * scale
+
+
+def test_large_foam_glass_holds_its_bubbles_and_reports_frames():
+    """Section 10's scene: every bubble starts inside the glass and stays in it; the table has a
+    row per start with two steps a frame (balanced: Heun at dt 0.02, 1/25 s a frame)."""
+    import numpy as np
+
+    from foamlab import Simulator
+
+    scene = bench.glass_scene(300)
+    glass = scene.objects[0]
+    sim = Simulator(scene, seed=0)
+    h = glass.halfspaces()
+
+    def inside(st):
+        return np.all(st.positions @ h[:, :3].T >= h[:, 3] - 1e-9)
+
+    assert len(sim.state.radii) == 300 and inside(sim.state)
+    assert inside(sim.advance(0.5))
+    rep = bench.Report(None)
+    bench.section_large(rep, 1, (300,), settle_s=0.1)
+    table = rep.parts[-1]
+    assert table.count("| 300 |") == 2 and "| 2 |" in table

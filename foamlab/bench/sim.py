@@ -18,7 +18,9 @@ the same run on the same machine (figures vary by up to 25% between runs; see
 6. peak memory at the largest N (target <= 1 GB);
 7. numba compile time, cold (empty cache folder) and cached;
 8. LAMMPS side by side (``--lammps``; only when the ``lammps`` module imports; never a dependency);
-9. bubble order: a foam handed over in random order, with and without the spatial reordering.
+9. bubble order: a foam handed over in random order, with and without the spatial reordering;
+10. large foams in a glass: a 1/25-s frame at ``balanced`` for 30,000 and 100,000 bubbles (at most
+    the largest ``--sizes``), from the packing and settled (target: 30,000 in real time, <= 40 ms).
 
 The foam (§4, anchors.md): radii normal(1, 0.12), packing fraction 0.7 in a cube that is also the
 box container, ``k_r 1, k_a 0.3, k_v 1, k_air 0.1``, gravity ``(0, 0, -0.1)``; fixed-step levels
@@ -532,6 +534,62 @@ print(json.dumps({"traced_peak": peak, "maxrss_kb": resource.getrusage(resource.
 """
 
 
+LARGE_SIZES = (30_000, 100_000)
+FRAME_S = 1 / 25
+
+
+def glass_scene(n: int, accuracy="balanced", gravity=(0.0, 0.0, -0.1)) -> Scene:
+    """``n`` of the benchmark's bubbles poured into a closed 24-sided glass (a prism, like
+    ``presets/glass.json``'s, whose radius R is such that the foam at packing 0.7 would stand 2R
+    high), with gravity: the bubbles start in the box inscribed in the glass, as tall as their
+    volume needs, and settle downwards."""
+    vol = n * 4.0 / 3.0 * math.pi * (RADIUS_MEAN ** 3 + 3 * RADIUS_MEAN * RADIUS_STD ** 2) / PACKING
+    R = (vol / (2.0 * math.pi)) ** (1.0 / 3.0)
+    a = R * math.cos(math.pi / 24) / math.sqrt(2.0) - RADIUS_MEAN  # the inscribed square's half side
+    hb = vol / (4.0 * a * a)
+    foam = {"k_r": 1.0, "k_a": 0.3, "k_v": 1.0, "k_air": 0.1, "gravity": list(gravity),
+            "initial": {"count": n, "box": [[-a, -a, RADIUS_MEAN], [a, a, RADIUS_MEAN + hb]],
+                        "radius_mean": RADIUS_MEAN, "radius_std": RADIUS_STD, "seed": 0}}
+    objs = [{"kind": "prism", "center": [0.0, 0.0, 0.0], "radius": R, "height": hb * 1.25 + 4 * RADIUS_MEAN,
+             "sides": 24, "k_of": 0.5}]
+    return Scene.from_dict({"name": f"glass-{n}", "foam": foam, "objects": objs, "accuracy": accuracy})
+
+
+def section_large(rep: Report, repeats, sizes=LARGE_SIZES, settle_s: float = 1.0):
+    """10: a 1/25-s frame of a large foam in a glass at ``balanced``: the first frames from the
+    packing, and frames after ``settle_s`` of settling (target: 30,000 in real time, <= 40 ms)."""
+    from .. import Simulator
+
+    rows = []
+    for n in sizes:
+        sim = Simulator(glass_scene(n), seed=0)
+        sim.advance(FRAME_S)  # compiles nothing new (primed), builds the first lists
+
+        def frames(k):
+            walls, steps = [], []
+            for _ in range(k):
+                s0 = sim.stats["steps"]
+                t0 = time.perf_counter()
+                sim.advance(FRAME_S)
+                walls.append(time.perf_counter() - t0)
+                steps.append(sim.stats["steps"] - s0)
+            return statistics.median(walls) * 1e3, max(walls) * 1e3, statistics.mean(steps)
+
+        first = frames(max(3, repeats))
+        sim.advance(settle_s)
+        settled = frames(max(3, repeats))
+        for label, (ms, worst, steps) in (("from the packing", first), (f"after {settle_s:g} s", settled)):
+            verdict = _verdict(ms, 40, True) if n == 30_000 else ""
+            rows.append([n, label, ms, worst, steps, ms / steps, 1e3 * FRAME_S / ms, verdict])
+    rep.table("10. Large foams in a glass: one 1/25-s frame at balanced",
+              ["N", "frames", "ms/frame (median)", "slowest ms", "steps/frame", "ms/step",
+               "x real time", "target <= 40 ms at 30,000"], rows,
+              ["The benchmark's foam (radii normal(1, 0.12), k_r 1, k_a 0.3, k_v 1, k_air 0.1, gravity "
+               "(0, 0, -0.1)) poured into a closed 24-sided glass whose radius R lets it stand 2R high "
+               "(foamlab/bench/sim.py glass_scene); frames: the first after one warm-up frame, and "
+               "again after settling; 'x real time' = 40 ms / ms a frame."])
+
+
 def _run_python(code: str, args=(), env=None, timeout=900):
     """Run ``code`` in a fresh interpreter (repository on the path); its last stdout line is JSON."""
     e = dict(os.environ)
@@ -799,7 +857,7 @@ def _parse(argv):
     ap.add_argument("--lammps", action="store_true", help="time LAMMPS side by side if installed")
     ap.add_argument("--markdown", metavar="FILE", help="also write the tables to FILE (atomically)")
     ap.add_argument("--presets", metavar="DIR", help="preset folder (default: the repository's)")
-    ap.add_argument("--skip", default="", help="comma-separated sections to skip (1-9)")
+    ap.add_argument("--skip", default="", help="comma-separated sections to skip (1-10)")
     a = ap.parse_args(argv)
     if a.sizes is not None:
         try:
@@ -824,9 +882,9 @@ def _parse(argv):
     try:
         a.skip = {int(s) for s in a.skip.split(",") if s.strip()}
     except ValueError:
-        raise UsageError(f"--skip: expected section numbers 1-9, got {a.skip!r}") from None
-    if not a.skip <= set(range(1, 10)):
-        raise UsageError(f"--skip: expected section numbers 1-9, got {sorted(a.skip)}")
+        raise UsageError(f"--skip: expected section numbers 1-10, got {a.skip!r}") from None
+    if not a.skip <= set(range(1, 11)):
+        raise UsageError(f"--skip: expected section numbers 1-10, got {sorted(a.skip)}")
     if {2, 3} - a.skip and 1 in a.skip:
         raise UsageError("--skip: sections 2 and 3 need section 1")
     return a
@@ -877,6 +935,8 @@ def run(argv: list[str]) -> int:
             section_lammps(rep, a.sizes, a.repeats, a.lammps)
         if 9 not in a.skip:
             section_order(rep, a.sizes, a.repeats)
+        if 10 not in a.skip:
+            section_large(rep, a.repeats, tuple(n for n in LARGE_SIZES if n <= max(a.sizes)) or (max(a.sizes),))
     except KeyboardInterrupt:
         print("foamlab bench sim: interrupted", file=sys.stderr)
         rep.save()
