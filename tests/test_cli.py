@@ -72,14 +72,15 @@ def test_bad_preset_value_exit_2(tmp_path):
 def test_bench_sim_prints_its_tables(tmp_path):
     """A tiny run of the simulation benchmark: sections 1 and 2 with the reference ratio."""
     md = tmp_path / "bench.md"
-    r = run("bench", "sim", "--sizes", "300", "--repeats", "1", "--skip", "3,4,5,6,7,8,9",
+    r = run("bench", "sim", "--sizes", "300", "--repeats", "1", "--skip", "3,4,5,6,7,8,9,10,11",
             "--markdown", str(md))
     assert r.returncode == 0, r.stderr
     text = md.read_text()
     assert "### 1. Per-step cost" in text and "### 2. Numpy reference vs foamlab" in text
     rows = [l for l in text.splitlines() if l.startswith("| 300 |")]
     assert len(rows) == 4  # three levels, then the reference row
-    ratio = float(rows[-1].split("|")[6])  # ref/matched
+    header = next(l for l in text.splitlines() if l.startswith("| N | reference ms/step (warm)"))
+    ratio = float(rows[-1].split("|")[header.split("|").index(" ref/matched ")])
     assert ratio > 0
 
 

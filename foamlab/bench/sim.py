@@ -20,7 +20,9 @@ the same run on the same machine (figures vary by up to 25% between runs; see
 8. LAMMPS side by side (``--lammps``; only when the ``lammps`` module imports; never a dependency);
 9. bubble order: a foam handed over in random order, with and without the spatial reordering;
 10. large foams in a glass: a 1/25-s frame at ``balanced`` for 30,000 and 100,000 bubbles (at most
-    the largest ``--sizes``), from the packing and settled (target: 30,000 in real time, <= 40 ms).
+    the largest ``--sizes``), from the packing and settled (target: 30,000 in real time, <= 40 ms);
+11. the limit: the bytes each level's step must move at 10,000 and 100,000 against the triad
+    bandwidth measured in the same run (in cache and from memory), the step as a multiple of it.
 
 The foam (§4, anchors.md): radii normal(1, 0.12), packing fraction 0.7 in a cube that is also the
 box container, ``k_r 1, k_a 0.3, k_v 1, k_air 0.1``, gravity ``(0, 0, -0.1)``; fixed-step levels
@@ -590,6 +592,77 @@ def section_large(rep: Report, repeats, sizes=LARGE_SIZES, settle_s: float = 1.0
                "again after settling; 'x real time' = 40 ms / ms a frame."])
 
 
+BOUND_SIZES = (10_000, 100_000)
+
+
+def triad_gbs(n_bytes_per_array: int, repeats: int = 7) -> float:
+    """The machine's streaming bandwidth, GB/s: ``a = b + s c`` (STREAM's triad, all threads) over
+    arrays of ``n_bytes_per_array`` each, 24 bytes counted an element (two read, one written; the
+    write-allocate read not counted, as STREAM does); the median of ``repeats`` timed runs."""
+    from ..sim import limits
+
+    n = max(1024, n_bytes_per_array // 8)
+    a, b, c = np.zeros(n), np.ones(n), np.full(n, 2.0)
+    limits.triad(a, b, c, 3.0)  # compiled, pages touched
+    walls = []
+    reps = max(1, int(2e8 // (24 * n)))  # at least ~0.2 GB a timed run
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        for _ in range(reps):
+            limits.triad(a, b, c, 3.0)
+        walls.append((time.perf_counter() - t0) / reps)
+    return 24 * n / statistics.median(walls) / 1e9
+
+
+def section_bound(rep: Report, repeats, sizes=BOUND_SIZES):
+    """11: the bytes a step must move (foamlab.sim.limits.step_bytes: every pass counted, each
+    array once a pass) against the machine's triad bandwidth measured here, in cache and from
+    memory: each level's step as a multiple of that lower bound."""
+    from ..sim import limits
+
+    rows = []
+    bw = {}
+    for n in sizes:
+        for level in LEVELS:
+            res = time_simulator(foam_scene(n, level), repeats, _steps_for(n))
+            sim = res.pop("sim")
+            st = sim.stats
+            s0, e0, i0, b0 = st["steps"] + st["rejected_steps"], st["evaluations"], \
+                st["solver_iterations_total"], st["neighbour_rebuilds"]
+            sim.advance(_steps_for(n) * (DT if level == "accurate" else sim.accuracy.dt))
+            steps = max(st["steps"] + st["rejected_steps"] - s0, 1)
+            evals = (st["evaluations"] - e0) / steps
+            its = (st["solver_iterations_total"] - i0) / max(st["evaluations"] - e0, 1)
+            builds = (st["neighbour_rebuilds"] - b0) / steps
+            counts = limits.foam_counts(sim)  # one more evaluation: after the counts above
+            model = limits.step_bytes(n=counts["n"], listed=counts["listed"], contacts=counts["contacts"],
+                                      evaluations=evals, iterations=its, rebuilds=builds,
+                                      objects=bool(counts["objects"]))
+            total = sum(model.values())
+            if n not in bw:
+                ws = limits.working_set_bytes(counts["n"], counts["listed"])
+                bw[n] = (triad_gbs(max(ws // 3, 1 << 16)), triad_gbs(256 << 20), ws)
+            cache_gbs, mem_gbs, ws = bw[n]
+            lb_cache = total / (cache_gbs * 1e9) * 1e3
+            lb_mem = total / (mem_gbs * 1e9) * 1e3
+            rows.append([n, level, res["ms_step"], total / 1e6, ws / 1e6, model["solver"] / total * 100, evals, its,
+                         cache_gbs, lb_cache, res["ms_step"] / lb_cache, mem_gbs, lb_mem,
+                         res["ms_step"] / lb_mem])
+    rep.table("11. The limit: bytes a step must move against the measured bandwidth",
+              ["N", "level", "ms/step", "MB a step", "working set MB", "solver %", "evaluations/step", "CG its/evaluation",
+               "triad GB/s (working-set size)", "bound ms", "step / bound", "triad GB/s (256 MB arrays)",
+               "bound ms", "step / bound"], rows,
+              ["MB a step: foamlab.sim.limits.step_bytes, each array read or written once a pass (gathers "
+               "from neighbours assumed in cache, writes without their write-allocate read: a lower "
+               "bound), the neighbour build amortised over the steps between builds; the counts "
+               "(contacts, listed pairs, evaluations, CG iterations) measured from the same run. "
+               "Working set: the distinct bytes a step touches (limits.working_set_bytes). Bandwidth: the "
+               "triad a = b + s c on all threads, once with three arrays that together are the working "
+               "set's size (where the step's data live: caches at 10,000) and once "
+               "with three 256 MB arrays (memory). bound = MB / bandwidth; step / bound = how far each "
+               "level's step is from streaming its data at that rate."])
+
+
 def _run_python(code: str, args=(), env=None, timeout=900):
     """Run ``code`` in a fresh interpreter (repository on the path); its last stdout line is JSON."""
     e = dict(os.environ)
@@ -857,7 +930,7 @@ def _parse(argv):
     ap.add_argument("--lammps", action="store_true", help="time LAMMPS side by side if installed")
     ap.add_argument("--markdown", metavar="FILE", help="also write the tables to FILE (atomically)")
     ap.add_argument("--presets", metavar="DIR", help="preset folder (default: the repository's)")
-    ap.add_argument("--skip", default="", help="comma-separated sections to skip (1-10)")
+    ap.add_argument("--skip", default="", help="comma-separated sections to skip (1-11)")
     a = ap.parse_args(argv)
     if a.sizes is not None:
         try:
@@ -882,9 +955,9 @@ def _parse(argv):
     try:
         a.skip = {int(s) for s in a.skip.split(",") if s.strip()}
     except ValueError:
-        raise UsageError(f"--skip: expected section numbers 1-10, got {a.skip!r}") from None
-    if not a.skip <= set(range(1, 11)):
-        raise UsageError(f"--skip: expected section numbers 1-10, got {sorted(a.skip)}")
+        raise UsageError(f"--skip: expected section numbers 1-11, got {a.skip!r}") from None
+    if not a.skip <= set(range(1, 12)):
+        raise UsageError(f"--skip: expected section numbers 1-11, got {sorted(a.skip)}")
     if {2, 3} - a.skip and 1 in a.skip:
         raise UsageError("--skip: sections 2 and 3 need section 1")
     return a
@@ -937,6 +1010,8 @@ def run(argv: list[str]) -> int:
             section_order(rep, a.sizes, a.repeats)
         if 10 not in a.skip:
             section_large(rep, a.repeats, tuple(n for n in LARGE_SIZES if n <= max(a.sizes)) or (max(a.sizes),))
+        if 11 not in a.skip:
+            section_bound(rep, a.repeats, tuple(n for n in BOUND_SIZES if n <= max(a.sizes)) or (max(a.sizes),))
     except KeyboardInterrupt:
         print("foamlab bench sim: interrupted", file=sys.stderr)
         rep.save()

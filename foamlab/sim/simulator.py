@@ -72,7 +72,7 @@ class Simulator:
                       "phase_seconds": {p: 0.0 for p in PHASES}, "solver_iterations": 0,
                       "residual": 0.0, "stable_dt": math.inf, "ruptured": 0, "born": 0,
                       "kept_inside": 0, "solver_iterations_total": 0, "rejected_by": {},
-                      "reorders": 0}
+                      "reorders": 0, "evaluations": 0}
         mean_r = float(self._rad.mean()) if len(self._rad) else _source_mean_radius(scene)
         self._length = mean_r
         self._configure(scene)
@@ -301,6 +301,7 @@ class Simulator:
         """§4.4: explicit when ``k_v = 0``, else Jacobi, CG or Chebyshev warm-started from the last
         solution; returns the velocities."""
         t0 = time.perf_counter()
+        self.stats["evaluations"] += 1
         n_nb, c_start, c_index = contacts
         n = len(D)
         k_v = self._scene.foam.k_v
