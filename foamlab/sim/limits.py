@@ -70,5 +70,5 @@ def foam_counts(sim) -> dict:
     entries, the contact graph's entries (``sum n_nb``, from one more evaluation) and whether
     objects are in play."""
     ev = sim.evaluate()
-    return {"n": len(sim.radii), "listed": int(len(sim._nl.index)), "contacts": int(np.sum(ev["n_nb"])),
+    return {"n": len(sim.radii), "listed": len(sim._nl.index), "contacts": int(np.sum(ev["n_nb"])),
             "objects": int(np.sum(ev["n_obj"]))}
