@@ -9,7 +9,7 @@ import argparse
 import math
 import sys
 
-from .cliutil import Parser, UsageError
+from .cliutil import Parser, UsageError, check_writable_file
 from .errors import PresetError, SimulationError
 
 
@@ -39,6 +39,8 @@ def simulate(argv: list[str]) -> int:
         raise UsageError("foamlab simulate: --seed must be >= 0")
     if a.out and not a.out.endswith(".npz"):
         raise UsageError(f"foamlab simulate: --out must name a .npz file, got {a.out!r}")
+    if a.out:
+        check_writable_file(a.out, "--out", "foamlab simulate")
 
     from tqdm import tqdm
 

@@ -4,6 +4,7 @@ status 2, never a traceback or a usage dump."""
 from __future__ import annotations
 
 import argparse
+import os
 
 
 class UsageError(Exception):
@@ -33,3 +34,17 @@ def positive_ints(text: str, what: str, prog: str = "") -> tuple[int, ...]:
     if not out or any(x < 1 for x in out):
         raise UsageError(f"{what}: must be integers >= 1, got {text!r}", prog)
     return out
+
+
+def check_writable_folder(folder: str, flag: str, prog: str = "") -> None:
+    """Before any work: ``folder`` exists and this process may create files in it; else a
+    UsageError naming ``flag`` (every command checks where it will write before it starts)."""
+    if not os.path.isdir(folder):
+        raise UsageError(f"{flag}: folder does not exist: {folder}", prog)
+    if not os.access(folder, os.W_OK | os.X_OK):
+        raise UsageError(f"{flag}: cannot write in folder {folder}", prog)
+
+
+def check_writable_file(path: str, flag: str, prog: str = "") -> None:
+    """:func:`check_writable_folder` for the folder a file ``path`` will be written into."""
+    check_writable_folder(os.path.dirname(os.path.abspath(path)), flag, prog)

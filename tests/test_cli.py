@@ -103,3 +103,22 @@ def test_render_in_path_mode_records_the_mode(small_preset, tmp_path):
             "--mode", "path", "--quiet")
     assert r.returncode == 0, r.stderr
     assert read_png_metadata(out)["render"]["mode"] == "path"
+
+
+@pytest.mark.parametrize("where", ["missing-folder/x.npz", "readonly/x.npz"])
+def test_simulate_checks_its_out_folder_before_it_simulates(small_preset, tmp_path, where):
+    """An --out in a folder that does not exist (or cannot be written) is refused in one line before
+    any simulation runs, not after the run with a traceback (the work would be lost)."""
+    ro = tmp_path / "readonly"
+    ro.mkdir()
+    ro.chmod(0o500)
+    try:
+        if where.startswith("readonly") and os.access(ro, os.W_OK):
+            pytest.skip("running as a user who may write anywhere (root): the permission case is moot")
+        r = run("simulate", str(small_preset), "--seconds", "1", "--out", str(tmp_path / where))
+    finally:
+        ro.chmod(0o700)
+    assert r.returncode == 2
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and "--out" in lines[0] and "Traceback" not in r.stderr, r.stderr
+    assert "compiling" not in r.stderr and "simulating" not in r.stderr  # refused before the work

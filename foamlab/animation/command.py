@@ -28,7 +28,7 @@ import time
 
 import numpy as np
 
-from ..cliutil import Parser, UsageError
+from ..cliutil import Parser, UsageError, check_writable_folder
 from .frames import check_fps
 
 PROG = "foamlab animate"
@@ -59,13 +59,6 @@ def _parser() -> Parser:
     where.add_argument("--serial", action="store_true", help="render in this process, one frame at a time")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     return p
-
-
-def _writable_folder(folder: str, flag: str) -> None:
-    if not os.path.isdir(folder):
-        raise UsageError(f"{flag}: folder does not exist: {folder}")
-    if not os.access(folder, os.W_OK | os.X_OK):
-        raise UsageError(f"{flag}: cannot write in folder {folder}")
 
 
 def _start_state(path):
@@ -105,11 +98,11 @@ def check_args(a):
         raise UsageError(f"--seed: must be an integer >= 0, got {a.seed}")
     if not a.out.lower().endswith(".mp4"):
         raise UsageError(f"--out: must name a .mp4 file, got {a.out}")
-    _writable_folder(os.path.dirname(os.path.abspath(a.out)), "--out")
+    check_writable_folder(os.path.dirname(os.path.abspath(a.out)), "--out")
     frames = a.frames or os.path.splitext(os.path.abspath(a.out))[0] + "_frames"
     if os.path.exists(frames) and not os.path.isdir(frames):
         raise UsageError(f"--frames: {frames} exists and is not a folder")
-    _writable_folder(frames if os.path.isdir(frames) else os.path.dirname(os.path.abspath(frames)), "--frames")
+    check_writable_folder(frames if os.path.isdir(frames) else os.path.dirname(os.path.abspath(frames)), "--frames")
     if a.scheduler is not None and not a.scheduler.strip():
         raise UsageError("--scheduler: give the scheduler's address, e.g. tcp://10.0.0.5:8786")
     return frames

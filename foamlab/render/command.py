@@ -25,7 +25,7 @@ import os
 import sys
 import time
 
-from ..cliutil import Parser, UsageError
+from ..cliutil import Parser, UsageError, check_writable_file
 
 PROG = "foamlab render"
 
@@ -110,11 +110,7 @@ def run(argv: list[str]) -> int:
         elif args.max_depth is not None and args.max_depth < 1:
             raise UsageError(f"--max-depth: must be a positive integer, got {args.max_depth}")
         exposure = _exposure_arg(args.exposure)
-        out_dir = os.path.dirname(os.path.abspath(args.out))
-        if not os.path.isdir(out_dir):
-            raise UsageError(f"--out: folder does not exist: {out_dir}")
-        if not os.access(out_dir, os.W_OK | os.X_OK):
-            raise UsageError(f"--out: cannot write in folder {out_dir}")
+        check_writable_file(args.out, "--out")
         if not args.out.lower().endswith(".png"):
             raise UsageError(f"--out: must name a .png file, got {args.out}")
         scene = Scene.load(args.preset)

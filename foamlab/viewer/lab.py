@@ -92,7 +92,7 @@ class FoamLab:
         root = Path(__file__).resolve().parents[2]
         self.presets_dir = Path(presets_dir) if presets_dir else root / "presets"
         self.snapshots_dir = Path(snapshots_dir) if snapshots_dir else Path.cwd() / "snapshots"
-        self._log = log or (lambda text: print(f"foamlab: {text}", flush=True))
+        self._log = log or (lambda text: say(f"foamlab: {text}"))
         preset = Path(preset) if preset else self.presets_dir / "slide.json"
         scene = Scene.load(preset)  # PresetError: the caller says what is wrong
         self.preset_path = preset.resolve()
@@ -1060,6 +1060,19 @@ def _write_new(path: Path, data: bytes) -> None:
 
 # ---------------------------------------------------------------------------------- serving
 
+_SAY_LOCK = threading.Lock()
+
+
+def say(line: str, file=None) -> None:
+    """One console line, written whole: ``print`` writes the text and its newline separately, so
+    lines from the simulation thread and the main thread could run together ("...cache)foamlab:
+    open ..."); here each line is one write under a lock."""
+    f = file or sys.stdout
+    with _SAY_LOCK:
+        f.write(line + "\n")
+        f.flush()
+
+
 LOCAL_HOSTS = ("127.0.0.1", "localhost", "::1")
 
 
@@ -1068,10 +1081,10 @@ def serve(preset=None, *, host: str = "127.0.0.1", port: int = 8080, **options) 
     import signal
 
     if host not in LOCAL_HOSTS:
-        print(f"foamlab: WARNING: listening on {host}: the lab is reachable from the network, "
-              "with no password. Use --host 127.0.0.1 to keep it on this computer.", flush=True)
-    print("foamlab: starting (the first start compiles the numba kernels, which takes a while; "
-          "later starts use the cache)", flush=True)
+        say(f"foamlab: WARNING: listening on {host}: the lab is reachable from the network, "
+            "with no password. Use --host 127.0.0.1 to keep it on this computer.")
+    say("foamlab: starting (the first start compiles the numba kernels, which takes a while; "
+        "later starts use the cache)")
     try:
         lab = FoamLab(preset, host=host, port=port, **{"restart_for_first_client": True, **options})
     except PresetError as e:
@@ -1080,7 +1093,7 @@ def serve(preset=None, *, host: str = "127.0.0.1", port: int = 8080, **options) 
     except OSError as e:
         print(f"foamlab: error: cannot serve on {host}:{port}: {e.strerror or e}", file=sys.stderr)
         return 2
-    print(f"foamlab: open {lab.url} in a browser (Ctrl-C to stop)", flush=True)
+    say(f"foamlab: open {lab.url} in a browser (Ctrl-C to stop)")
     stop = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
     # Ctrl-C stops the lab even where the parent left SIGINT ignored (a shell's background job, or
@@ -1091,6 +1104,6 @@ def serve(preset=None, *, host: str = "127.0.0.1", port: int = 8080, **options) 
             pass
     except KeyboardInterrupt:
         pass
-    print("foamlab: stopping", flush=True)
+    say("foamlab: stopping")
     lab.stop()
     return 0

@@ -47,4 +47,9 @@ def test_serves_locally_and_stops_on_ctrl_c(presets, tmp_path):
     finally:
         if p.poll() is None:
             p.kill()
-    assert "stopping" in out.read_text()
+    text = out.read_text()
+    assert "stopping" in text
+    # every one of foamlab's console lines is a line of its own (issue 16: "...cache)foamlab: open")
+    ours = [line for line in text.splitlines() if "foamlab:" in line]
+    assert ours and all(line.startswith("foamlab:") and line.count("foamlab:") == 1 for line in ours), ours
+    assert any(line.startswith("foamlab: open http://127.0.0.1:") for line in ours)
