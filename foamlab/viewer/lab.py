@@ -35,6 +35,7 @@ from msgspec.structs import replace
 from ..errors import PresetError
 from ..scene import Plane, Scene
 from . import estimate, meshes
+from .guard import Guard, guarding
 from .panel import RECORD_LIMITS, RENDER_LIMITS, Panel, gravity_direction
 from .recorder import Recorder
 from .render_worker import RenderJob, RenderWorker
@@ -83,7 +84,7 @@ class FoamLab:
                  presets_dir=None, snapshots_dir=None, seed: int = 0, playing: bool = True,
                  realtime: bool = True, sphere_detail: int = 1, max_fps: float = 30.0,
                  simulator_factory=None, render_fn=None, verbose: bool = False, log=None,
-                 restart_for_first_client: bool = False):
+                 restart_for_first_client: bool = False, allow_origins=()):
         self._t_start = time.perf_counter()
         # serve(): the simulation starts (and compiles) at once, and starts over from t = 0 when the
         # first browser connects, so that the first thing a user sees is the scene's beginning
@@ -119,7 +120,10 @@ class FoamLab:
         self._lock = threading.RLock()  # user actions that change the scene, one at a time
         self._ui_thread = None
 
-        self.server = viser.ViserServer(host=host, port=port, label="foamlab", verbose=verbose)
+        # only the lab's own page may drive it (Origin, Host and, off loopback, a token: guard.py)
+        self.guard = Guard.for_host(host, allow_origins)
+        with guarding(self.guard):
+            self.server = viser.ViserServer(host=host, port=port, label="foamlab", verbose=verbose)
         self.host, self.port = host, self.server.get_port()
         self.panel = Panel(self, scene, self._preset_options(), self._preset_label(),
                            self._render_defaults(scene))
@@ -145,7 +149,9 @@ class FoamLab:
     # ------------------------------------------------------------------------------ basics
     @property
     def url(self) -> str:
-        return f"http://{self.host}:{self.port}"
+        """The address to open: with the token off loopback (guard.py)."""
+        base = f"http://{self.host}:{self.port}"
+        return base + (f"/?token={self.guard.token}" if self.guard.token else "")
 
     @property
     def scene(self) -> Scene:
@@ -1081,8 +1087,9 @@ def serve(preset=None, *, host: str = "127.0.0.1", port: int = 8080, **options) 
     import signal
 
     if host not in LOCAL_HOSTS:
-        say(f"foamlab: WARNING: listening on {host}: the lab is reachable from the network, "
-            "with no password. Use --host 127.0.0.1 to keep it on this computer.")
+        say(f"foamlab: WARNING: listening on {host}: the lab is reachable from the network; only "
+            "a browser that opens the URL below (its token) may drive it. Use --host 127.0.0.1 to "
+            "keep it on this computer.")
     say("foamlab: starting (the first start compiles the numba kernels, which takes a while; "
         "later starts use the cache)")
     try:

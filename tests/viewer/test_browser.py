@@ -78,3 +78,23 @@ def test_browser_slider_render_and_tabs(make_lab):
         finally:
             ctx.close()
     assert lab.sim.alive and lab.wait_for_frame(lab.wait_for_frame().seq, timeout=30) is not None
+
+
+def test_browser_off_loopback_opens_with_the_printed_url_only(make_lab):
+    """Listening on every interface, the printed URL (its token) opens a working page; the same
+    address without the token gets the refusal, and no client connects."""
+    lab = make_lab(host="0.0.0.0")
+    url = lab.url.replace("0.0.0.0", "127.0.0.1")
+    with tempfile.TemporaryDirectory() as profile, sync_playwright() as p:
+        ctx = p.chromium.launch_persistent_context(profile, executable_path=CHROMIUM, headless=True,
+                                                   args=ARGS, viewport={"width": 800, "height": 600})
+        try:
+            page = ctx.new_page()
+            resp = page.goto(f"http://127.0.0.1:{lab.port}/")
+            assert resp.status == 403 and "token" in page.content()
+            assert len(lab.server.get_clients()) == 0
+            page.goto(url)
+            page.get_by_role("button", name="Render").wait_for(timeout=60_000)
+            wait_until(lambda: len(lab.server.get_clients()) == 1, what="the page to connect")
+        finally:
+            ctx.close()
