@@ -419,12 +419,10 @@ def _first_numbers(seed, pix, s, sa, sb, first):
 
 
 @njit(cache=True, parallel=True)
-def render_rows_path(row0, nrows, x0, width, height, sa, sb, seed, cam, geo, grid, objs, lights, env, envd,
-                     prm, out):
-    """Rows ``row0 .. row0 + nrows``, columns ``x0 .. x0 + out.shape[1]`` of a path-mode image into
-    ``out``."""
-    spp = sa * sb
-    inv = 1.0 / spp
+def render_rows_path(row0, nrows, x0, width, height, sa, sb, s0, s1, seed, cam, geo, grid, objs, lights, env,
+                     envd, prm, out):
+    """Rows ``row0 .. row0 + nrows``, columns ``x0 .. x0 + out.shape[1]`` of a path-mode image:
+    samples ``s0 .. s1`` added in order to the sums in ``out`` (as renderer.render_rows)."""
     ox, oy, oz = cam[0], cam[1], cam[2]
     for k in prange(nrows):
         y = row0 + k
@@ -436,10 +434,10 @@ def render_rows_path(row0, nrows, x0, width, height, sa, sb, seed, cam, geo, gri
         for i in range(out.shape[1]):
             x = x0 + i
             pix = y * width + x
-            r = 0.0
-            g = 0.0
-            b = 0.0
-            for s in range(spp):
+            r = out[k, i, 0]
+            g = out[k, i, 1]
+            b = out[k, i, 2]
+            for s in range(s0, s1):
                 dx, dy, dz = pixel_ray(cam, seed, pix, s, sa, sb, x, y, width, height)
                 key[0] = seed
                 key[1] = pix
@@ -450,6 +448,6 @@ def render_rows_path(row0, nrows, x0, width, height, sa, sb, seed, cam, geo, gri
                 r += res[0]
                 g += res[1]
                 b += res[2]
-            out[k, i, 0] = r * inv
-            out[k, i, 1] = g * inv
-            out[k, i, 2] = b * inv
+            out[k, i, 0] = r
+            out[k, i, 1] = g
+            out[k, i, 2] = b

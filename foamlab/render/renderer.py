@@ -10,6 +10,7 @@ depend on the thread, tile or band that computed it: the same seed gives the sam
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -111,11 +112,12 @@ def strata(samples: int) -> tuple[int, int]:
 
 
 @njit(cache=True, parallel=True)
-def render_rows(row0, nrows, x0, width, height, sa, sb, seed, cam, geo, grid, objs, lights, env, prm, out):
+def render_rows(row0, nrows, x0, width, height, sa, sb, s0, s1, seed, cam, geo, grid, objs, lights, env, prm,
+                out):
     """Rows ``row0 .. row0 + nrows``, columns ``x0 .. x0 + out.shape[1]`` of the image (``width`` x
-    ``height``) into ``out``; rows in parallel."""
-    spp = sa * sb
-    inv = 1.0 / spp
+    ``height``): samples ``s0 .. s1`` of the pixel's ``sa x sb`` added, in order, to the sums in
+    ``out`` (the caller divides by ``sa sb`` at the end: in batches or at once, the same sums in the
+    same order, so a progressive render ends on the one-shot image bit for bit); rows in parallel."""
     ox, oy, oz = cam[0], cam[1], cam[2]
     for k in prange(nrows):
         y = row0 + k
@@ -125,19 +127,19 @@ def render_rows(row0, nrows, x0, width, height, sa, sb, seed, cam, geo, grid, ob
         for i in range(out.shape[1]):
             x = x0 + i
             pix = y * width + x
-            r = 0.0
-            g = 0.0
-            b = 0.0
-            for s in range(spp):
+            r = out[k, i, 0]
+            g = out[k, i, 1]
+            b = out[k, i, 2]
+            for s in range(s0, s1):
                 dx, dy, dz = pixel_ray(cam, seed, pix, s, sa, sb, x, y, width, height)
                 walk_ray(ox, oy, oz, dx, dy, dz, 0.0, np.inf, geo, grid, objs, lights, env, prm, work, rec, False,
                          None)
                 r += acc[0]
                 g += acc[1]
                 b += acc[2]
-            out[k, i, 0] = r * inv
-            out[k, i, 1] = g * inv
-            out[k, i, 2] = b * inv
+            out[k, i, 0] = r
+            out[k, i, 1] = g
+            out[k, i, 2] = b
 
 
 # ----------------------------------------------------------------------------------- the API
@@ -151,47 +153,76 @@ def _cancelled(cancel) -> bool:
 
 
 def render(scene, state, *, width=None, height=None, samples=None, camera=None, progress=None,
-           cancel=None, params: dict | None = None) -> np.ndarray:
+           cancel=None, params: dict | None = None, preview=None) -> np.ndarray:
     """Render ``state`` of ``scene`` with the §5 foam shader: linear RGB floats (H, W, 3), already
     multiplied by ``2^exposure``. ``width``, ``height``, ``samples``, ``camera`` (a dict like the
     preset's ``render.camera``) override the preset; ``params`` overrides other render keys.
     ``progress(fraction)`` is called as rows finish; ``cancel`` (a callable, or an object with
-    ``is_set()``) is polled between bands of rows and stops the render with :class:`RenderCancelled`.
+    ``is_set()``) is polled between bands of rows and stops the render with :class:`RenderCancelled`;
+    ``preview(image, samples_done)`` makes the render progressive (:func:`render_frame`).
     """
     p = resolve(scene, state, width=width, height=height, samples=samples, camera=camera,
                 overrides=params)
     frame = prepare(scene, state, p)
-    return render_frame(frame, progress=progress, cancel=cancel)
+    return render_frame(frame, progress=progress, cancel=cancel, preview=preview)
+
+
+PREVIEW_EVERY_S = 1.0  # a progressive render's batches: about this long each, after a first sample
+
+
+def sample_batches(seconds_per_sample=None, every_s: float | None = None) -> int:
+    """The next batch of a progressive render: 1 sample first, then as many as take about
+    ``every_s`` (default :data:`PREVIEW_EVERY_S`) at the measured ``seconds_per_sample``, at
+    least 1."""
+    if seconds_per_sample is None:
+        return 1
+    every = PREVIEW_EVERY_S if every_s is None else every_s
+    return max(1, int(every / max(seconds_per_sample, 1e-9)))
 
 
 def render_frame(frame: Frame, progress=None, cancel=None, band: int | None = None,
-                 window=None) -> np.ndarray:
+                 window=None, preview=None) -> np.ndarray:
     """The frame's image (H, W, 3); ``window = (x0, y0, w, h)`` renders only those pixels (each
-    pixel's samples depend only on the seed and its index, so they equal the full image's)."""
+    pixel's samples depend only on the seed and its index, so they equal the full image's).
+
+    ``preview(image, samples_done)``: progressive. The samples go in batches, one sample first,
+    then about :data:`PREVIEW_EVERY_S` of them a batch; after each batch but the last ``preview``
+    gets the image of the samples so far (exposed, not denoised). Each pixel's sums are carried from
+    batch to batch in the one-shot order, so the final image is the one-shot render's, bit for bit."""
     p = frame.params
     W, H = p.width, p.height
     x0, y0, w, h = (0, 0, W, H) if window is None else (int(v) for v in window)
     if not (0 <= x0 and 0 <= y0 and w >= 1 and h >= 1 and x0 + w <= W and y0 + h <= H):
         raise PresetError("window", f"must be (x0, y0, w, h) inside the {W}x{H} image, got {window!r}")
     sa, sb = strata(p.samples)
+    spp = sa * sb
     img = np.zeros((h, w, 3))
     args = frame.kernel_args()
     if band is None:
-        band = max(8, min(64, (200_000 // max(1, W * p.samples)) or 8))
-    for r0 in range(0, h, band):
-        if _cancelled(cancel):
-            raise RenderCancelled("render cancelled")
-        n = min(band, h - r0)
-        row0 = y0 + r0
-        if p.mode == "path":
-            from .path import render_rows_path
+        band = max(8, min(64, (200_000 // max(1, W * (p.samples if preview is None else 1))) or 8))
+    done, per_sample = 0, None
+    while done < spp:
+        s1 = spp if preview is None else min(spp, done + sample_batches(per_sample))
+        t0 = time.perf_counter()
+        for r0 in range(0, h, band):
+            if _cancelled(cancel):
+                raise RenderCancelled("render cancelled")
+            n = min(band, h - r0)
+            row0 = y0 + r0
+            if p.mode == "path":
+                from .path import render_rows_path
 
-            render_rows_path(row0, n, x0, W, H, sa, sb, p.seed, frame.cam, *args[:5], frame.envd, args[5],
-                             img[r0:r0 + n])
-        else:
-            render_rows(row0, n, x0, W, H, sa, sb, p.seed, frame.cam, *args, img[r0:r0 + n])
-        if progress is not None:
-            progress((r0 + n) / h)
+                render_rows_path(row0, n, x0, W, H, sa, sb, done, s1, p.seed, frame.cam, *args[:5], frame.envd,
+                                 args[5], img[r0:r0 + n])
+            else:
+                render_rows(row0, n, x0, W, H, sa, sb, done, s1, p.seed, frame.cam, *args, img[r0:r0 + n])
+            if progress is not None:
+                progress((done + (s1 - done) * (r0 + n) / h) / spp)
+        per_sample = (time.perf_counter() - t0) / (s1 - done)
+        done = s1
+        if preview is not None and done < spp:
+            preview(apply_exposure(img * (1.0 / done), p.exposure), done)
+    img *= 1.0 / spp
     if p.denoised():
         from .denoise import denoise
 

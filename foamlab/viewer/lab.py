@@ -106,6 +106,8 @@ class FoamLab:
         self.error_estimate = None  # the last ErrorEstimate (see estimate_error)
         self._estimating = threading.Lock()  # held while an error estimate runs
         self.rendered = 0  # pictures shown in the panel
+        self.previews = 0  # a progressive render's pictures before the last
+        self._shown = None  # the last finished render's picture (uint8), UI thread
         self.estimates_shown = 0  # error estimates shown in the panel
         self.frames_sent = 0
         self._color_mode = "size"
@@ -138,13 +140,22 @@ class FoamLab:
         self.cpu = CpuShare()  # renders and error estimates first, the simulation steps aside
         self._render = RenderWorker(render_fn or default_render, on_progress=self._render_progress,
                                     on_done=self._render_done, on_error=self._render_error,
-                                    on_cancelled=self._render_cancelled, cpu=self.cpu)
+                                    on_cancelled=self._render_cancelled, cpu=self.cpu,
+                                    on_preview=self._render_preview)
         self.record_result = None  # the last finished clip (foamlab.animation.clip.Clip)
         self._recorder = Recorder(on_progress=self._record_progress, on_done=self._record_done,
                                   on_error=self._record_error, on_cancelled=self._record_cancelled)
         self.sim = SimThread(self._make_sim, scene, on_frame=self._new_frame,
                              on_fault=self._sim_fault, on_status=self._sim_status, playing=playing,
                              realtime=realtime, cpu=self.cpu)
+        # the shader compiles (or loads from numba's cache) while the lab starts, so that the first
+        # Render answers at once; only for foamlab's own renderer (a render_fn of the caller's is theirs)
+        self.shader_ready_seconds = None
+        self._shader_thread = None
+        if render_fn is None:
+            self._shader_thread = threading.Thread(target=self._warm_shader, args=(scene,),
+                                                   name="foamlab-shader", daemon=True)
+            self._shader_thread.start()
 
     # ------------------------------------------------------------------------------ basics
     @property
@@ -174,6 +185,8 @@ class FoamLab:
         self.sim.stop()
         self._render.stop()
         self._recorder.stop()
+        if self._shader_thread is not None:
+            self._shader_thread.join(60)  # a compile in progress cannot be interrupted
         if self._ui_thread is not None:
             self._ui_thread.join(5)
         self.server.stop()
@@ -303,8 +316,8 @@ class FoamLab:
             p.cancel_button.disabled = False
             p.progress.value = 0.0
             p.progress.visible = True
-            first = ("" if self.rendered else
-                     " (the first render compiles the shader: up to a minute on a fresh install, "
+            first = ("" if self.rendered or self.shader_ready_seconds is not None else
+                     " (the shader is still being prepared: up to a minute on a fresh install, "
                      "cached after that)")
             p.render_info.content = (f"Rendering {size['width']}x{size['height']}, "
                                      f"{size['samples']} samples ...{first}")
@@ -650,9 +663,58 @@ class FoamLab:
         return True
 
     # ------------------------------------------------------------------- render callbacks
+    def _warm_shader(self, scene) -> None:
+        """Render thread's twin at start: a 16x12 picture of a few of the scene's bubbles in the
+        scene's render mode compiles the shader's kernels (numba caches them for later starts)."""
+        from .. import render
+        from ..state import FoamState
+
+        self._post(lambda: setattr(self.panel.render_info, "content",
+                                   "Preparing the shader in the background (the first start compiles it: "
+                                   "up to a minute; later starts load it in a second or two) ..."))
+        try:
+            st = scene.initial_state()
+            k = min(len(st.radii), 40)
+            small = FoamState(st.positions[:k].copy(), st.radii[:k].copy())
+            mode = (scene.render or {}).get("mode", "paper")
+            render.render(scene, small, width=16, height=12, samples=1,
+                          params={"mode": mode, "exposure": 0.0, "denoise": False})
+        except Exception as e:  # noqa: BLE001 -- the first Render compiles then, and says why it fails
+            self._log(f"shader warm-up failed ({type(e).__name__}: {e}); the first Render compiles it")
+            return
+        if self._stopping.is_set():
+            return
+        self.shader_ready_seconds = time.perf_counter() - self._t_start
+        self._log(f"shader ready, {self.shader_ready_seconds:.1f} s after start")
+
+        def show():
+            if not self.rendering and self.render_result is None:
+                self.panel.render_info.content = "Shader ready: Render shows a picture at once."
+
+        self._post(show)
+
     def _render_progress(self, fraction: float) -> None:
         self._progress = fraction
         self._wake.set()
+
+    def _render_preview(self, job, image, done: int) -> None:
+        """A progressive render's picture so far (render thread): shown at once, with its samples."""
+        from .. import render
+        from ..render.image import resolve_exposure
+
+        exposure = _exposure(job.scene)
+        stops = resolve_exposure(image, exposure)
+        image8 = render.to_srgb8(image, _tonemap(job.scene), stops)
+        self.previews += 1
+
+        def show():
+            p = self.panel
+            p.image.image = image8
+            p.image.visible = True
+            p.render_info.content = (f"{job.width}x{job.height}, {done} of {job.samples} samples so far "
+                                     "(Cancel keeps this picture)...")
+
+        self._post(show)
 
     def _render_done(self, result) -> None:
         from .. import render
@@ -670,6 +732,7 @@ class FoamLab:
             p = self.panel
             p.image.image = image8
             p.image.visible = True
+            self._shown = image8  # what a cancelled render's previews give way to
             p.render_info.content = (f"{job.width}x{job.height}, {job.samples} samples, "
                                      f"t = {job.state.time:.2f} s, {result.seconds:.1f} s, exposure "
                                      f"{stops:+.2f}" + (" (auto)" if exposure == "auto" else ""))
@@ -686,8 +749,16 @@ class FoamLab:
                                                                "Render failed.")))
 
     def _render_cancelled(self, job) -> None:
-        self._post(lambda: (self._render_finished(), setattr(self.panel.render_info, "content",
-                                                               "Render cancelled.")))
+        def show():  # a preview is no finished picture: the last finished one (if any) comes back
+            p = self.panel
+            if self._shown is not None:
+                p.image.image = self._shown
+            else:
+                p.image.visible = False
+            p.render_info.content = "Render cancelled."
+            self._render_finished()
+
+        self._post(show)
 
     def _render_finished(self) -> None:  # UI thread
         p = self.panel

@@ -1,6 +1,7 @@
 """The render worker: one thread that runs the foam shader on a copy of a frame, one job at a time.
 
-The simulation and the panel never wait for it. Progress and the result go to callbacks (called in
+The simulation and the panel never wait for it. Progress, previews (a progressive renderer's
+pictures so far, :func:`foamlab.render.render_frame`) and the result go to callbacks (called in
 this thread); ``cancel()`` asks the running render to stop at its next check.
 
 A render is a *foreground* job for :class:`~foamlab.viewer.sim_thread.CpuShare`: while it runs the
@@ -10,6 +11,7 @@ two never run parallel regions against each other (see :mod:`.sim_thread`).
 
 from __future__ import annotations
 
+import inspect
 import queue
 import threading
 import time
@@ -54,8 +56,16 @@ class RenderWorker:
     def __init__(self, render_fn: Callable, *, on_progress: Callable[[float], None],
                  on_done: Callable[[RenderResult], None],
                  on_error: Callable[[RenderJob, BaseException, str], None],
-                 on_cancelled: Callable[[RenderJob], None], cpu=None):
+                 on_cancelled: Callable[[RenderJob], None], cpu=None,
+                 on_preview: Callable[[RenderJob, object, int], None] | None = None):
         self._render = render_fn
+        self._on_preview = on_preview
+        try:  # a progressive renderer takes ``preview`` (foamlab.render.render does)
+            params = inspect.signature(render_fn).parameters
+            self._progressive = on_preview is not None and (
+                "preview" in params or any(p.kind is p.VAR_KEYWORD for p in params.values()))
+        except (TypeError, ValueError):
+            self._progressive = False
         self._cpu = cpu
         self._on_progress, self._on_done = on_progress, on_done
         self._on_error, self._on_cancelled = on_error, on_cancelled
@@ -105,10 +115,13 @@ class RenderWorker:
             if self._cancel.is_set():  # for renderers that only report progress
                 raise RenderCancelled()
 
+        kw = {}
+        if self._progressive:
+            kw["preview"] = lambda image, done: self._on_preview(job, image, int(done))
         try:
             image = self._render(job.scene, job.state, width=job.width, height=job.height,
                                  samples=job.samples, camera=job.camera, progress=progress,
-                                 cancel=self._cancel)
+                                 cancel=self._cancel, **kw)
             if self._cancel.is_set() or image is None:
                 raise RenderCancelled()
         except RenderCancelled:

@@ -151,3 +151,26 @@ def test_command_line(tmp_path, slide):
                  [SLIDE, "--state", str(frames), "--seconds", "1", "--out", str(out)],
                  [SLIDE]):
         assert command.run(argv) == 2
+
+
+@pytest.mark.parametrize("mode", ["paper", "path"])
+def test_progressive_render_grows_in_samples_and_ends_on_the_one_shot_image(slide, mode, monkeypatch):
+    """Render with ``preview``: batches of samples (one first), a preview after each but the last
+    with the samples so far, and the final image equal bit for bit to the one-shot render (each
+    pixel's sums carried in the same order)."""
+    from foamlab.render import renderer
+
+    sc, st = slide
+    kw = dict(width=40, height=30, samples=6, params={"mode": mode, "denoise": False, "seed": 3})
+    one = render(sc, st, **kw)
+    monkeypatch.setattr(renderer, "PREVIEW_EVERY_S", 1e-9)  # one sample a batch
+    seen = []
+    final = render(sc, st, preview=lambda im, k: seen.append((k, im.copy())), **kw)
+    assert [k for k, _ in seen] == [1, 2, 3, 4, 5]
+    np.testing.assert_array_equal(final, one)
+    errs = [float(np.abs(im - one).mean()) for _, im in seen]
+    assert errs[0] > 0 and errs[-1] < errs[0]  # more samples, closer to the final image
+    monkeypatch.setattr(renderer, "PREVIEW_EVERY_S", 1e9)  # the second batch takes the rest
+    seen.clear()
+    np.testing.assert_array_equal(render(sc, st, preview=lambda im, k: seen.append(k), **kw), one)
+    assert seen == [1]

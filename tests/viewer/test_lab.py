@@ -137,6 +137,25 @@ def test_render_shows_an_image_and_saves_a_snapshot(make_lab, tmp_path):
     assert "small" in json.dumps(meta)
 
 
+def test_render_is_progressive_and_ends_on_the_one_shot_picture(make_lab, monkeypatch):
+    """Render with several samples shows pictures as the samples come (one sample first) and ends
+    on the image a one-shot render of the same job gives, bit for bit."""
+    from foamlab.render import renderer
+    from foamlab.viewer.lab import default_render
+
+    monkeypatch.setattr(renderer, "PREVIEW_EVERY_S", 1e-9)  # a picture after every sample
+    lab = make_lab()
+    lab.panel.render_fields["samples"].value = 4
+    assert lab.request_render()
+    wait_until(lambda: lab.render_result is not None, timeout=120, what="the render")
+    assert lab.previews == 3  # after samples 1, 2 and 3; the 4th is the final picture
+    job = lab.render_result.job
+    one = default_render(job.scene, job.state, width=job.width, height=job.height, samples=job.samples,
+                         camera=job.camera)
+    np.testing.assert_array_equal(lab.render_result.image, one)
+    wait_until(lambda: "4 samples," in lab.panel.render_info.content, what="the final caption")
+
+
 def slow_render(scene, state, *, width, height, samples, camera, progress, cancel):
     for i in range(2000):
         if cancel.is_set():
@@ -275,3 +294,13 @@ def test_record_refuses_bad_values_and_can_be_cancelled(make_lab):
     assert lab.record_result is None
     assert lab.request_record(seconds=0.04, fps=25.0, width=32, height=24, samples=1)  # the next one works
     wait_until(lambda: lab.record_result is not None, timeout=120, what="the next clip")
+
+
+def test_the_shader_is_prepared_in_the_background_at_start(make_lab):
+    """foamlab's renderer is compiled (or loaded) while the lab starts; the panel then says Render
+    answers at once. A caller's own render_fn is left alone."""
+    lab = make_lab()
+    wait_until(lambda: lab.shader_ready_seconds is not None, timeout=180, what="the shader warm-up")
+    wait_until(lambda: "Shader ready" in lab.panel.render_info.content, what="the panel to say so")
+    other = make_lab(render_fn=slow_render)
+    assert other._shader_thread is None and other.shader_ready_seconds is None
