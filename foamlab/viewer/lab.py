@@ -107,7 +107,7 @@ class FoamLab:
         self._estimating = threading.Lock()  # held while an error estimate runs
         self.rendered = 0  # pictures shown in the panel
         self.previews = 0  # a progressive render's pictures before the last
-        self._shown = None  # the last finished render's picture (uint8), UI thread
+        self._shown = None  # (picture, caption) of the last finished render, UI thread
         self.estimates_shown = 0  # error estimates shown in the panel
         self.frames_sent = 0
         self._color_mode = "size"
@@ -708,11 +708,9 @@ class FoamLab:
         self.previews += 1
 
         def show():
-            p = self.panel
-            p.image.image = image8
-            p.image.visible = True
-            p.render_info.content = (f"{job.width}x{job.height}, {done} of {job.samples} samples so far "
-                                     "(Cancel keeps this picture)...")
+            text = f"{job.width}x{job.height}, {done} of {job.samples} samples so far ..."
+            self.panel.show_picture(image8, text)
+            self.panel.render_info.content = text
 
         self._post(show)
 
@@ -730,12 +728,12 @@ class FoamLab:
 
         def show():
             p = self.panel
-            p.image.image = image8
-            p.image.visible = True
-            self._shown = image8  # what a cancelled render's previews give way to
-            p.render_info.content = (f"{job.width}x{job.height}, {job.samples} samples, "
-                                     f"t = {job.state.time:.2f} s, {result.seconds:.1f} s, exposure "
-                                     f"{stops:+.2f}" + (" (auto)" if exposure == "auto" else ""))
+            caption = (f"{job.width}x{job.height}, {job.samples} samples, "
+                       f"t = {job.state.time:.2f} s, {result.seconds:.1f} s, exposure "
+                       f"{stops:+.2f}" + (" (auto)" if exposure == "auto" else ""))
+            p.show_picture(image8, caption)
+            self._shown = (image8, caption)  # what a cancelled render's previews give way to
+            p.render_info.content = caption
             p.snapshot.disabled = False
             self._render_finished()
             self.rendered += 1
@@ -752,9 +750,9 @@ class FoamLab:
         def show():  # a preview is no finished picture: the last finished one (if any) comes back
             p = self.panel
             if self._shown is not None:
-                p.image.image = self._shown
+                p.show_picture(*self._shown)
             else:
-                p.image.visible = False
+                p.hide_picture()
             p.render_info.content = "Render cancelled."
             self._render_finished()
 

@@ -216,6 +216,8 @@ class Panel:
             self.render_info = gui.add_markdown("")
             self.image = gui.add_image(np.zeros((4, 4, 3), np.uint8), label="render",
                                        format="png", visible=False)
+            self.picture_toggle = gui.add_button("Show the live view", visible=False,
+                                                 hint="Switch between the rendered picture and the 3D view")
             self.snapshot = gui.add_button("Save snapshot", disabled=True)
             self.keep_exr = gui.add_checkbox("Keep HDR (.exr)", initial_value=False,
                                              hint="Save snapshot also writes the linear image, before "
@@ -224,6 +226,10 @@ class Panel:
             @self.render_button.on_click
             def _(event):
                 lab.request_render(event.client)
+
+            @self.picture_toggle.on_click
+            def _(event):
+                self.set_picture_visible(not self.picture_window.visible)
 
             @self.cancel_button.on_click
             def _(event):
@@ -267,7 +273,47 @@ class Panel:
             def _(event):
                 lab.download_record(event.client)
 
+        # ------------------------------------------------------------- the picture, large
+        # A floating window over the 3D view (viser's add_panel) shows the rendered picture at up to
+        # its own size, its settings and time beneath; Close (or the Render folder's toggle) goes
+        # back to the live view. The Render folder keeps a thumbnail.
+        self.picture_window = gui.add_panel(visible=False)
+        with self.picture_window.add_tab("Rendered picture"):
+            self.picture = gui.add_image(np.zeros((4, 4, 3), np.uint8), format="png")
+            self.picture_info = gui.add_markdown("")
+            self.picture_close = gui.add_button("Close: back to the live view")
+
+        @self.picture_close.on_click
+        def _(event):
+            self.set_picture_visible(False)
+
     # ---------------------------------------------------------------- writes (UI thread only)
+    PICTURE_MAX_WIDTH = 1280  # the floating window's widest picture, CSS pixels
+
+    def show_picture(self, image8, caption: str) -> None:
+        """The rendered picture (H, W, 3 uint8) large over the 3D view, and as the thumbnail."""
+        h, w = image8.shape[:2]
+        first = not self.picture_toggle.visible or self.picture.image.shape[:2] != (h, w)
+        self.image.image = image8
+        self.image.visible = True
+        self.picture.image = image8
+        self.picture_info.content = caption
+        if first:  # sized to the picture (the user may move or resize it afterwards)
+            shown = min(w, self.PICTURE_MAX_WIDTH)
+            self.picture_window.float(x=16, y=16, width=shown + 32, height=shown * h / w + 150)
+        self.set_picture_visible(True)
+
+    def set_picture_visible(self, visible: bool) -> None:
+        self.picture_window.visible = bool(visible)
+        self.picture_toggle.visible = True
+        self.picture_toggle.label = "Show the live view" if visible else "Show the picture"
+
+    def hide_picture(self) -> None:
+        """No picture (a cancelled render with none finished before)."""
+        self.image.visible = False
+        self.picture_window.visible = False
+        self.picture_toggle.visible = False
+
     def show_scene(self, scene) -> None:
         """Move the foam sliders and the accuracy to a newly loaded scene."""
         ranges = param_ranges(scene)

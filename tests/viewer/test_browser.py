@@ -98,3 +98,32 @@ def test_browser_off_loopback_opens_with_the_printed_url_only(make_lab):
             wait_until(lambda: len(lab.server.get_clients()) == 1, what="the page to connect")
         finally:
             ctx.close()
+
+
+def test_browser_render_shows_the_picture_large(make_lab):
+    """In a 1400x900 window an 800x630 render is shown at least 600 pixels wide (the floating
+    picture window over the 3D view); its Close button brings the live view back."""
+    lab = make_lab()
+    lab.panel.render_fields["width"].value = 800
+    lab.panel.render_fields["height"].value = 630
+    with tempfile.TemporaryDirectory() as profile, sync_playwright() as p:
+        ctx = p.chromium.launch_persistent_context(profile, executable_path=CHROMIUM, headless=True,
+                                                   args=ARGS, viewport={"width": 1400, "height": 900})
+        try:
+            page = ctx.new_page()
+            page.goto(lab.url)
+            page.get_by_role("button", name="Render").click(timeout=60_000)
+            wait_until(lambda: lab.render_result is not None, timeout=120, what="the render")
+            widths = []
+
+            def widest():
+                widths[:] = page.evaluate("() => [...document.querySelectorAll('img[src^=\"blob:\"]')]"
+                                          ".map(e => e.getBoundingClientRect().width)")
+                return max(widths, default=0) >= 600
+
+            wait_until(widest, timeout=30, what="a large picture")
+            print(f"picture widths on the page: {[round(w) for w in widths]} px")
+            page.get_by_role("button", name="Close: back to the live view").click()
+            wait_until(lambda: not lab.panel.picture_window.visible, what="Close")
+        finally:
+            ctx.close()

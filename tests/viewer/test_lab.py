@@ -304,3 +304,21 @@ def test_the_shader_is_prepared_in_the_background_at_start(make_lab):
     wait_until(lambda: "Shader ready" in lab.panel.render_info.content, what="the panel to say so")
     other = make_lab(render_fn=slow_render)
     assert other._shader_thread is None and other.shader_ready_seconds is None
+
+
+def test_the_picture_is_shown_large_and_toggles_with_the_live_view(make_lab):
+    lab = make_lab()
+    assert not lab.panel.picture_window.visible and not lab.panel.picture_toggle.visible
+    assert lab.request_render()
+    wait_until(lambda: lab.render_result is not None and lab.panel.picture_window.visible, timeout=120,
+               what="the picture window")
+    p = lab.panel
+    assert p.picture.image.shape == lab.render_result.image.shape  # at its own size
+    assert "samples" in p.picture_info.content and p.picture_toggle.label == "Show the live view"
+    p.picture_toggle.value = True  # a click: back to the live view
+    wait_until(lambda: not p.picture_window.visible, what="the live view")
+    assert p.picture_toggle.label == "Show the picture"
+    p.picture_toggle.value = True
+    wait_until(lambda: p.picture_window.visible, what="the picture again")
+    p.picture_close.value = True
+    wait_until(lambda: not p.picture_window.visible, what="Close")
