@@ -127,3 +127,36 @@ def test_browser_render_shows_the_picture_large(make_lab):
             wait_until(lambda: not lab.panel.picture_window.visible, what="Close")
         finally:
             ctx.close()
+
+
+def test_browser_reload_keeps_the_simulation_and_the_panel(make_lab):
+    """Reloading the page loses nothing: the simulation goes on from where it was (no restart, time
+    keeps growing), with its parameters and accuracy, and the new page's panel shows them. The lab
+    here starts over for its first browser, as the app's does; a reload is not a first browser."""
+    lab = make_lab(restart_for_first_client=True)
+    with tempfile.TemporaryDirectory() as profile, sync_playwright() as p:
+        ctx = p.chromium.launch_persistent_context(profile, executable_path=CHROMIUM, headless=True,
+                                                   args=ARGS, viewport={"width": 800, "height": 600})
+        try:
+            page = ctx.new_page()
+            page.goto(lab.url)
+            page.get_by_role("button", name="Render").wait_for(timeout=60_000)
+            wait_until(lambda: lab.wait_for_frame().generation == 1, what="the first browser's restart")
+            box = slider_input(page, "k_r repulsion")
+            box.fill("2.5")
+            box.press("Enter")
+            page.get_by_label("Accuracy", exact=True).click()
+            page.get_by_role("option", name="accurate").click()
+            wait_until(lambda: lab.simulator.scene.foam.k_r == 2.5 and lab.simulator.scene.accuracy == "accurate",
+                       what="the changes to reach the simulator")
+            before = lab.wait_for_frame().state.time
+            page.reload()
+            page.get_by_role("button", name="Render").wait_for(timeout=60_000)
+            assert slider_input(page, "k_r repulsion").input_value() == "2.5"
+            assert page.get_by_label("Accuracy", exact=True).input_value() == "accurate"
+            frame = wait_until(lambda: lab.wait_for_frame().state.time > before + 0.1 and lab.wait_for_frame(),
+                               what="the simulation to go on")
+            assert frame.generation == 1  # not restarted by the reload
+            assert lab.simulator.scene.foam.k_r == 2.5 and lab.simulator.scene.accuracy == "accurate"
+        finally:
+            ctx.close()
