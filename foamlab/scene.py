@@ -1,7 +1,7 @@
 """Scenes and presets: the versioned JSON format, its validation and load/save.
 
-A preset is a JSON object with the top-level keys ``version``, ``name``, ``frame_rate``, ``foam``,
-``objects``, ``accuracy`` and ``render``. The schema is written once, as msgspec structs below; every
+A preset is a JSON object with the top-level keys ``version``, ``name``, ``frame_rate``,
+``duration``, ``foam``, ``objects``, ``accuracy`` and ``render``. The schema is written once, as msgspec structs below; every
 error becomes a :class:`foamlab.PresetError` whose message starts with the field path
 (``foam.k_air``, ``objects[1].radius``) and says what is allowed. Formulas and conventions:
 ``docs/model.md``.
@@ -214,6 +214,9 @@ class Scene(_Strict):
     version: int = PRESET_VERSION
     name: str = "untitled"
     frame_rate: Annotated[float, Meta(gt=0, le=1000)] = 25.0
+    # the clip's length in simulated seconds: the lab starts the scene over when it is reached
+    # (its Loop toggle); None: it runs on
+    duration: Optional[Annotated[float, Meta(gt=0, le=1e6)]] = None
     foam: Foam = msgspec.field(default_factory=Foam)
     objects: list[SceneObject] = msgspec.field(default_factory=list)
     accuracy: Accuracy = "balanced"

@@ -110,6 +110,8 @@ class FoamLab:
         self._shown = None  # (picture, caption) of the last finished render, UI thread
         self.estimates_shown = 0  # error estimates shown in the panel
         self.frames_sent = 0
+        self.loops = 0  # clips started over at the scene's duration
+        self._loop_generation = 0  # frames of older generations than this do not loop again
         self._color_mode = "size"
         self._speed_scale = None
         self._sphere_detail = sphere_detail
@@ -145,17 +147,17 @@ class FoamLab:
         self.record_result = None  # the last finished clip (foamlab.animation.clip.Clip)
         self._recorder = Recorder(on_progress=self._record_progress, on_done=self._record_done,
                                   on_error=self._record_error, on_cancelled=self._record_cancelled)
-        self.sim = SimThread(self._make_sim, scene, on_frame=self._new_frame,
-                             on_fault=self._sim_fault, on_status=self._sim_status, playing=playing,
-                             realtime=realtime, cpu=self.cpu)
-        # the shader compiles (or loads from numba's cache) while the lab starts, so that the first
-        # Render answers at once; only for foamlab's own renderer (a render_fn of the caller's is theirs)
+        # the shader compiles (or loads from numba's cache) in the background once the simulation
+        # runs (numba compiles one thing at a time: the foam comes first), so that the first Render
+        # answers at once; only for foamlab's own renderer (a render_fn of the caller's is theirs)
         self.shader_ready_seconds = None
         self._shader_thread = None
         if render_fn is None:
             self._shader_thread = threading.Thread(target=self._warm_shader, args=(scene,),
                                                    name="foamlab-shader", daemon=True)
-            self._shader_thread.start()
+        self.sim = SimThread(self._make_sim, scene, on_frame=self._new_frame,
+                             on_fault=self._sim_fault, on_status=self._sim_status, playing=playing,
+                             realtime=realtime, cpu=self.cpu)
 
     # ------------------------------------------------------------------------------ basics
     @property
@@ -185,7 +187,7 @@ class FoamLab:
         self.sim.stop()
         self._render.stop()
         self._recorder.stop()
-        if self._shader_thread is not None:
+        if self._shader_thread is not None and self._shader_thread.is_alive():
             self._shader_thread.join(60)  # a compile in progress cannot be interrupted
         if self._ui_thread is not None:
             self._ui_thread.join(5)
@@ -636,14 +638,33 @@ class FoamLab:
             self._frame = frame
             self._frame_event.notify_all()
         self._wake.set()
+        self._maybe_loop(frame)
+
+    def _maybe_loop(self, frame) -> None:
+        """The clip has reached the scene's ``duration``: start it over (in a thread of its own:
+        a restart waits for this simulation thread), once a clip, when Loop is on."""
+        duration = self._base_scene.duration
+        if (duration is None or not self.panel.loop.value or frame.state.time < duration - 1e-9
+                or frame.generation < self._loop_generation or self._stopping.is_set()):
+            return
+        self._loop_generation = frame.generation + 1  # no second restart for this clip
+
+        def restart():
+            with self._lock:
+                if self._restart(self._base_scene, None, what="loop"):
+                    self.loops += 1
+
+        threading.Thread(target=restart, name="foamlab-loop", daemon=True).start()
 
     def _sim_status(self, text: str) -> None:
         self._status = text
-        if text.startswith("building"):
+        if text.startswith("building") and self.ready_seconds is None:  # not for every reset or loop
             self._log(text)
         elif self.ready_seconds is None and text in ("running", "paused"):
             self.ready_seconds = time.perf_counter() - self._t_start
             self._log(f"simulation {text}, ready {self.ready_seconds:.1f} s after start")
+            if self._shader_thread is not None and not self._stopping.is_set():
+                self._shader_thread.start()
         self._wake.set()
 
     def _sim_fault(self, exc, text) -> None:

@@ -89,6 +89,10 @@ SLIDER_HINTS = {
 }
 
 
+def _loop_label(scene) -> str:
+    return f"Loop every {scene.duration:g} s" if scene.duration is not None else "Loop"
+
+
 def _digits(step: float) -> int:
     return max(0, min(8, -math.floor(math.log10(step)) if step < 1 else 0))
 
@@ -112,6 +116,10 @@ class Panel:
             self.pause = gui.add_button("Pause")
             self.step = gui.add_button("Step one frame")
             self.reset = gui.add_button("Reset")
+            # the preset's clip (its ``duration``) starts over when it ends, so the foam stays in view
+            self.loop = gui.add_checkbox(_loop_label(scene), initial_value=scene.duration is not None,
+                                         visible=scene.duration is not None,
+                                         hint="Start the scene over from its first frame when the clip ends")
 
             @self.play.on_click
             def _(event):
@@ -315,7 +323,11 @@ class Panel:
         self.picture_toggle.visible = False
 
     def show_scene(self, scene) -> None:
-        """Move the foam sliders and the accuracy to a newly loaded scene."""
+        """Move the foam sliders, the accuracy and the loop to a newly loaded scene."""
+        if self.loop.visible != (scene.duration is not None) or self.loop.label != _loop_label(scene):
+            self.loop.label = _loop_label(scene)
+            self.loop.visible = scene.duration is not None
+            self.loop.value = scene.duration is not None
         ranges = param_ranges(scene)
         for key, h in self.sliders.items():
             if key not in ranges:

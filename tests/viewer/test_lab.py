@@ -1,6 +1,7 @@
 """The lab driven from Python through its GUI handles, as a browser would (no browser needed)."""
 
 import json
+from pathlib import Path
 import urllib.request
 
 import numpy as np
@@ -322,3 +323,49 @@ def test_the_picture_is_shown_large_and_toggles_with_the_live_view(make_lab):
     wait_until(lambda: p.picture_window.visible, what="the picture again")
     p.picture_close.value = True
     wait_until(lambda: not p.picture_window.visible, what="Close")
+
+
+def test_the_clip_loops_at_its_duration_and_the_toggle_stops_it(make_lab, presets, tmp_path):
+    """A preset with ``duration`` starts over when its simulated time reaches it (a new
+    generation from t = 0, the live parameters kept); with Loop off it runs on."""
+    d = json.loads((presets / "small.json").read_text())
+    d["duration"] = 0.3
+    (presets / "looping.json").write_text(json.dumps(d))
+    lab = make_lab("looping")  # in real time: a frame every 1/25 s of simulated time
+    assert lab.panel.loop.visible and lab.panel.loop.value and "0.3" in lab.panel.loop.label
+    lab.panel.k_r.value = 2.5
+    frame = wait_until(lambda: lab.loops >= 1 and lab.wait_for_frame().generation >= 1 and lab.wait_for_frame(),
+                       timeout=120, what="the clip to start over")
+    assert frame.state.time < 0.3 + 0.05 and lab.simulator.scene.foam.k_r == 2.5
+    lab.panel.loop.value = False
+    gen = lab.wait_for_frame().generation
+    wait_until(lambda: lab.wait_for_frame().state.time > 0.6, timeout=120, what="the scene to run on")
+    assert lab.wait_for_frame().generation == gen
+
+
+def test_the_slides_stay_in_the_default_view_for_their_clip():
+    """slide and slide-3000 loop every ``duration`` seconds (README): over one clip the foam's
+    centre stays inside the preset camera's view (a 4:3 window) and most bubbles with it, so a
+    lab left running shows foam after 10 minutes, and the Figure 9 motion of the first seconds is
+    the preset's own (nothing added to the scene)."""
+    from foamlab import Simulator
+    from foamlab.render.camera import camera_array
+    from foamlab.viewer.lab import preset_camera
+
+    root = Path(__file__).resolve().parents[2] / "presets"
+    for name in ("slide", "slide-3000"):
+        sc = Scene.load(root / f"{name}.json")
+        assert sc.duration is not None and 5 <= sc.duration <= 20, name
+        cam = camera_array(preset_camera(sc), 4, 3)
+        pos, f, r, u, th = cam[0:3], cam[3:6], cam[6:9], cam[9:12], cam[12]
+        sim = Simulator(sc.replace(accuracy="draft"), seed=0)
+        for _ in range(int(sc.duration)):
+            st = sim.advance(1.0)
+            d = st.positions - pos
+            z = d @ f
+            x, y = (d @ r) / z / th, (d @ u) / z / th
+            inside = (np.abs(x) <= 4 / 3) & (np.abs(y) <= 1) & (z > 0)
+            c = st.positions.mean(axis=0) - pos
+            cz = c @ f
+            assert abs((c @ r) / cz / th) <= 4 / 3 and abs((c @ u) / cz / th) <= 1, (name, sim.time)
+            assert inside.mean() >= 0.5, (name, sim.time, inside.mean())
