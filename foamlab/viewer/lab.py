@@ -36,7 +36,7 @@ from ..errors import PresetError
 from ..scene import Plane, Scene
 from . import estimate, meshes
 from .guard import Guard, guarding
-from .panel import RECORD_LIMITS, RENDER_LIMITS, Panel, gravity_direction
+from .panel import ENVIRONMENTS, RECORD_LIMITS, RENDER_LIMITS, Panel, gravity_direction, render_look
 from .recorder import Recorder
 from .render_worker import RenderJob, RenderWorker
 from .sim_thread import CpuShare, SimThread
@@ -131,6 +131,7 @@ class FoamLab:
         self.host, self.port = host, self.server.get_port()
         self.panel = Panel(self, scene, self._preset_options(), self._preset_label(),
                            self._render_defaults(scene))
+        self._look_good = dict(render_look(scene))  # the look controls' last good values
         self._bubbles = None
         self._object_handles = []
         self._show_objects(scene)
@@ -293,6 +294,51 @@ class FoamLab:
         self._post(lambda: setattr(self.panel.render_fields[key], "value", good))
         return False
 
+    DEFAULT_FILMS = {"top_nm": 150.0, "bottom_nm": 700.0, "jitter": 0.3}  # interference on, no preset's
+
+    def render_overrides(self, look: dict | None = None) -> dict:
+        """The render keys the Render folder's look controls set (mode, environment, exposure,
+        interference), validated with the preset's rules: PresetError naming ``render.<key>``."""
+        from ..render.camera import scene_up
+        from ..render_schema import validate_render
+
+        p = self.panel
+        look = look or {k: h.value for k, h in p.render_look.items()}
+        base = self._base_scene.render if isinstance(self._base_scene.render, dict) else {}
+        out = {"mode": look["mode"]}
+        env = look["environment"]
+        if env != "preset":
+            if env not in ENVIRONMENTS:
+                raise PresetError("render.environment", f"must be one of {', '.join(ENVIRONMENTS)}, got {env!r}")
+            up = (base.get("environment") or {}).get("up") or [float(x) for x in scene_up(self._base_scene)]
+            # (without a lights key the schema's default follows the kind: none under the studio)
+            out["environment"] = ({"kind": "constant", "color": [0.5, 0.5, 0.5]} if env == "grey"
+                                  else {"kind": env, "up": list(up)})
+        text = str(look["exposure"]).strip()
+        try:
+            out["exposure"] = "auto" if text.lower() == "auto" else float(text)
+        except ValueError:
+            raise PresetError("render.exposure", f"in stops: a number from -20 to 20, or auto; got {text!r}") from None
+        out["film_thickness"] = ((base.get("film_thickness") or self.DEFAULT_FILMS) if look["interference"]
+                                 else None)
+        merged = {**base, **out}
+        validate_render(merged)  # PresetError: the field and what is allowed
+        return merged
+
+    def check_render_look(self, key: str, value, client=None) -> bool:
+        """A look control changed: refuse a bad value (a notification) and put the control back."""
+        look = {k: h.value for k, h in self.panel.render_look.items()}
+        look[key] = value
+        try:
+            self.render_overrides(look)
+        except PresetError as e:
+            self._refuse(f"Render {key} refused", str(e), client)
+            good = self._look_good[key]
+            self._post(lambda: setattr(self.panel.render_look[key], "value", good))
+            return False
+        self._look_good[key] = value
+        return True
+
     def request_render(self, client=None) -> bool:
         """Render a copy of the newest frame from ``client``'s camera in the worker thread."""
         frame = self._frame
@@ -305,9 +351,14 @@ class FoamLab:
             if not self.check_render_field(key, h.value, client):
                 return False
             size[key] = int(h.value)
+        try:
+            render = self.render_overrides()
+        except PresetError as e:
+            self._refuse("Render refused", str(e), client)
+            return False
         camera = self._camera_for(client, size["width"], size["height"])
-        job = RenderJob(self._base_scene, frame.state, camera, size["width"], size["height"],
-                        size["samples"], client_id=getattr(client, "client_id", None))
+        job = RenderJob(self._base_scene.replace(render=render), frame.state, camera, size["width"],
+                        size["height"], size["samples"], client_id=getattr(client, "client_id", None))
         if not self._render.submit(job):
             self._refuse("Render refused", "a render is already running; Cancel it first", client)
             return False
@@ -918,6 +969,8 @@ class FoamLab:
     def _show_loaded(self, scene) -> None:  # UI thread
         self._show_objects(scene)
         self.panel.show_scene(scene)
+        self.panel.show_look(scene)
+        self._look_good = dict(render_look(scene))
         self._refresh_presets()
         self._set_camera(scene, clients=True)
         self._sent_ids = np.zeros(0, np.int64)

@@ -89,6 +89,21 @@ SLIDER_HINTS = {
 }
 
 
+RENDER_MODES = ("paper", "path")
+ENVIRONMENTS = ("preset", "studio", "sky", "grey")
+
+
+def render_look(scene) -> dict:
+    """The Render folder's look controls for ``scene``: its mode, "preset" for its environment,
+    its exposure as text, whether it has interference colours."""
+    r = scene.render if isinstance(scene.render, dict) else {}
+    mode = r.get("mode", "paper")
+    ex = r.get("exposure", "auto")
+    return {"mode": mode if mode in RENDER_MODES else "paper", "environment": "preset",
+            "exposure": "auto" if ex == "auto" else f"{float(ex):g}",
+            "interference": r.get("film_thickness") is not None}
+
+
 def _loop_label(scene) -> str:
     return f"Loop every {scene.duration:g} s" if scene.duration is not None else "Loop"
 
@@ -217,6 +232,32 @@ class Panel:
 
                 h.on_update(typed)
 
+            # the look (issue 12's modes, environments, exposure, interference), for this render only
+            look = render_look(scene)
+            self.render_mode = gui.add_dropdown("Mode", RENDER_MODES, initial_value=look["mode"],
+                                                hint="paper: the §5 shader; path: light transport "
+                                                "along the same films and borders (slower, noisier, closer to "
+                                                "a photograph)")
+            self.render_environment = gui.add_dropdown("Environment", ENVIRONMENTS,
+                                                       initial_value=look["environment"],
+                                                       hint="the preset's own, the procedural studio, "
+                                                       "a sky, or a plain grey")
+            self.render_exposure = gui.add_text("Exposure", initial_value=look["exposure"],
+                                                hint="stops (-20 to 20), or auto: from the picture's "
+                                                "luminance")
+            self.render_interference = gui.add_checkbox("Interference colours",
+                                                        initial_value=look["interference"],
+                                                        hint="thin-film colours (the preset's film "
+                                                        "thickness, or 150-700 nm top to bottom)")
+            self.render_look = {"mode": self.render_mode, "environment": self.render_environment,
+                                "exposure": self.render_exposure, "interference": self.render_interference}
+            for key, h in self.render_look.items():
+                def look_changed(event, key=key):
+                    if not own():
+                        lab.check_render_look(key, event.target.value, event.client)
+
+                h.on_update(look_changed)
+
             self.render_button = gui.add_button("Render", hint="Ray-trace the current frame "
                                                 "from your camera")
             self.cancel_button = gui.add_button("Cancel", disabled=True)
@@ -321,6 +362,11 @@ class Panel:
         self.image.visible = False
         self.picture_window.visible = False
         self.picture_toggle.visible = False
+
+    def show_look(self, scene) -> None:
+        """The Render folder's look controls to a newly loaded scene's."""
+        for key, value in render_look(scene).items():
+            self.render_look[key].value = value
 
     def show_scene(self, scene) -> None:
         """Move the foam sliders, the accuracy and the loop to a newly loaded scene."""

@@ -369,3 +369,30 @@ def test_the_slides_stay_in_the_default_view_for_their_clip():
             cz = c @ f
             assert abs((c @ r) / cz / th) <= 4 / 3 and abs((c @ u) / cz / th) <= 1, (name, sim.time)
             assert inside.mean() >= 0.5, (name, sim.time, inside.mean())
+
+
+def test_render_look_controls_validate_and_reach_the_render(make_lab):
+    """Mode, environment, exposure and interference in the Render folder: a bad exposure is refused
+    with a notice naming render.exposure and the field goes back; good values reach the render's
+    scene (and so the snapshot's metadata)."""
+    lab = make_lab()
+    p = lab.panel
+    assert p.render_mode.value == "paper" and p.render_environment.value == "preset"
+    assert p.render_exposure.value == "auto" and p.render_interference.value is False
+    p.render_exposure.value = "bright"
+    wait_until(lambda: any("render.exposure" in body for _, body in lab.messages), what="the refusal")
+    wait_until(lambda: p.render_exposure.value == "auto", what="the field to go back")
+    p.render_exposure.value = "99"
+    wait_until(lambda: sum("render.exposure" in body for _, body in lab.messages) == 2, what="out of range")
+    wait_until(lambda: p.render_exposure.value == "auto", what="the field to go back")
+    p.render_exposure.value = "1.5"
+    p.render_mode.value = "path"
+    p.render_environment.value = "sky"
+    p.render_interference.value = True
+    lab.sync()
+    assert lab.request_render()
+    wait_until(lambda: lab.render_result is not None, timeout=180, what="the render")
+    r = lab.render_result.job.scene.render
+    assert r["mode"] == "path" and r["environment"]["kind"] == "sky" and r["exposure"] == 1.5
+    assert r["film_thickness"] == lab.DEFAULT_FILMS
+    assert lab.scene.render.get("mode", "paper") == "paper"  # the preset itself is untouched
