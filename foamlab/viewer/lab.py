@@ -15,6 +15,11 @@ one numba thread (see :class:`~.sim_thread.CpuShare`), so parallel kernels never
 
 GUI callbacks (viser's thread pool) validate input and talk to the simulator; whatever they need to
 show goes through ``_post``. No physics here.
+
+Where the rest lives: the GUI declared with its callbacks (:mod:`.panel`), the 3D view
+(:mod:`.scene_view`), cameras (:mod:`.cameras`), pictures and snapshots (:mod:`.pictures`), preset
+names and files (:mod:`.presets`), the Origin/Host/token guard (:mod:`.guard`), console lines
+(:mod:`.console`) and the command-line server (:mod:`.serve`).
 """
 
 from __future__ import annotations
@@ -22,7 +27,6 @@ from __future__ import annotations
 import collections
 import datetime
 import os
-import re
 import sys
 import threading
 import time
@@ -33,16 +37,19 @@ import viser
 from msgspec.structs import replace
 
 from ..errors import PresetError
-from ..scene import Plane, Scene
-from . import estimate, meshes
+from ..scene import Scene
+from . import estimate
+from .cameras import DEFAULT_RENDER, camera_entry, client_camera, render_camera
+from .console import say
 from .guard import Guard, guarding
 from .panel import ENVIRONMENTS, RECORD_LIMITS, RENDER_LIMITS, Panel, gravity_direction, render_look
+from .pictures import exposure_of, tonemap_of, write_snapshot
+from .presets import sanitize_preset_name, write_new
 from .recorder import Recorder
 from .render_worker import RenderJob, RenderWorker
+from .scene_view import SceneView
 from .sim_thread import CpuShare, SimThread
 
-DEFAULT_RENDER = {"width": 800, "height": 630, "samples": 1}  # the renderer's defaults
-PRESET_NAME = re.compile(r"[^A-Za-z0-9_-]+")
 
 
 def default_simulator(scene, state, seed=0):
@@ -58,15 +65,6 @@ def default_render(*args, **kwargs):
 
     kwargs["params"] = {**(kwargs.get("params") or {}), "exposure": 0.0}
     return render.render(*args, **kwargs)
-
-
-def sanitize_preset_name(name: str) -> str:
-    """Letters, digits, '-' and '_' only (other runs become '-'), at most 64 characters;
-    '' when nothing usable is left."""
-    stem = str(name).strip()
-    if stem.lower().endswith(".json"):
-        stem = stem[:-5]
-    return PRESET_NAME.sub("-", stem).strip("-_")[:64]
 
 
 class FoamLab:
@@ -112,9 +110,6 @@ class FoamLab:
         self.frames_sent = 0
         self.loops = 0  # clips started over at the scene's duration
         self._loop_generation = 0  # frames of older generations than this do not loop again
-        self._color_mode = "size"
-        self._speed_scale = None
-        self._sphere_detail = sphere_detail
         self._posted: collections.deque = collections.deque()
         self._wake = threading.Event()
         self._stopping = threading.Event()
@@ -132,10 +127,9 @@ class FoamLab:
         self.panel = Panel(self, scene, self._preset_options(), self._preset_label(),
                            self._render_defaults(scene))
         self._look_good = dict(render_look(scene))  # the look controls' last good values
-        self._bubbles = None
-        self._object_handles = []
-        self._show_objects(scene)
-        self._set_camera(scene, clients=False)
+        self.view = SceneView(self.server, sphere_detail)
+        self.view.show_objects(scene)
+        self.view.set_camera(scene, clients=False)
         self.server.on_client_connect(self._client_connected)
 
         self._ui_thread = threading.Thread(target=self._ui_loop, name="foamlab-ui", daemon=True)
@@ -251,9 +245,7 @@ class FoamLab:
         return True
 
     def set_color_mode(self, mode: str) -> None:
-        self._color_mode = mode
-        self._speed_scale = None
-        self._force_colors = True
+        self.view.set_color_mode(mode)
         self._wake.set()
 
     def load_preset(self, name: str, client=None) -> bool:
@@ -588,33 +580,10 @@ class FoamLab:
             self._refuse("Nothing to save", "press Render first; Save snapshot writes the last "
                          "rendered picture", client)
             return None
-        from .. import render
-
-        job = result.job
-        stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
-        name = sanitize_preset_name(job.scene.name) or "foam"
-        self.snapshots_dir.mkdir(parents=True, exist_ok=True)
-        path = self.snapshots_dir / f"{name}-{stamp}.png"
-        k = 2
-        while path.exists() or path.with_suffix(".exr").exists():
-            path = self.snapshots_dir / f"{name}-{stamp}-{k}.png"
-            k += 1
-        from ..render.image import apply_exposure, resolve_exposure, save_exr
-
-        stops = resolve_exposure(result.image, _exposure(job.scene))  # what the panel showed
-        metadata = {"scene": job.scene.to_dict(), "time": job.state.time,
-                    "bubbles": int(job.state.count), "camera": _jsonable(job.camera),
-                    "width": job.width, "height": job.height, "samples": job.samples,
-                    "render_seconds": round(result.seconds, 3), "exposure": stops}
-        linear = np.asarray(result.image, dtype=np.float64)
-        target = path
         try:
-            render.save_png(path, apply_exposure(linear.copy(), stops), metadata, _tonemap(job.scene))
-            if exr:
-                target = path.with_suffix(".exr")
-                save_exr(target, linear, metadata)
+            path = write_snapshot(result, self.snapshots_dir, exr)
         except Exception as e:  # noqa: BLE001 -- a full disk must not end the lab
-            self._refuse("Snapshot failed", f"{target}: {e}", client)
+            self._refuse("Snapshot failed", str(e), client)
             return None
         self._tell("Snapshot saved", str(path) + (f" and {path.with_suffix('.exr').name}" if exr else ""),
                    client)
@@ -636,7 +605,7 @@ class FoamLab:
             scene = self.export_scene(stem, client)
         try:
             scene = Scene.from_dict(scene.to_dict())  # what we write must load back
-            _write_new(path, (scene.to_json() + "\n").encode())
+            write_new(path, (scene.to_json() + "\n").encode())
         except FileExistsError:
             self._refuse("Export refused", f"export name: {path.name} already exists in "
                          f"{self.presets_dir}; choose another name", client)
@@ -774,9 +743,9 @@ class FoamLab:
         from .. import render
         from ..render.image import resolve_exposure
 
-        exposure = _exposure(job.scene)
+        exposure = exposure_of(job.scene)
         stops = resolve_exposure(image, exposure)
-        image8 = render.to_srgb8(image, _tonemap(job.scene), stops)
+        image8 = render.to_srgb8(image, tonemap_of(job.scene), stops)
         self.previews += 1
 
         def show():
@@ -791,8 +760,8 @@ class FoamLab:
         from ..render.image import resolve_exposure
 
         job = result.job
-        tonemap = _tonemap(job.scene)
-        exposure = _exposure(job.scene)
+        tonemap = tonemap_of(job.scene)
+        exposure = exposure_of(job.scene)
         stops = resolve_exposure(result.image, exposure)
         image8 = render.to_srgb8(result.image, tonemap, stops)
         self.render_result = result
@@ -839,7 +808,6 @@ class FoamLab:
 
     # ------------------------------------------------------------------------- UI thread
     _status = "starting"
-    _force_colors = False
 
     def _ui_loop(self) -> None:
         sent_seq, last_send, last_stats = -1, 0.0, 0.0
@@ -855,14 +823,14 @@ class FoamLab:
                     self._log(f"UI update failed: {type(e).__name__}: {e}")
             now = time.perf_counter()
             frame = self._frame
-            if frame is not None and (frame.seq != sent_seq or self._force_colors):
+            if frame is not None and (frame.seq != sent_seq or self.view.force_colors):
                 wait = 1.0 / self.max_fps - (now - last_send)
                 if wait > 0:
                     self._stopping.wait(wait)  # throttle: the newest frame goes out next
                     frame = self._frame
                     now = time.perf_counter()
                 try:
-                    self._push_frame(frame)
+                    self.view.show_frame(frame)
                 except Exception as e:  # noqa: BLE001
                     self._log(f"scene update failed: {type(e).__name__}: {e}")
                 sent_seq, last_send = frame.seq, now
@@ -873,52 +841,6 @@ class FoamLab:
                 status_shown = self._status
                 self._show_status(frame)
                 last_stats = now
-
-    def _push_frame(self, frame) -> None:
-        st = frame.state
-        n = st.count
-        if n == 0:
-            if self._bubbles is not None:
-                self._bubbles.visible = False
-            return
-        pos = st.positions.astype(np.float32)
-        colors = None
-        if self._color_mode == "speed":
-            speed = np.linalg.norm(st.velocities, axis=1)
-            top = float(np.percentile(speed, 95)) if n else 0.0
-            s = self._speed_scale
-            self._speed_scale = top if s is None else 0.9 * s + 0.1 * top
-            colors = meshes.colormap(speed / max(self._speed_scale, 1e-12))
-        new_ids = (self._bubbles is None or len(self._sent_ids) != n
-                   or not np.array_equal(self._sent_ids, st.ids))
-        if colors is None and (new_ids or self._force_colors):
-            r = st.radii
-            lo, hi = float(r.min()), float(r.max())
-            colors = meshes.colormap((r - lo) / (hi - lo) if hi - lo > 1e-9 * hi else np.full(n, 0.5))
-        self._force_colors = False
-        if self._bubbles is None:
-            v, f = meshes.sphere_template(self._sphere_detail)
-            self._bubbles = self.server.scene.add_batched_meshes_simple(
-                "/foam/bubbles", v, f, batched_wxyzs=_identity(n), batched_positions=pos,
-                batched_scales=st.radii.astype(np.float32), batched_colors=colors,
-                lod="off", cast_shadow=False, receive_shadow=False)
-        elif len(self._sent_ids) != n:
-            with self.server.atomic():
-                self._bubbles.batched_wxyzs = _identity(n)
-                self._bubbles.batched_positions = pos
-                self._bubbles.batched_scales = st.radii.astype(np.float32)
-                self._bubbles.batched_colors = colors
-                self._bubbles.visible = True
-        else:
-            with self.server.atomic():
-                self._bubbles.batched_positions = pos
-                if new_ids:
-                    self._bubbles.batched_scales = st.radii.astype(np.float32)
-                if colors is not None:
-                    self._bubbles.batched_colors = colors
-        self._sent_ids = st.ids
-        for h, w in self._object_handles:
-            h.position = tuple(float(x) * st.time for x in w)
 
     def _show_status(self, frame) -> None:
         p = self.panel
@@ -940,55 +862,14 @@ class FoamLab:
         p.cost.content = cost_text(frame, self._base_scene)
 
     # ----------------------------------------------------------------- scene and camera
-    def _show_objects(self, scene) -> None:  # start-up, then UI thread
-        for h, _ in self._object_handles:
-            h.remove()
-        self._object_handles = []
-        for h in getattr(self, "_static_handles", []):
-            h.remove()
-        self._static_handles = []
-        center, size = meshes.scene_extent(scene, scene.initial_state())
-        for i, obj in enumerate(scene.objects):
-            if obj.surface_appearance() == "hidden":
-                continue
-            mesh = meshes.object_mesh(obj, center, 6 * size if isinstance(obj, Plane) else size)
-            if mesh is None:
-                continue
-            color = tuple(int(255 * c) for c in obj.surface_color())
-            glass = obj.surface_appearance() in ("glass", "liquid")  # see-through
-            h = self.server.scene.add_mesh_simple(
-                f"/objects/{i}-{type(obj).__name__.lower()}", np.asarray(mesh.vertices, np.float32),
-                np.asarray(mesh.faces, np.uint32), color=color, opacity=0.25 if glass else None,
-                side="double" if glass or isinstance(obj, Plane) else "front",
-                cast_shadow=False, receive_shadow=False)
-            if any(obj.velocity):
-                self._object_handles.append((h, obj.velocity))
-            else:
-                self._static_handles.append(h)
-
     def _show_loaded(self, scene) -> None:  # UI thread
-        self._show_objects(scene)
+        self.view.show_objects(scene)
         self.panel.show_scene(scene)
         self.panel.show_look(scene)
         self._look_good = dict(render_look(scene))
         self._refresh_presets()
-        self._set_camera(scene, clients=True)
-        self._sent_ids = np.zeros(0, np.int64)
-
-    def _set_camera(self, scene, clients: bool) -> None:
-        """Point new tabs (and, after a preset load, open ones) at the preset's camera. The
-        scene's up direction follows the camera's up (against gravity unless the preset says
-        otherwise), so orbiting keeps a tilted-gravity floor looking like a slope and the
-        browser's default lights come from "above"."""
-        cam = preset_camera(scene)
-        self.server.scene.set_up_direction(tuple(cam["up"]))
-        ic = self.server.initial_camera
-        ic.position, ic.look_at = cam["position"], cam["look_at"]
-        ic.up, ic.fov = cam["up"], np.radians(cam["fov"])
-        if clients:
-            for c in self.server.get_clients().values():
-                c.camera.position, c.camera.look_at = cam["position"], cam["look_at"]
-                c.camera.up_direction, c.camera.fov = cam["up"], np.radians(cam["fov"])
+        self.view.set_camera(scene, clients=True)
+        self.view.forget_bubbles()
 
     def _camera_for(self, client, width, height, for_preset: bool = False):
         """The camera of ``client`` (or of any open tab, else the preset's), for the renderer
@@ -996,16 +877,7 @@ class FoamLab:
         if client is None:
             clients = list(self.server.get_clients().values())
             client = clients[0] if clients else None
-        cam = preset_camera(self._base_scene)
-        if client is not None:
-            try:
-                c = client.camera
-                cam = {"position": [float(x) for x in c.position],
-                       "look_at": [float(x) for x in c.look_at],
-                       "up": [float(x) for x in c.up_direction],
-                       "fov": float(np.degrees(c.fov))}
-            except Exception:  # noqa: BLE001 -- no camera report yet: keep the preset's
-                pass
+        cam = client_camera(client, self._base_scene)
         return camera_entry(self._base_scene, cam) if for_preset else \
             render_camera(self._base_scene, cam, width, height)
 
@@ -1053,12 +925,6 @@ class FoamLab:
 
 # ------------------------------------------------------------------------------- helpers
 
-def _identity(n: int) -> np.ndarray:
-    q = np.zeros((n, 4), np.float32)
-    q[:, 0] = 1.0
-    return q
-
-
 def _with_param(scene: Scene, key: str, value) -> Scene:
     """``scene`` with one live parameter changed (the simulator has validated it already)."""
     foam = scene.foam
@@ -1103,157 +969,7 @@ def cost_text(frame, scene) -> str:
     return "  \n".join(x for x in lines if x)
 
 
-def scene_up(scene) -> list[float]:
-    """The viewer's up direction when a preset's camera gives none: the unit vector opposite
-    gravity when gravity is non-zero (a tilted gravity makes the floor look like a slope), else +z."""
-    g = np.asarray(scene.foam.gravity, float)
-    n = float(np.linalg.norm(g))
-    return [float(x) for x in -g / n] if n > 0 and np.isfinite(n) else [0.0, 0.0, 1.0]
-
-
-def _unit_up(up, scene) -> list[float]:
-    try:
-        u = np.asarray(up, float).reshape(3)
-        n = float(np.linalg.norm(u))
-        if n > 0 and np.isfinite(n):
-            return [float(x) for x in u / n]
-    except (TypeError, ValueError):
-        pass
-    return scene_up(scene)
-
-
-def preset_camera(scene) -> dict:
-    """``{position, look_at, up, fov (degrees)}`` from the preset's ``render.camera``, or a view of
-    the whole scene. ``up`` is the camera's ``up`` (made unit length) when it gives one, else
-    :func:`scene_up` (against gravity)."""
-    cam = scene.render.get("camera") if isinstance(scene.render, dict) else None
-    if isinstance(cam, dict) and "position" in cam:
-        return {"position": [float(x) for x in cam["position"]],
-                "look_at": [float(x) for x in cam.get("look_at", (0, 0, 0))],
-                "up": _unit_up(cam["up"], scene) if cam.get("up") is not None else scene_up(scene),
-                "fov": float(cam.get("fov", 40.0))}
-    try:  # the renderer's own framing, so the view matches a render of the preset
-        from ..render.camera import auto_frame
-
-        up = cam.get("up") if isinstance(cam, dict) else None
-        up = _unit_up(up, scene) if up is not None else scene_up(scene)
-        cam = auto_frame(scene, scene.initial_state(), 40.0, DEFAULT_RENDER["width"]
-                         / DEFAULT_RENDER["height"], up)
-        return {"position": [float(x) for x in cam["position"]],
-                "look_at": [float(x) for x in cam["look_at"]], "up": up, "fov": float(cam["fov"])}
-    except Exception:  # noqa: BLE001 -- fall back to a view of the scene's extent
-        pass
-    center, size = meshes.scene_extent(scene, scene.initial_state())
-    return {"position": [float(x) for x in center + size * np.array([0.9, -1.5, 0.8])],
-            "look_at": [float(x) for x in center], "up": scene_up(scene), "fov": 40.0}
-
-
-def camera_entry(scene, cam: dict) -> dict:
-    """A preset's ``render.camera`` for a viewer camera (keeps the preset's other camera keys)."""
-    old = scene.render.get("camera") if isinstance(scene.render, dict) else None
-    out = dict(old) if isinstance(old, dict) else {}
-    out.update(position=cam["position"], look_at=cam["look_at"], up=cam["up"], fov=cam["fov"])
-    return out
-
-
-def render_camera(scene, cam: dict, width, height):
-    """What ``foamlab.render.render`` takes as ``camera``."""
-    return camera_entry(scene, cam)
-
-
-def _tonemap(scene) -> str:
-    tm = scene.render.get("tonemap", "aces") if isinstance(scene.render, dict) else "aces"
-    return tm if isinstance(tm, str) else "aces"
-
-
-def _exposure(scene):
-    """The scene's ``render.exposure``: stops, or "auto" (the default; checked when it was loaded)."""
-    from ..render_schema import SCHEMA_DOC
-
-    default = SCHEMA_DOC["exposure"][0]
-    ex = scene.render.get("exposure", default) if isinstance(scene.render, dict) else default
-    return ex if ex == "auto" or isinstance(ex, (int, float)) and not isinstance(ex, bool) else default
-
-
-def _jsonable(x):
-    if isinstance(x, dict):
-        return {k: _jsonable(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple, np.ndarray)):
-        return [_jsonable(v) for v in x]
-    if isinstance(x, (np.floating, np.integer)):
-        return x.item()
-    if hasattr(x, "__dataclass_fields__") or hasattr(x, "__struct_fields__"):
-        import msgspec
-
-        return msgspec.to_builtins(x)
-    return x
-
-
 def _md(text: str) -> str:
     return text.replace("*", "\\*").replace("_", "\\_")
 
 
-def _write_new(path: Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` atomically, refusing (FileExistsError) to replace a file."""
-    fd_path = path.with_name(f".tmp-{os.getpid()}-{threading.get_ident()}-{path.name}")
-    try:
-        with open(fd_path, "xb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.link(fd_path, path)  # atomic, and fails if the name exists
-    finally:
-        if fd_path.exists():
-            fd_path.unlink()
-
-
-# ---------------------------------------------------------------------------------- serving
-
-_SAY_LOCK = threading.Lock()
-
-
-def say(line: str, file=None) -> None:
-    """One console line, written whole: ``print`` writes the text and its newline separately, so
-    lines from the simulation thread and the main thread could run together ("...cache)foamlab:
-    open ..."); here each line is one write under a lock."""
-    f = file or sys.stdout
-    with _SAY_LOCK:
-        f.write(line + "\n")
-        f.flush()
-
-
-LOCAL_HOSTS = ("127.0.0.1", "localhost", "::1")
-
-
-def serve(preset=None, *, host: str = "127.0.0.1", port: int = 8080, **options) -> int:
-    """Run the lab until Ctrl-C (or SIGTERM); the exit status: 0, or 2 for a bad preset."""
-    import signal
-
-    if host not in LOCAL_HOSTS:
-        say(f"foamlab: WARNING: listening on {host}: the lab is reachable from the network; only "
-            "a browser that opens the URL below (its token) may drive it. Use --host 127.0.0.1 to "
-            "keep it on this computer.")
-    say("foamlab: starting (the first start compiles the numba kernels, which takes a while; "
-        "later starts use the cache)")
-    try:
-        lab = FoamLab(preset, host=host, port=port, **{"restart_for_first_client": True, **options})
-    except PresetError as e:
-        print(f"foamlab: error: {e}", file=sys.stderr)
-        return 2
-    except OSError as e:
-        print(f"foamlab: error: cannot serve on {host}:{port}: {e.strerror or e}", file=sys.stderr)
-        return 2
-    say(f"foamlab: open {lab.url} in a browser (Ctrl-C to stop)")
-    stop = threading.Event()
-    signal.signal(signal.SIGTERM, lambda *_: stop.set())
-    # Ctrl-C stops the lab even where the parent left SIGINT ignored (a shell's background job, or
-    # a CI runner started with '&'): Python keeps an inherited SIG_IGN and would never see it
-    signal.signal(signal.SIGINT, signal.default_int_handler)
-    try:
-        while not stop.wait(0.5):
-            pass
-    except KeyboardInterrupt:
-        pass
-    say("foamlab: stopping")
-    lab.stop()
-    return 0

@@ -139,7 +139,7 @@ def test_simulation_steps_with_one_thread_while_a_render_runs(make_lab):
 # ---------------------------------------------------------------------------------- camera
 
 def test_camera_up_is_against_tilted_gravity():
-    from foamlab.viewer.lab import preset_camera
+    from foamlab.viewer.cameras import preset_camera
 
     g = (0.422618, 0.0, -0.906308)
     scene = Scene.from_dict(small_preset(gravity=list(g)))
@@ -157,7 +157,7 @@ def test_camera_up_is_against_tilted_gravity():
 def test_slide_preset_opens_looking_down_the_slope(tmp_path):
     from pathlib import Path
 
-    from foamlab.viewer.lab import preset_camera
+    from foamlab.viewer.cameras import preset_camera
 
     root = Path(__file__).resolve().parents[2]
     scene = Scene.load(root / "presets" / "slide.json")

@@ -350,7 +350,7 @@ def test_the_slides_stay_in_the_default_view_for_their_clip():
     the preset's own (nothing added to the scene)."""
     from foamlab import Simulator
     from foamlab.render.camera import camera_array
-    from foamlab.viewer.lab import preset_camera
+    from foamlab.viewer.cameras import preset_camera
 
     root = Path(__file__).resolve().parents[2] / "presets"
     for name in ("slide", "slide-3000"):
