@@ -7,6 +7,7 @@ cores is slow, so the scene is small (50 bubbles, 20 faces each, no shadows, sma
 
 import shutil
 import tempfile
+import time
 
 import pytest
 
@@ -26,6 +27,24 @@ pytestmark = [
 
 ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
         "--disable-background-networking", "--disable-component-update", "--disable-sync"]
+
+
+def foam_in_view(lab, client) -> bool:
+    """The newest frame's foam centre lies inside ``client``'s camera view (its reported pose,
+    vertical fov and aspect)."""
+    import numpy as np
+
+    cam = client.camera
+    c = lab.wait_for_frame().state.positions.mean(axis=0)
+    pos, look, up = (np.asarray(v, float) for v in (cam.position, cam.look_at, cam.up_direction))
+    f = (look - pos) / np.linalg.norm(look - pos)
+    r = np.cross(f, up)
+    r /= np.linalg.norm(r)
+    u = np.cross(r, f)
+    d = c - pos
+    z = d @ f
+    th = np.tan(cam.fov / 2)
+    return z > 0 and abs((d @ u) / z) <= th and abs((d @ r) / z) <= th * cam.aspect
 
 
 def slider_input(page, label):
@@ -112,8 +131,19 @@ def test_browser_render_shows_the_picture_large(make_lab):
         try:
             page = ctx.new_page()
             page.goto(lab.url)
-            page.get_by_role("button", name="Render").click(timeout=60_000)
+            button = page.get_by_role("button", name="Render")
+            button.wait_for(timeout=60_000)
+            opened = time.monotonic()
+            wait_until(lambda: lab.shader_ready_seconds is not None, timeout=180, what="the shader")
+            # after the page has been open a while, its 3D view still holds the foam
+            time.sleep(max(0.0, 10.0 - (time.monotonic() - opened)))
+            assert foam_in_view(lab, next(iter(lab.server.get_clients().values())))
+            t0 = time.monotonic()
+            button.click()
             wait_until(lambda: lab.render_result is not None, timeout=120, what="the render")
+            print(f"first Render, {time.monotonic() - opened:.0f} s after the page opened: picture "
+                  f"{time.monotonic() - t0:.2f} s after the click (800x630, {lab.render_result.job.samples} spp; "
+                  "this headless chromium draws the 3D view in software WebGL on the same cores)")
             widths = []
 
             def widest():
