@@ -122,3 +122,21 @@ def test_simulate_checks_its_out_folder_before_it_simulates(small_preset, tmp_pa
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and "--out" in lines[0] and "Traceback" not in r.stderr, r.stderr
     assert "compiling" not in r.stderr and "simulating" not in r.stderr  # refused before the work
+
+
+@pytest.mark.parametrize("args", [
+    ["bench", "accuracy", "--out", "no-such-folder"],
+    ["bench", "animate", "--out", "no-such-folder"],
+    ["bench", "look", "--out", "no-such-folder"],
+    ["bench", "path", "--out", "no-such-folder"],
+    ["bench", "sim", "--markdown", "no-such-folder/x.md"],
+    ["bench", "geometry", "--markdown", "no-such-folder/x.md"],
+    ["render", "presets/slide.json", "--out", "no-such-folder/x.png"],
+    ["animate", "presets/slide.json", "--seconds", "1", "--out", "no-such-folder/x.mp4"],
+])
+def test_every_command_checks_where_it_will_write_before_it_works(args):
+    """One line naming the flag, exit status 2, and no work done first (issue 16)."""
+    r = run(*args)
+    assert r.returncode == 2, r.stderr
+    last = r.stderr.strip().splitlines()[-1]
+    assert ("--out" in last or "--markdown" in last) and "no-such-folder" in last and "Traceback" not in r.stderr

@@ -46,7 +46,7 @@ import time
 
 import numpy as np
 
-from ..cliutil import Parser, UsageError
+from ..cliutil import Parser, UsageError, check_writable_folder
 from ..scene import Scene
 
 REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
@@ -564,8 +564,7 @@ def _parse(argv):
     a = ap.parse_args(argv)
     if a.workers is not None and a.workers < 1:
         raise UsageError(f"--workers: must be a positive integer, got {a.workers}", "foamlab bench accuracy")
-    if not os.path.isdir(a.out):
-        raise UsageError(f"--out: folder {a.out} does not exist", "foamlab bench accuracy")
+    check_writable_folder(a.out, "--out", "foamlab bench accuracy")
     return a
 
 

@@ -31,7 +31,7 @@ import sys
 import tempfile
 import time
 
-from ..cliutil import Parser, UsageError
+from ..cliutil import Parser, UsageError, check_writable_folder
 
 PROG = "foamlab bench animate"
 REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
@@ -50,8 +50,8 @@ def parse(argv):
         if not 0 < a.seconds <= 60:
             raise UsageError(f"--seconds: must be above 0 and at most 60, got {a.seconds}", PROG)
         cfg["seconds"] = a.seconds
-    if a.out is not None and not os.path.isdir(a.out):
-        raise UsageError(f"--out: folder {a.out} does not exist", PROG)
+    if a.out is not None:
+        check_writable_folder(a.out, "--out", PROG)
     out = a.out or (None if a.quick else os.path.join(REPO, "docs"))
     return a, cfg, out
 

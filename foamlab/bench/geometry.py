@@ -62,6 +62,12 @@ def run(argv: list[str]) -> int:
     a = p.parse_args(argv)
     if a.repeats < 1:
         p.error("--repeats must be >= 1")
+    if a.markdown:
+        import os
+
+        folder = os.path.dirname(os.path.abspath(a.markdown))
+        if not (os.path.isdir(folder) and os.access(folder, os.W_OK | os.X_OK)):
+            p.error(f"--markdown: cannot write in folder {folder} (it must exist)")
     rows = measure(QUICK_SIZES if a.quick else FULL_SIZES, a.repeats)
     rep = Report(a.markdown)
     base = rows[0][2] / rows[0][0]

@@ -43,7 +43,7 @@ import types
 
 import numpy as np
 
-from ..cliutil import Parser, UsageError, positive_ints
+from ..cliutil import Parser, UsageError, positive_ints, check_writable_folder
 
 PROG = "foamlab bench look"
 REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
@@ -650,8 +650,8 @@ def parse(argv):
     cfg["sweep_presets"] = tuple(n for n in cfg["sweep_presets"] if n in cfg["presets"])
     if not cfg["presets"]:
         raise UsageError("--presets: name at least one preset", PROG)
-    if a.out is not None and not os.path.isdir(a.out):
-        raise UsageError(f"--out: folder {a.out} does not exist", PROG)
+    if a.out is not None:
+        check_writable_folder(a.out, "--out", PROG)
     out = a.out or (None if a.quick else os.path.join(REPO, "docs"))  # None: a temporary folder
     if a.no_ref_cache and a.ref_cache:
         raise UsageError("--ref-cache and --no-ref-cache: choose one", PROG)

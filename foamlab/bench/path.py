@@ -34,7 +34,7 @@ import time
 
 import numpy as np
 
-from ..cliutil import Parser, UsageError, positive_ints
+from ..cliutil import Parser, UsageError, positive_ints, check_writable_folder
 
 PROG = "foamlab bench path"
 REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
@@ -95,8 +95,8 @@ def parse(argv):
     w, h = cfg["window"]
     if not (1 <= w <= cfg["width"] and 1 <= h <= cfg["height"]):
         raise UsageError(f"--window: must fit in {cfg['width']}x{cfg['height']}, got {w}x{h}", PROG)
-    if a.out is not None and not os.path.isdir(a.out):
-        raise UsageError(f"--out: folder {a.out} does not exist", PROG)
+    if a.out is not None:
+        check_writable_folder(a.out, "--out", PROG)
     out = a.out or (None if a.quick else os.path.join(REPO, "docs"))
     return cfg, out
 

@@ -43,7 +43,7 @@ import time
 
 import numpy as np
 
-from ..cliutil import Parser, UsageError
+from ..cliutil import Parser, UsageError, check_writable_file
 from ..scene import Scene
 
 LEVELS = ("draft", "balanced", "accurate")
@@ -947,9 +947,7 @@ def _parse(argv):
     if not 1 <= a.repeats <= 1000:
         raise UsageError(f"--repeats: must be between 1 and 1000, got {a.repeats}")
     if a.markdown:
-        folder = os.path.dirname(os.path.abspath(a.markdown))
-        if not os.path.isdir(folder):
-            raise UsageError(f"--markdown: folder {folder} does not exist")
+        check_writable_file(a.markdown, "--markdown")
     if a.presets and not os.path.isdir(a.presets):
         raise UsageError(f"--presets: {a.presets} is not a folder")
     try:
