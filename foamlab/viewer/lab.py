@@ -18,15 +18,14 @@ show goes through ``_post``. No physics here.
 
 Where the rest lives: the GUI declared with its callbacks (:mod:`.panel`), the 3D view
 (:mod:`.scene_view`), cameras (:mod:`.cameras`), pictures and snapshots (:mod:`.pictures`), preset
-names and files (:mod:`.presets`), the Origin/Host/token guard (:mod:`.guard`), console lines
+names and files (:mod:`.presets`), recording clips (:mod:`.record_control`), the Origin/Host/token
+guard (:mod:`.guard`), console lines
 (:mod:`.console`) and the command-line server (:mod:`.serve`).
 """
 
 from __future__ import annotations
 
 import collections
-import datetime
-import os
 import sys
 import threading
 import time
@@ -42,10 +41,10 @@ from . import estimate
 from .cameras import DEFAULT_RENDER, camera_entry, client_camera, render_camera
 from .console import say
 from .guard import Guard, guarding
-from .panel import ENVIRONMENTS, RECORD_LIMITS, RENDER_LIMITS, Panel, gravity_direction, render_look
+from .panel import ENVIRONMENTS, RENDER_LIMITS, Panel, gravity_direction, render_look
 from .pictures import exposure_of, tonemap_of, write_snapshot
 from .presets import sanitize_preset_name, write_new
-from .recorder import Recorder
+from .record_control import RecordControl
 from .render_worker import RenderJob, RenderWorker
 from .scene_view import SceneView
 from .sim_thread import CpuShare, SimThread
@@ -139,9 +138,7 @@ class FoamLab:
                                     on_done=self._render_done, on_error=self._render_error,
                                     on_cancelled=self._render_cancelled, cpu=self.cpu,
                                     on_preview=self._render_preview)
-        self.record_result = None  # the last finished clip (foamlab.animation.clip.Clip)
-        self._recorder = Recorder(on_progress=self._record_progress, on_done=self._record_done,
-                                  on_error=self._record_error, on_cancelled=self._record_cancelled)
+        self.records = RecordControl(self)
         # the shader compiles (or loads from numba's cache) in the background once the simulation
         # runs (numba compiles one thing at a time: the foam comes first), so that the first Render
         # answers at once; only for foamlab's own renderer (a render_fn of the caller's is theirs)
@@ -181,7 +178,7 @@ class FoamLab:
         self._wake.set()
         self.sim.stop()
         self._render.stop()
-        self._recorder.stop()
+        self.records.stop()
         if self._shader_thread is not None and self._shader_thread.is_alive():
             self._shader_thread.join(60)  # a compile in progress cannot be interrupted
         if self._ui_thread is not None:
@@ -374,131 +371,25 @@ class FoamLab:
         self._render.cancel()
 
     # ------------------------------------------------------------------------------ record
+    # ---------------------------------------------------------------- recording (record_control.py)
     def request_record(self, client=None, **values) -> bool:
-        """Record a clip (the panel's Record folder, or ``values``: seconds, fps, width, height,
-        samples) from the running simulation's scene and state and ``client``'s camera, beside the
-        live view (foamlab/viewer/recorder.py). Each value is checked; a refusal is a notification."""
-        sim = self.simulator
-        if sim is None:
-            self._refuse("Record refused", "the simulation has not started yet", client)
-            return False
-        got = {}
-        for key, (lo, hi) in RECORD_LIMITS.items():
-            v = values.get(key, self.panel.record_fields[key].value)
-            whole = key in ("width", "height", "samples")
-            try:
-                x = float(v)
-                ok = lo <= x <= hi and (not whole or x == int(x))
-            except (TypeError, ValueError, OverflowError):
-                ok = False
-            if not ok:
-                self._refuse("Record refused", f"record {key}: must be {'a whole number' if whole else 'a number'} "
-                             f"from {lo:g} to {hi:g}, got {v!r}", client)
-                return False
-            got[key] = int(x) if whole else x
-        scene, state = sim.scene, sim.state  # the pending changes too; state is a copy
-        camera = self._camera_for(client, got["width"], got["height"])
-        stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
-        name = sanitize_preset_name(scene.name) or "foam"
-        self.snapshots_dir.mkdir(parents=True, exist_ok=True)
-        video = self.snapshots_dir / f"{name}-{stamp}.mp4"
-        k = 2
-        while video.exists():
-            video = self.snapshots_dir / f"{name}-{stamp}-{k}.mp4"
-            k += 1
-        folder = video.with_name(video.stem + "_frames")
-        if not self._recorder.start(scene, state, seed=self.seed, seconds=got["seconds"], fps=got["fps"],
-                                    width=got["width"], height=got["height"], samples=got["samples"],
-                                    camera=camera, folder=str(folder), video=str(video)):
-            self._refuse("Record refused", "a clip is already being recorded; Cancel it first", client)
-            return False
-        from ..animation.frames import frame_count
-
-        n = frame_count(got["seconds"], got["fps"])
-
-        def show():
-            p = self.panel
-            p.record_button.disabled = True
-            p.record_cancel.disabled = False
-            p.record_progress.value = 0.0
-            p.record_progress.visible = True
-            p.record_info.content = (f"Recording {n} frames ({got['seconds']:g} s at {got['fps']:g} fps, "
-                                     f"{got['width']}x{got['height']}, {got['samples']} spp) from t = "
-                                     f"{state.time:.2f} s ...")
-
-        self._post(show)
-        return True
+        """Record a clip from the running foam and ``client``'s camera (RecordControl.request)."""
+        return self.records.request(client, **values)
 
     def cancel_record(self) -> None:
-        self._recorder.cancel()
+        self.records.cancel()
 
     @property
     def recording(self) -> bool:
-        return self._recorder.busy
+        return self.records.busy
+
+    @property
+    def record_result(self):
+        """The last finished clip (foamlab.animation.clip.Clip), or None."""
+        return self.records.result
 
     def download_record(self, client=None) -> bool:
-        """Send the last clip to ``client``'s browser as a download."""
-        clip = self.record_result
-        if clip is None or client is None:
-            self._refuse("Nothing to download", "record a clip first", client)
-            return False
-        try:
-            data = Path(clip.video).read_bytes()
-        except OSError as e:
-            self._refuse("Download failed", f"{clip.video}: {e}", client)
-            return False
-        client.send_file_download(Path(clip.video).name, data)
-        return True
-
-    def _record_progress(self, simulated: int, rendered: int, total: int) -> None:  # record thread
-        def show():
-            self.panel.record_progress.value = 100.0 * rendered / max(total, 1)
-            self.panel.record_info.content = (f"Recording: {simulated}/{total} frames simulated, "
-                                              f"{rendered} rendered on {self._recorder.farm_kind} ...")
-
-        self._post(show)
-
-    def _record_finished(self, text: str) -> None:
-        def show():
-            p = self.panel
-            p.record_button.disabled = False
-            p.record_cancel.disabled = True
-            p.record_progress.visible = False
-            p.record_info.content = text
-
-        self._post(show)
-
-    def _record_done(self, clip) -> None:  # record thread
-        import base64
-
-        self.record_result = clip
-        self._log(f"recorded {clip.video}: {clip.frames} frames in {clip.seconds:.1f} s")
-        size = os.path.getsize(clip.video)
-        player = ""
-        if size <= 8 * 2**20:  # small enough to play from the page itself
-            data = base64.b64encode(Path(clip.video).read_bytes()).decode("ascii")
-            player = (f'<video controls loop autoplay muted playsinline style="width:100%" '
-                      f'src="data:video/mp4;base64,{data}"></video>')
-        self._record_finished(f"Recorded {clip.frames} frames in {clip.seconds:.1f} s: "
-                              f"`{clip.video}` ({size / 2**20:.1f} MiB)")
-
-        def show():
-            p = self.panel
-            p.record_player.content = player
-            p.record_player.visible = bool(player)
-            p.record_download.disabled = False
-
-        self._post(show)
-        self._tell("Clip recorded", clip.video)
-
-    def _record_error(self, exc) -> None:  # record thread
-        self._record_finished("Recording failed.")
-        if not self._stopping.is_set():
-            self._refuse("Recording failed", f"{type(exc).__name__}: {exc}")
-
-    def _record_cancelled(self, rendered: int, total: int) -> None:  # record thread
-        self._record_finished(f"Recording cancelled ({rendered} of {total} frames were rendered; they are "
-                              "kept in snapshots/).")
+        return self.records.download(client)
 
     @property
     def rendering(self) -> bool:
