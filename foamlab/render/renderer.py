@@ -187,7 +187,8 @@ def render_frame(frame: Frame, progress=None, cancel=None, band: int | None = No
 
     ``preview(image, samples_done)``: progressive. The samples go in batches, one sample first,
     then about :data:`PREVIEW_EVERY_S` of them a batch; after each batch but the last ``preview``
-    gets the image of the samples so far (exposed, not denoised). Each pixel's sums are carried from
+    gets the image of the samples so far (exposed, not denoised). In path mode a one-sample look at
+    half the size comes first (``samples_done = 0``), as its full-size sample takes seconds. Each pixel's sums are carried from
     batch to batch in the one-shot order, so the final image is the one-shot render's, bit for bit."""
     p = frame.params
     W, H = p.width, p.height
@@ -200,6 +201,23 @@ def render_frame(frame: Frame, progress=None, cancel=None, band: int | None = No
     args = frame.kernel_args()
     if band is None:
         band = max(8, min(64, (200_000 // max(1, W * (p.samples if preview is None else 1))) or 8))
+    if preview is not None and p.mode == "path" and window is None and spp > 1 and W >= 2 and H >= 2:
+        # path mode's first sample of a full frame takes seconds: a one-sample look at half the
+        # size first (a quarter of a sample's cost), shown enlarged, as samples_done = 0
+        from .path import render_rows_path
+
+        hw, hh = W // 2, H // 2
+        small = np.zeros((hh, hw, 3))
+        render_rows_path(0, hh, 0, hw, hh, 1, 1, 0, 1, p.seed, frame.cam, *args[:5], frame.envd, args[5],
+                         small)
+        if _cancelled(cancel):
+            raise RenderCancelled("render cancelled")
+        big = np.repeat(np.repeat(small, 2, axis=0), 2, axis=1)
+        look = np.zeros((H, W, 3))
+        look[:big.shape[0], :big.shape[1]] = big
+        look[big.shape[0]:, :] = look[big.shape[0] - 1:big.shape[0], :]  # an odd last row or column
+        look[:, big.shape[1]:] = look[:, big.shape[1] - 1:big.shape[1]]
+        preview(apply_exposure(look, p.exposure), 0)
     done, per_sample = 0, None
     while done < spp:
         s1 = spp if preview is None else min(spp, done + sample_batches(per_sample))

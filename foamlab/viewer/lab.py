@@ -640,7 +640,8 @@ class FoamLab:
         self.previews += 1
 
         def show():
-            text = f"{job.width}x{job.height}, {done} of {job.samples} samples so far ..."
+            text = (f"{job.width}x{job.height}, {done} of {job.samples} samples so far ..." if done else
+                    f"{job.width}x{job.height}: a first look at half the size ...")
             self.panel.show_picture(image8, text)
             self.panel.render_info.content = text
 

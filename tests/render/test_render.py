@@ -166,11 +166,14 @@ def test_progressive_render_grows_in_samples_and_ends_on_the_one_shot_image(slid
     monkeypatch.setattr(renderer, "PREVIEW_EVERY_S", 1e-9)  # one sample a batch
     seen = []
     final = render(sc, st, preview=lambda im, k: seen.append((k, im.copy())), **kw)
-    assert [k for k, _ in seen] == [1, 2, 3, 4, 5]
+    quick = [0] if mode == "path" else []  # path mode: a half-size look first
+    assert [k for k, _ in seen] == quick + [1, 2, 3, 4, 5]
+    assert all(im.shape == one.shape for _, im in seen)
     np.testing.assert_array_equal(final, one)
+    seen = [(k, im) for k, im in seen if k > 0]
     errs = [float(np.abs(im - one).mean()) for _, im in seen]
     assert errs[0] > 0 and errs[-1] < errs[0]  # more samples, closer to the final image
     monkeypatch.setattr(renderer, "PREVIEW_EVERY_S", 1e9)  # the second batch takes the rest
     seen.clear()
     np.testing.assert_array_equal(render(sc, st, preview=lambda im, k: seen.append(k), **kw), one)
-    assert seen == [1]
+    assert seen == quick + [1]
