@@ -18,7 +18,8 @@ show goes through ``_post``. No physics here.
 
 Where the rest lives: the GUI declared with its callbacks (:mod:`.panel`), the 3D view
 (:mod:`.scene_view`), cameras (:mod:`.cameras`), pictures and snapshots (:mod:`.pictures`), preset
-names and files (:mod:`.presets`), recording clips (:mod:`.record_control`), the Origin/Host/token
+names and files (:mod:`.presets`), recording clips (:mod:`.record_control`), the error estimate
+(:mod:`.estimate_control`), the Origin/Host/token
 guard (:mod:`.guard`), console lines
 (:mod:`.console`) and the command-line server (:mod:`.serve`).
 """
@@ -37,13 +38,13 @@ from msgspec.structs import replace
 
 from ..errors import PresetError
 from ..scene import Scene
-from . import estimate
 from .cameras import DEFAULT_RENDER, camera_entry, client_camera, render_camera
 from .console import say
 from .guard import Guard, guarding
 from .panel import ENVIRONMENTS, RENDER_LIMITS, Panel, gravity_direction, render_look
 from .pictures import exposure_of, tonemap_of, write_snapshot
 from .presets import sanitize_preset_name, write_new
+from .estimate_control import EstimateControl, md
 from .record_control import RecordControl
 from .render_worker import RenderJob, RenderWorker
 from .scene_view import SceneView
@@ -100,12 +101,10 @@ class FoamLab:
         self._make_sim = simulator_factory or (lambda sc, st: default_simulator(sc, st, seed))
         self.messages: list[tuple[str, str]] = []  # (title, body) of every notice, for tests too
         self.render_result = None
-        self.error_estimate = None  # the last ErrorEstimate (see estimate_error)
-        self._estimating = threading.Lock()  # held while an error estimate runs
+        self.estimates = EstimateControl(self)
         self.rendered = 0  # pictures shown in the panel
         self.previews = 0  # a progressive render's pictures before the last
         self._shown = None  # (picture, caption) of the last finished render, UI thread
-        self.estimates_shown = 0  # error estimates shown in the panel
         self.frames_sent = 0
         self.loops = 0  # clips started over at the scene's duration
         self._loop_generation = 0  # frames of older generations than this do not loop again
@@ -395,70 +394,24 @@ class FoamLab:
     def rendering(self) -> bool:
         return self._render.busy
 
+    # ------------------------------------------------------------ error estimate (estimate_control.py)
     @property
     def estimating(self) -> bool:
-        return self._estimating.locked()
+        return self.estimates.busy
 
-    def estimate_error(self, client=None, *, duration: float = 0.25,
-                       wall_budget: float = 20.0) -> bool:
-        """Estimate the current accuracy's error from a short side run (see :mod:`.estimate`) in
-        a worker thread; the result goes to ``lab.error_estimate`` and the Accuracy folder. The
-        running simulation is not disturbed: new simulators start from ``sim.scene`` and a copy
-        of ``sim.state``."""
-        sim = self.simulator
-        if sim is None:
-            self._refuse("Estimate refused", "the simulation has not started yet", client)
-            return False
-        if not self._estimating.acquire(blocking=False):
-            self._refuse("Estimate refused", "an error estimate is already running", client)
-            return False
-        try:
-            scene, state = sim.scene, sim.state  # the pending changes too; state is a copy
-            ref = estimate.accuracy_label(estimate.reference_accuracy(scene.accuracy))
-        except Exception as e:  # noqa: BLE001
-            self._estimating.release()
-            self._refuse("Estimate refused", f"{type(e).__name__}: {e}", client)
-            return False
-        level = estimate.accuracy_label(scene.accuracy)
+    def estimate_error(self, client=None, *, duration: float = 0.25, wall_budget: float = 20.0) -> bool:
+        """Estimate the current accuracy's error from a short side run (EstimateControl.request);
+        the result goes to ``lab.error_estimate`` and the Accuracy folder."""
+        return self.estimates.request(client, duration=duration, wall_budget=wall_budget)
 
-        def show():
-            self.panel.estimate.disabled = True
-            self.panel.estimate_info.content = (f"Estimating: {state.count} bubbles, "
-                                                f"{duration:g} s at {_md(level)} and at "
-                                                f"{_md(ref)} ...")
+    @property
+    def error_estimate(self):
+        """The last ErrorEstimate, or None."""
+        return self.estimates.result
 
-        self._post(show)
-        threading.Thread(target=self._run_estimate, args=(scene, state, duration, wall_budget,
-                                                          client), name="foamlab-estimate",
-                         daemon=True).start()
-        return True
-
-    def _run_estimate(self, scene, state, duration, wall_budget, client) -> None:
-        try:
-            with self.cpu.foreground():
-                result = estimate.estimate_error(scene, state, seed=self.seed, duration=duration,
-                                                 wall_budget=wall_budget, cancel=self._stopping)
-        except Exception as e:  # noqa: BLE001 -- shown, the lab lives on
-            if not self._stopping.is_set():
-                self._refuse("Estimate failed", f"{type(e).__name__}: {e}", client)
-            text = "Estimate failed."
-            result = None
-        else:
-            self.error_estimate = result
-            text = result.text()
-            self._log(f"error estimate: {result.level}: {result.error:.3g} mean radii vs "
-                      f"{result.reference}, {result.wall_level:.2f} s / "
-                      f"{result.wall_reference:.2f} s")
-        finally:
-            self._estimating.release()
-
-        def show():
-            self.panel.estimate_info.content = text
-            self.panel.estimate.disabled = False
-            if result is not None:
-                self.estimates_shown += 1
-
-        self._post(show)
+    @property
+    def estimates_shown(self) -> int:
+        return self.estimates.shown
 
     def save_snapshot(self, client=None, exr: bool | None = None) -> Path | None:
         """Write the last render as a PNG with its parameters to ``snapshots/``; with ``exr`` (None:
@@ -525,7 +478,7 @@ class FoamLab:
         self._log(f"{title}: {body}")
 
         def show():
-            self.panel.message.content = f"**{title}:** {_md(body)}"
+            self.panel.message.content = f"**{title}:** {md(body)}"
             targets = [client] if client is not None else list(self.server.get_clients().values())
             for c in targets:
                 try:
@@ -859,9 +812,3 @@ def cost_text(frame, scene) -> str:
                  + (f" · {frame.threads} numba thread{'s' if frame.threads != 1 else ''}"
                     if frame.threads else ""))
     return "  \n".join(x for x in lines if x)
-
-
-def _md(text: str) -> str:
-    return text.replace("*", "\\*").replace("_", "\\_")
-
-
