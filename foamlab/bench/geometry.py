@@ -63,11 +63,12 @@ def run(argv: list[str]) -> int:
     if a.repeats < 1:
         p.error("--repeats must be >= 1")
     if a.markdown:
-        import os
+        from ..cliutil import UsageError, check_writable_file
 
-        folder = os.path.dirname(os.path.abspath(a.markdown))
-        if not (os.path.isdir(folder) and os.access(folder, os.W_OK | os.X_OK)):
-            p.error(f"--markdown: cannot write in folder {folder} (it must exist)")
+        try:
+            check_writable_file(a.markdown, "--markdown")
+        except UsageError as e:
+            p.error(str(e))
     rows = measure(QUICK_SIZES if a.quick else FULL_SIZES, a.repeats)
     rep = Report(a.markdown)
     base = rows[0][2] / rows[0][0]

@@ -170,14 +170,12 @@ def render(scene, state, *, width=None, height=None, samples=None, camera=None, 
 PREVIEW_EVERY_S = 1.0  # a progressive render's batches: about this long each, after a first sample
 
 
-def sample_batches(seconds_per_sample=None, every_s: float | None = None) -> int:
+def sample_batches(seconds_per_sample=None) -> int:
     """The next batch of a progressive render: 1 sample first, then as many as take about
-    ``every_s`` (default :data:`PREVIEW_EVERY_S`) at the measured ``seconds_per_sample``, at
-    least 1."""
+    :data:`PREVIEW_EVERY_S` at the measured ``seconds_per_sample``, at least 1."""
     if seconds_per_sample is None:
         return 1
-    every = PREVIEW_EVERY_S if every_s is None else every_s
-    return max(1, int(every / max(seconds_per_sample, 1e-9)))
+    return max(1, int(PREVIEW_EVERY_S / max(seconds_per_sample, 1e-9)))
 
 
 def render_frame(frame: Frame, progress=None, cancel=None, band: int | None = None,
@@ -188,8 +186,9 @@ def render_frame(frame: Frame, progress=None, cancel=None, band: int | None = No
     ``preview(image, samples_done)``: progressive. The samples go in batches, one sample first,
     then about :data:`PREVIEW_EVERY_S` of them a batch; after each batch but the last ``preview``
     gets the image of the samples so far (exposed, not denoised). In path mode a one-sample look at
-    half the size comes first (``samples_done = 0``), as its full-size sample takes seconds. Each pixel's sums are carried from
-    batch to batch in the one-shot order, so the final image is the one-shot render's, bit for bit."""
+    half the size comes first (``samples_done = 0``), as its full-size sample takes seconds. Each
+    pixel's sums are carried from batch to batch in the one-shot order, so the final image is the
+    one-shot render's, bit for bit."""
     p = frame.params
     W, H = p.width, p.height
     x0, y0, w, h = (0, 0, W, H) if window is None else (int(v) for v in window)
@@ -212,11 +211,8 @@ def render_frame(frame: Frame, progress=None, cancel=None, band: int | None = No
                          small)
         if _cancelled(cancel):
             raise RenderCancelled("render cancelled")
-        big = np.repeat(np.repeat(small, 2, axis=0), 2, axis=1)
-        look = np.zeros((H, W, 3))
-        look[:big.shape[0], :big.shape[1]] = big
-        look[big.shape[0]:, :] = look[big.shape[0] - 1:big.shape[0], :]  # an odd last row or column
-        look[:, big.shape[1]:] = look[:, big.shape[1] - 1:big.shape[1]]
+        big = np.repeat(np.repeat(small, 2, axis=0), 2, axis=1)  # an odd last row or column: repeated
+        look = np.pad(big, ((0, H - big.shape[0]), (0, W - big.shape[1]), (0, 0)), mode="edge")
         preview(apply_exposure(look, p.exposure), 0)
     done, per_sample = 0, None
     while done < spp:

@@ -11,11 +11,12 @@ DEFAULT_RENDER = {"width": 800, "height": 630, "samples": 1}  # the renderer's d
 
 
 def scene_up(scene) -> list[float]:
-    """The viewer's up direction when a preset's camera gives none: the unit vector opposite
-    gravity when gravity is non-zero (a tilted gravity makes the floor look like a slope), else +z."""
-    g = np.asarray(scene.foam.gravity, float)
-    n = float(np.linalg.norm(g))
-    return [float(x) for x in -g / n] if n > 0 and np.isfinite(n) else [0.0, 0.0, 1.0]
+    """The viewer's up direction when a preset's camera gives none: the renderer's framing up
+    (``foamlab.render.camera.scene_up``: against gravity when there is gravity, a tilted gravity
+    making the floor look like a slope; else +z), as a list."""
+    from ..render.camera import scene_up as framing_up
+
+    return [float(x) for x in framing_up(scene)]
 
 
 def _unit_up(up, scene) -> list[float]:

@@ -38,11 +38,11 @@ from msgspec.structs import replace
 
 from ..errors import PresetError
 from ..scene import Scene
-from .cameras import DEFAULT_RENDER, camera_entry, client_camera, render_camera
+from .cameras import DEFAULT_RENDER, camera_entry, client_camera, render_camera, scene_up
 from .console import say
 from .guard import Guard, guarding
 from .panel import ENVIRONMENTS, RENDER_LIMITS, Panel, gravity_direction, render_look
-from .pictures import exposure_of, tonemap_of, write_snapshot
+from .pictures import exposure_of, picture8, write_snapshot
 from .presets import sanitize_preset_name, write_new
 from .estimate_control import EstimateControl, md
 from .record_control import RecordControl
@@ -287,7 +287,6 @@ class FoamLab:
     def render_overrides(self, look: dict | None = None) -> dict:
         """The render keys the Render folder's look controls set (mode, environment, exposure,
         interference), validated with the preset's rules: PresetError naming ``render.<key>``."""
-        from ..render.camera import scene_up
         from ..render_schema import validate_render
 
         p = self.panel
@@ -298,7 +297,7 @@ class FoamLab:
         if env != "preset":
             if env not in ENVIRONMENTS:
                 raise PresetError("render.environment", f"must be one of {', '.join(ENVIRONMENTS)}, got {env!r}")
-            up = (base.get("environment") or {}).get("up") or [float(x) for x in scene_up(self._base_scene)]
+            up = (base.get("environment") or {}).get("up") or scene_up(self._base_scene)
             # (without a lights key the schema's default follows the kind: none under the studio)
             out["environment"] = ({"kind": "constant", "color": [0.5, 0.5, 0.5]} if env == "grey"
                                   else {"kind": env, "up": list(up)})
@@ -584,12 +583,7 @@ class FoamLab:
 
     def _render_preview(self, job, image, done: int) -> None:
         """A progressive render's picture so far (render thread): shown at once, with its samples."""
-        from .. import render
-        from ..render.image import resolve_exposure
-
-        exposure = exposure_of(job.scene)
-        stops = resolve_exposure(image, exposure)
-        image8 = render.to_srgb8(image, tonemap_of(job.scene), stops)
+        image8, _stops = picture8(image, job.scene)
         self.previews += 1
 
         def show():
@@ -601,14 +595,9 @@ class FoamLab:
         self._post(show)
 
     def _render_done(self, result) -> None:
-        from .. import render
-        from ..render.image import resolve_exposure
-
         job = result.job
-        tonemap = tonemap_of(job.scene)
         exposure = exposure_of(job.scene)
-        stops = resolve_exposure(result.image, exposure)
-        image8 = render.to_srgb8(result.image, tonemap, stops)
+        image8, stops = picture8(result.image, job.scene)
         self.render_result = result
         self._log(f"rendered {job.width}x{job.height} in {result.seconds:.1f} s")
 

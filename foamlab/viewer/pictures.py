@@ -4,6 +4,7 @@ with its parameters, and the linear image as OpenEXR)."""
 from __future__ import annotations
 
 import datetime
+from pathlib import Path
 
 import numpy as np
 
@@ -20,6 +21,16 @@ def exposure_of(scene):
     default = SCHEMA_DOC["exposure"][0]
     ex = scene.render.get("exposure", default) if isinstance(scene.render, dict) else default
     return ex if ex == "auto" or isinstance(ex, (int, float)) and not isinstance(ex, bool) else default
+
+
+def picture8(image, scene):
+    """What the panel shows of a linear ``image`` of ``scene``: its sRGB uint8 picture after the
+    scene's exposure (auto: metered on the image) and tone map, and the stops used."""
+    from .. import render
+    from ..render.image import resolve_exposure
+
+    stops = resolve_exposure(image, exposure_of(scene))
+    return render.to_srgb8(image, tonemap_of(scene), stops), stops
 
 
 def jsonable(x):
@@ -40,8 +51,6 @@ def write_snapshot(result, folder, exr: bool):
     """Write ``result`` (a RenderResult) as ``folder/<name>-<time>.png`` with its parameters, and
     with ``exr`` its linear image beside it; a new name, never over a file. Returns the PNG's path;
     raises OSError (and the writers' errors) when a file cannot be written."""
-    from pathlib import Path
-
     from .. import render
     from ..render.image import apply_exposure, resolve_exposure, save_exr
     from .presets import sanitize_preset_name

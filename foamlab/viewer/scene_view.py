@@ -92,7 +92,7 @@ class SceneView:
         for h, _ in self._object_handles:
             h.remove()
         self._object_handles = []
-        for h in getattr(self, "_static_handles", []):
+        for h in self._static_handles:
             h.remove()
         self._static_handles = []
         center, size = meshes.scene_extent(scene, scene.initial_state())

@@ -3,6 +3,7 @@
 import json
 import time
 
+import numpy as np
 import pytest
 
 SMALL = {
@@ -68,3 +69,27 @@ def make_lab(presets, tmp_path):
     yield make
     for lab in labs:
         lab.stop()
+
+
+def in_view(points, position, look_at, up, fov_deg, aspect=4 / 3):
+    """Which of ``points`` (N, 3) lie inside a camera's view: ``fov_deg`` the vertical field of
+    view, ``aspect`` the window's width over its height."""
+    pos, look, up = (np.asarray(v, float) for v in (position, look_at, up))
+    f = (look - pos) / np.linalg.norm(look - pos)
+    r = np.cross(f, up)
+    r /= np.linalg.norm(r)
+    u = np.cross(r, f)
+    d = np.atleast_2d(np.asarray(points, float)) - pos
+    z = d @ f
+    th = np.tan(np.radians(fov_deg) / 2)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return (z > 0) & (np.abs(d @ u / z) <= th) & (np.abs(d @ r / z) <= th * aspect)
+
+
+def preset_in_view(scene, points):
+    """:func:`in_view` through the preset camera a new tab of the lab gets, in a 4:3 window."""
+    from foamlab.viewer.cameras import preset_camera
+
+    cam = preset_camera(scene)
+    return in_view(points, cam["position"], cam["look_at"], cam["up"], cam["fov"])
+

@@ -12,7 +12,7 @@ import time
 
 import pytest
 
-from .conftest import wait_until
+from .conftest import in_view, wait_until
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 try:
@@ -49,15 +49,7 @@ def foam_in_view(lab, client) -> bool:
 
     cam = client.camera
     c = lab.wait_for_frame().state.positions.mean(axis=0)
-    pos, look, up = (np.asarray(v, float) for v in (cam.position, cam.look_at, cam.up_direction))
-    f = (look - pos) / np.linalg.norm(look - pos)
-    r = np.cross(f, up)
-    r /= np.linalg.norm(r)
-    u = np.cross(r, f)
-    d = c - pos
-    z = d @ f
-    th = np.tan(cam.fov / 2)
-    return z > 0 and abs((d @ u) / z) <= th and abs((d @ r) / z) <= th * cam.aspect
+    return bool(in_view(c, cam.position, cam.look_at, cam.up_direction, np.degrees(cam.fov), cam.aspect)[0])
 
 
 def slider_input(page, label):

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from foamlab import Scene
-from .conftest import wait_until
+from .conftest import preset_in_view, wait_until
 
 
 def has_renderer() -> bool:
@@ -349,25 +349,16 @@ def test_the_slides_stay_in_the_default_view_for_their_clip():
     lab left running shows foam after 10 minutes, and the Figure 9 motion of the first seconds is
     the preset's own (nothing added to the scene)."""
     from foamlab import Simulator
-    from foamlab.render.camera import camera_array
-    from foamlab.viewer.cameras import preset_camera
 
     root = Path(__file__).resolve().parents[2] / "presets"
     for name in ("slide", "slide-3000"):
         sc = Scene.load(root / f"{name}.json")
         assert sc.duration is not None and 5 <= sc.duration <= 20, name
-        cam = camera_array(preset_camera(sc), 4, 3)
-        pos, f, r, u, th = cam[0:3], cam[3:6], cam[6:9], cam[9:12], cam[12]
         sim = Simulator(sc.replace(accuracy="draft"), seed=0)
         for _ in range(int(sc.duration)):
             st = sim.advance(1.0)
-            d = st.positions - pos
-            z = d @ f
-            x, y = (d @ r) / z / th, (d @ u) / z / th
-            inside = (np.abs(x) <= 4 / 3) & (np.abs(y) <= 1) & (z > 0)
-            c = st.positions.mean(axis=0) - pos
-            cz = c @ f
-            assert abs((c @ r) / cz / th) <= 4 / 3 and abs((c @ u) / cz / th) <= 1, (name, sim.time)
+            assert preset_in_view(sc, st.positions.mean(axis=0))[0], (name, sim.time)  # the centre
+            inside = preset_in_view(sc, st.positions)
             assert inside.mean() >= 0.5, (name, sim.time, inside.mean())
 
 
@@ -404,15 +395,8 @@ def test_the_other_presets_keep_their_foam_in_the_default_view(name, seconds):
     minutes; glass holds its foam in the glass (30 s here: sources and rupture near their balance;
     600 s were checked by hand, 2026-12-16: every bubble in view, 960-1,040 of them)."""
     from foamlab import Simulator
-    from foamlab.render.camera import camera_array
-    from foamlab.viewer.cameras import preset_camera
 
     sc = Scene.load(Path(__file__).resolve().parents[2] / "presets" / f"{name}.json")
-    cam = camera_array(preset_camera(sc), 4, 3)
-    pos, f, r, u, th = cam[0:3], cam[3:6], cam[6:9], cam[9:12], cam[12]
-    sim = Simulator(sc, seed=0)
-    st = sim.advance(seconds)
-    d = st.positions - pos
-    z = d @ f
-    inside = (np.abs((d @ r) / z / th) <= 4 / 3) & (np.abs((d @ u) / z / th) <= 1) & (z > 0)
-    assert len(z) > 100 and inside.mean() > 0.95, (name, len(z), inside.mean())
+    st = Simulator(sc, seed=0).advance(seconds)
+    inside = preset_in_view(sc, st.positions)
+    assert len(inside) > 100 and inside.mean() > 0.95, (name, len(inside), inside.mean())
