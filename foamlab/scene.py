@@ -1,7 +1,7 @@
 """Scenes and presets: the versioned JSON format, its validation and load/save.
 
 A preset is a JSON object with the top-level keys ``version``, ``name``, ``frame_rate``,
-``duration``, ``foam``, ``objects``, ``accuracy`` and ``render``. The schema is written once, as msgspec structs below; every
+``duration``, ``foam``, ``objects``, ``periodic``, ``accuracy`` and ``render``. The schema is written once, as msgspec structs below; every
 error becomes a :class:`foamlab.PresetError` whose message starts with the field path
 (``foam.k_air``, ``objects[1].radius``) and says what is allowed. Formulas and conventions:
 ``docs/model.md``.
@@ -184,6 +184,18 @@ SceneObject = Union[Plane, Sphere, Box, Prism, Convex]
 OBJECT_KINDS = ("plane", "sphere", "box", "prism", "convex")
 
 
+# ------------------------------------------------------------------------------------- periodic
+
+class Periodic(_Strict):
+    """Periodic boundaries (docs/model.md "Periodic boxes", foamlab/geometry/periodic.py): the box
+    ``[[x0, y0, z0], [x1, y1, z1]]``, which ``axes`` repeat, and Lees-Edwards ``shear_rate`` (the x
+    velocity gained per unit of y; needs x and y periodic)."""
+
+    box: tuple[Vec3, Vec3]
+    axes: tuple[bool, bool, bool] = (True, True, True)
+    shear_rate: float = 0.0
+
+
 # ------------------------------------------------------------------------------------- accuracy
 
 class AccuracySettings(_Strict):
@@ -219,6 +231,7 @@ class Scene(_Strict):
     duration: Optional[Annotated[float, Meta(gt=0, le=1e6)]] = None
     foam: Foam = msgspec.field(default_factory=Foam)
     objects: list[SceneObject] = msgspec.field(default_factory=list)
+    periodic: Optional[Periodic] = None
     accuracy: Accuracy = "balanced"
     render: dict[str, Any] = msgspec.field(default_factory=dict)
 
@@ -293,6 +306,8 @@ class Scene(_Strict):
                 raise PresetError(p + ".radius_max", "must be >= radius_min")
         for i, o in enumerate(self.objects):
             _check_object(o, f"objects[{i}]")
+        if self.periodic is not None:
+            _check_periodic(self.periodic, self.objects)
         if self.render:
             from . import render_schema
 
@@ -416,6 +431,31 @@ def _check_box(box, path):
         if not lo[a] < hi[a]:
             raise PresetError(path, f"the first corner must be below the second on every axis, "
                               f"got {list(lo)} and {list(hi)}")
+
+
+def _check_periodic(per: Periodic, objects):
+    """A box with positive sides, at least one periodic axis, shear only with x and y periodic,
+    and objects only where the box does not repeat: a plane whose normal is perpendicular to every
+    periodic axis (a wall the images share); any other object would need images of its own."""
+    _check_box(per.box, "periodic.box")
+    if not any(per.axes):
+        raise PresetError("periodic.axes", "at least one axis must be periodic, e.g. [true, true, false]")
+    if per.shear_rate != 0.0 and not (per.axes[0] and per.axes[1]):
+        raise PresetError("periodic.shear_rate", "Lees-Edwards shear slides the images along x "
+                          "across y: it needs axes x and y periodic, got axes "
+                          f"{[bool(a) for a in per.axes]}")
+    for i, o in enumerate(objects):
+        if not o.simulate:
+            continue
+        if not isinstance(o, Plane):
+            raise PresetError(f"objects[{i}].kind", f"a periodic scene allows only planes (walls "
+                              f"along the axes that do not repeat), got {type(o).__struct_config__.tag!r}")
+        n = _unit(o.normal)
+        for a in range(3):
+            if per.axes[a] and abs(n[a]) > 1e-9:
+                raise PresetError(f"objects[{i}].normal", f"a wall in a periodic scene must be "
+                                  f"parallel to every periodic axis; its normal has a "
+                                  f"{'xyz'[a]} component ({n[a]:.3g}) and {'xyz'[a]} is periodic")
 
 
 def _check_initial(ini: Initial, path):

@@ -12,6 +12,7 @@ import numpy as np
 
 from ._jit import kernel
 
+from ..geometry.periodic import min_image
 from ..geometry.surfaces import HALFSPACE, SPHERE, surface_distance
 
 # ---------------------------------------------------------------------------------- the terms
@@ -61,7 +62,7 @@ def coincident_direction(id_i, id_j):
 
 
 @nb.njit(cache=True, inline="always")
-def _contact(pos, rad, ids, i, j, k_r):
+def _contact(pos, rad, ids, i, j, k_r, box):
     """(m, d_ij, u_ij, f, s) for a listed pair: ``m`` is 1 when i and j overlap
     (``d < r_i + r_j``) and 0 otherwise, the distance and unit vector from j towards i, and,
     weighted by ``m``, the repulsion's size ``f`` (:func:`repulsion`) and the pair's stiffness
@@ -69,11 +70,11 @@ def _contact(pos, rad, ids, i, j, k_r):
     BRANCHLESS_MIN), add every listed pair weighted by ``m``: a third to a half of the listed
     pairs do not touch, in no predictable order, and a mispredicted branch costs more than the
     arithmetic it would skip. Coincident centres (rare) get the fixed direction of
-    docs/model.md."""
+    docs/model.md. ``box``: periodic boundaries (the minimum image, foamlab/geometry/periodic.py;
+    ``NOT_PERIODIC`` for none)."""
     R = rad[i] + rad[j]
-    dx = pos[i, 0] - pos[j, 0]
-    dy = pos[i, 1] - pos[j, 1]
-    dz = pos[i, 2] - pos[j, 2]
+    dx, dy, dz, _ = min_image(pos[i, 0] - pos[j, 0], pos[i, 1] - pos[j, 1], pos[i, 2] - pos[j, 2],
+                              box)
     d2 = dx * dx + dy * dy + dz * dz
     m = 1 if d2 < R * R else 0
     d = np.sqrt(d2)
@@ -96,21 +97,19 @@ BRANCHLESS_MIN = 1000
 
 
 @kernel
-def find_contacts(pos, rad, nl_start, nl_index, n_nb, inv_n, c_index, branchless=True):
+def find_contacts(pos, rad, nl_start, nl_index, n_nb, inv_n, c_index, box, branchless=True):
     """The contacts ``NB_i`` (listed pairs with ``d < r_i + r_j``, §4.1): ``n_nb[i] = |NB_i|``
     (and ``inv_n[i] = 1 / |NB_i|``, 0 without contacts), their indices stored in place in the
     list's slots ``nl_start[i] .. nl_start[i] + n_nb[i]`` of ``c_index``. Only the squared
     distance is needed here; :func:`contact_forces` then works on the contacts alone (fewer than
-    half the listed pairs). ``branchless``: see :func:`_contact`."""
+    half the listed pairs). ``branchless``, ``box``: see :func:`_contact`."""
     for i in nb.prange(len(rad)):
         xi, yi, zi, ri = pos[i, 0], pos[i, 1], pos[i, 2], rad[i]
         c = nl_start[i]
         for k in range(nl_start[i], nl_start[i + 1]):
             j = nl_index[k]
             R = ri + rad[j]
-            dx = xi - pos[j, 0]
-            dy = yi - pos[j, 1]
-            dz = zi - pos[j, 2]
+            dx, dy, dz, _ = min_image(xi - pos[j, 0], yi - pos[j, 1], zi - pos[j, 2], box)
             touch = dx * dx + dy * dy + dz * dz < R * R
             if branchless:
                 c_index[c] = j  # written always, kept (c advances) only for a contact
@@ -125,7 +124,7 @@ def find_contacts(pos, rad, nl_start, nl_index, n_nb, inv_n, c_index, branchless
 
 @kernel
 def contact_forces(pos, rad, inv_r, ids, c_start, n_nb, inv_n, c_index, k_r, k_a, gravity, F,
-                   lam):
+                   lam, box):
     """``F_i = F_g + sum_{j in NB_i} (F^r_ij + F^a_ij)`` over the contacts of
     :func:`find_contacts` (:func:`repulsion`, and :func:`attraction` when ``k_a > 0``: it needs
     every neighbour's ``|NB_j|``, hence the separate pass before), and the stiffness bound
@@ -135,7 +134,7 @@ def contact_forces(pos, rad, inv_r, ids, c_start, n_nb, inv_n, c_index, k_r, k_a
         l = 0.0
         for k in range(c_start[i], c_start[i] + n_nb[i]):
             j = c_index[k]
-            m, d, ux, uy, uz, f, s = _contact(pos, rad, ids, i, j, k_r)
+            m, d, ux, uy, uz, f, s = _contact(pos, rad, ids, i, j, k_r, box)
             if k_a != 0.0:
                 inv_r_min = max(inv_r[i], inv_r[j])
                 f -= attraction(k_a, inv_n[i], inv_n[j], d, max(rad[i], rad[j]), inv_r_min)
@@ -151,7 +150,7 @@ def contact_forces(pos, rad, inv_r, ids, c_start, n_nb, inv_n, c_index, k_r, k_a
 
 
 @kernel
-def repulsion_half(pos, rad, ids, nl_start, nl_index, k_r, chunks, Fb, lb, cb, branchless=True):
+def repulsion_half(pos, rad, ids, nl_start, nl_index, k_r, chunks, Fb, lb, cb, box, branchless=True):
     """Repulsion over a half list (each pair once, Newton's third law: ``F^r_ji = -F^r_ij``), for
     pipelines that need no contact graph (no attraction, no viscosity). Runs of bubbles go to
     ``chunks`` threads, each adding into its own buffers ``Fb[c]``, ``lb[c]``, ``cb[c]``
@@ -168,7 +167,7 @@ def repulsion_half(pos, rad, ids, nl_start, nl_index, k_r, chunks, Fb, lb, cb, b
         for i in range(c * size, min(n, (c + 1) * size)):
             for k in range(nl_start[i], nl_start[i + 1]):
                 j = nl_index[k]
-                m, d, ux, uy, uz, f, s = _contact(pos, rad, ids, i, j, k_r)
+                m, d, ux, uy, uz, f, s = _contact(pos, rad, ids, i, j, k_r, box)
                 if not branchless and m == 0:
                     continue
                 Fb[c, i, 0] += f * ux
@@ -280,7 +279,7 @@ def keep_free(pos, kind, geom):
 
 
 @kernel
-def pair_energy(pos, rad, nl_start, nl_index, k_r, half):
+def pair_energy(pos, rad, nl_start, nl_index, k_r, half, box):
     """``sum over overlapping pairs k_r R/2 (1 - d/R)^2`` (each pair once: a full list's from
     its lower index, a half list's as listed)."""
     e = 0.0
@@ -290,9 +289,8 @@ def pair_energy(pos, rad, nl_start, nl_index, k_r, half):
             if not half and j <= i:
                 continue
             R = rad[i] + rad[j]
-            dx = pos[i, 0] - pos[j, 0]
-            dy = pos[i, 1] - pos[j, 1]
-            dz = pos[i, 2] - pos[j, 2]
+            dx, dy, dz, _ = min_image(pos[i, 0] - pos[j, 0], pos[i, 1] - pos[j, 1],
+                                      pos[i, 2] - pos[j, 2], box)
             d = np.sqrt(dx * dx + dy * dy + dz * dz)
             if d < R:
                 e += 0.5 * k_r * R * (1.0 - d / R) ** 2
@@ -309,6 +307,58 @@ def object_energy(pos, rad, kind, geom, coef):
             if s < rad[i]:
                 e += 0.5 * coef[k, 0] * rad[i] * (1.0 - s / rad[i]) ** 2
     return e
+
+
+@kernel
+def pair_virial(pos, rad, inv_r, ids, c_start, n_nb, inv_n, c_index, k_r, k_a, box):
+    """``W_ab = sum over contacts, each pair once, of (p_i - p_j)_a F_ij,b`` (the minimum image in
+    a periodic box; ``F_ij`` repulsion plus attraction on i from j, as :func:`contact_forces`):
+    the contact part of the virial. The elastic stress is ``sigma = -W / V`` (foamlab/sim/stress.py)."""
+    n = len(rad)
+    W = np.zeros((n, 9))
+    for i in nb.prange(n):
+        for k in range(c_start[i], c_start[i] + n_nb[i]):
+            j = c_index[k]
+            if j <= i:
+                continue
+            m, d, ux, uy, uz, f, s = _contact(pos, rad, ids, i, j, k_r, box)
+            if m == 0:
+                continue
+            if k_a != 0.0:
+                inv_r_min = max(inv_r[i], inv_r[j])
+                f -= attraction(k_a, inv_n[i], inv_n[j], d, max(rad[i], rad[j]), inv_r_min)
+            # p_i - p_j = d u: the pair's virial d u (f u)
+            u0, u1, u2 = ux, uy, uz
+            W[i, 0] += d * u0 * f * u0
+            W[i, 1] += d * u0 * f * u1
+            W[i, 2] += d * u0 * f * u2
+            W[i, 3] += d * u1 * f * u0
+            W[i, 4] += d * u1 * f * u1
+            W[i, 5] += d * u1 * f * u2
+            W[i, 6] += d * u2 * f * u0
+            W[i, 7] += d * u2 * f * u1
+            W[i, 8] += d * u2 * f * u2
+    return W.sum(axis=0).reshape(3, 3)
+
+
+@kernel
+def shear_flow(pos, c_start, n_nb, c_index, box, shear_rate, y_mid, k_air, k_v, F):
+    """Lees-Edwards shear (docs/model.md "Periodic boxes"): adds to ``b_i`` the x force of the
+    imposed flow. Air resistance acts against the bubble's velocity relative to the streaming
+    flow ``u(y) = gamma (y - y_mid)``: ``+k_air u(y_i)``; and a neighbour seen across y as its
+    image ``k_y`` boxes up moves at ``v_j + k_y gamma L_y``, so the viscosity's mean of the
+    neighbours' velocities gains ``k_v gamma L_y (sum_j k_y,ij) / |NB_i|``."""
+    for i in nb.prange(len(n_nb)):
+        fx = k_air * shear_rate * (pos[i, 1] - y_mid)
+        if k_v != 0.0 and n_nb[i] > 0:
+            ky_sum = 0.0
+            for k in range(c_start[i], c_start[i] + n_nb[i]):
+                j = c_index[k]
+                _, _, _, ky = min_image(pos[i, 0] - pos[j, 0], pos[i, 1] - pos[j, 1],
+                                        pos[i, 2] - pos[j, 2], box)
+                ky_sum += ky
+            fx += k_v * shear_rate * box[1] * ky_sum / n_nb[i]
+        F[i, 0] += fx
 
 
 @kernel

@@ -368,6 +368,30 @@ def displacement_bound(pos, ref, c, half_skin):
     return (np.sqrt(m) / half_skin if half_skin > 0 else (np.inf if m > 0 else 0.0)), mean
 
 
+@nb.njit(cache=True)
+def _fold_images(start, index, owner, n, half):
+    """The rows of the ``n`` real bubbles of a full list over bubbles and ghosts, each entry
+    replaced by ``owner`` (the bubble a ghost copies); with ``half`` only the entries ``j > i``
+    (each pair then appears once). The box being at least twice the listing distance, no row
+    holds a bubble twice or itself."""
+    new_start = np.zeros(n + 1, np.int64)
+    for i in range(n):
+        c = 0
+        for k in range(start[i], start[i + 1]):
+            if not half or owner[index[k]] > i:
+                c += 1
+        new_start[i + 1] = new_start[i] + c
+    out = np.empty(new_start[n], np.int32)
+    for i in range(n):
+        c = new_start[i]
+        for k in range(start[i], start[i + 1]):
+            j = owner[index[k]]
+            if not half or j > i:
+                out[c] = j
+                c += 1
+    return new_start, out
+
+
 def spatial_order(pos, h: float) -> np.ndarray:
     """A permutation that puts the bubbles in the order of the cells (side ``h``, x fastest)
     holding their centres, as the uniform grid scans them: neighbours then lie close together in
@@ -393,9 +417,16 @@ class NeighbourList:
     most 8 per bubble; a foam too spread out for that, even without its outermost 0.4 % on each
     axis, is built with "cells". ``built_with`` says which the last build used.
 
-    ``update(pos, rad)`` rebuilds it when it is stale (or forced) and says whether it did."""
+    ``update(pos, rad)`` rebuilds it when it is stale (or forced) and says whether it did.
 
-    def __init__(self, skin: float, half: bool = False, method: str = "auto"):
+    ``box`` (a :class:`foamlab.geometry.periodic.PeriodicBox`, or None): periodic boundaries. The
+    list is then built over the centres wrapped into the box plus their images across the faces
+    (ghosts, within the longest listing distance of a face), and every ghost is folded back onto
+    the bubble it copies, so each row lists real bubbles only and the kernels take the minimum
+    image of each pair. Under Lees-Edwards shear the images slide: the list is stale once the
+    slide since the build plus twice the largest move exceeds the skin (``update(..., t=)``)."""
+
+    def __init__(self, skin: float, half: bool = False, method: str = "auto", box=None):
         if method not in METHODS:
             raise ValueError(f"method: must be one of {', '.join(METHODS)}, got {method!r}")
         self.skin = float(skin)
@@ -409,35 +440,68 @@ class NeighbourList:
         self.cells_entered = 0
         self._cap = 32  # room per bubble in the one-pass query; grows when a bubble needs more
         self._out = None  # the query's (bubbles, room) scratch array, kept between builds
+        self.box = box  # periodic boundaries (PeriodicBox) or None
+        self._t_build = 0.0
 
     def invalidate(self):
         self.ref = None
 
-    def stale(self, pos) -> bool:
+    def stale(self, pos, t: float = 0.0) -> bool:
         if self.ref is None or len(self.ref) != len(pos):
             return True
+        limit = 1.0
+        if self.box is not None and self.box.shear_rate != 0.0:
+            # the images across y have slid by |gamma L_y (t - t_build)| since the build
+            slide = abs(self.box.shear_rate * self.box.length[1] * (t - self._t_build))
+            if slide >= self.skin:
+                return True
+            limit = 1.0 - slide / self.skin
         c = 2.0 * self._drift[1] - self._drift[0]  # the mean motion, extrapolated
         bound, mean = displacement_bound(pos, self.ref, c, 0.5 * self.skin)
         self._drift = (self._drift[1], mean)
-        if bound < 1.0:
+        if bound < limit:
             return False
-        return max_displacement_ratio(pos, self.ref, 0.5 * self.skin) >= 1.0
+        return max_displacement_ratio(pos, self.ref, 0.5 * self.skin) >= limit
 
-    def update(self, pos, rad, force=False) -> bool:
-        if not force and not self.stale(pos):
+    def update(self, pos, rad, force=False, t: float = 0.0) -> bool:
+        if not force and not self.stale(pos, t):
             return False
-        self.build(pos, rad)
+        self.build(pos, rad, t)
         return True
 
-    def build(self, pos, rad):
+    def build(self, pos, rad, t: float = 0.0):
         n = len(rad)
         self.builds += 1
         self.ref = pos.copy()
+        self._t_build = float(t)
         self._drift = (np.zeros(3), np.zeros(3))  # the mean displacement at the last two checks
         if n == 0:
             self.start = np.zeros(1, np.int64)
             self.index = np.zeros(0, np.int32)
             return
+        if self.box is not None:
+            self._build_periodic(pos, rad, t)
+            return
+        self._build_plain(pos, rad, self.half)
+
+    def _build_periodic(self, pos, rad, t):
+        """The list over the wrapped centres and their images (ghosts), each ghost folded back
+        onto its bubble (see the class docstring)."""
+        n = len(rad)
+        reach = 2.0 * float(rad.max()) + self.skin
+        self.box.check_fits(reach)
+        wrapped, _ = self.box.wrap(pos, t)
+        gpos, src = self.box.images(wrapped, t, reach)
+        aug_pos = np.ascontiguousarray(np.concatenate([wrapped, gpos]))
+        aug_rad = np.ascontiguousarray(np.concatenate([rad, rad[src]]))
+        self._build_plain(aug_pos, aug_rad, False)  # the full list: every real row complete
+        owner = np.concatenate([np.arange(n), src]).astype(np.int32)
+        self.start, self.index = _fold_images(self.start, self.index, owner, n, self.half)
+        self.ghosts = len(src)
+
+    def _build_plain(self, pos, rad, half):
+        n = len(rad)
+        self._half_now = half
         lo, hi, rmax, rmean = _bounds(pos, rad)
         h = (2.0 * rmax + self.skin) * (1.0 + 1e-5)
         limit = max(8.0 * n, 4096.0)  # cells of the dense grid
@@ -473,7 +537,7 @@ class NeighbourList:
         # a full list is the half list mirrored: the half query visits half the cells
         self._finish(n, lambda out, count: _query_uniform(
             s_idx, s_pos, s_cell, cell_start, dims, h, rmax, self.skin, slack, out, count),
-            mirror=not self.half)
+            mirror=not self._half_now)
 
     def _finish(self, n, query, mirror=False):
         """Run ``query(out, count)`` with room for ``self._cap - 1`` neighbours a bubble (again
@@ -535,4 +599,4 @@ class NeighbourList:
         slack = _rounding_slack(float(np.abs(pos).max()))  # absolute centres, in float32
         self._finish(n, lambda out, count: _query(
             pos, rad, self.skin, slack, lo, hi, grid, bucket_start, e_idx, e_key, e_flags, e_pos,
-            self.half, out, count))
+            self._half_now, out, count))

@@ -30,10 +30,12 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 from scipy.spatial import cKDTree
 
+from ..geometry.periodic import PeriodicBox
 from ..scene import Box, Convex, Plane, Prism, Scene, Sphere
 
 __all__ = [
     "EulerCG", "Evaluation", "ObjectContacts", "contacts", "coincident_direction", "object_contacts",
+    "periodic_contacts",
     "evaluate", "potential_energy", "velocity_matrix", "velocities_cg", "step",
 ]
 
@@ -60,6 +62,55 @@ def contacts(positions, radii) -> np.ndarray:
     return pairs[np.argsort(pairs[:, 0] * len(p) + pairs[:, 1], kind="stable")]
 
 
+def periodic_contacts(box: PeriodicBox, positions, radii, time: float = 0.0):
+    """Contacts in a periodic box, by brute force: every pair ``i < j`` and, for it, the nearest
+    of the images of j (``j`` moved by ``a L_x`` in x, ``b`` boxes in y with the Lees-Edwards
+    slide ``b delta(t)`` in x, ``c L_z`` in z; each count searched over the three values around
+    the rough one, on the periodic axes only). Returns ``(pairs (P, 2), delta (P, 3) = p_i -
+    image of p_j, k_y (P,) = b)`` for the pairs with ``|delta| < r_i + r_j``. Written to be
+    checked by eye, not fast: O(N^2) pairs times 27 images."""
+    p = np.asarray(positions, dtype=float).reshape(-1, 3)
+    r = np.asarray(radii, dtype=float).reshape(len(p))
+    n = len(p)
+    if n < 2:
+        return np.zeros((0, 2), np.int64), np.zeros((0, 3)), np.zeros(0)
+    L = box.length
+    off = box.offset(time)
+    i, j = np.triu_indices(n, 1)
+    d0 = p[i] - p[j]
+    best = np.full(len(i), np.inf)
+    delta = np.zeros_like(d0)
+    kys = np.zeros(len(i))
+    rough_b = np.round(d0[:, 1] / L[1]) if box.axes[1] else np.zeros(len(i))
+    for db in ((-1, 0, 1) if box.axes[1] else (0,)):
+        b = rough_b + db
+        dx = d0[:, 0] - b * off
+        dy = d0[:, 1] - b * L[1]
+        rough_a = np.round(dx / L[0]) if box.axes[0] else np.zeros(len(i))
+        rough_c = np.round(d0[:, 2] / L[2]) if box.axes[2] else np.zeros(len(i))
+        for da in ((-1, 0, 1) if box.axes[0] else (0,)):
+            for dc in ((-1, 0, 1) if box.axes[2] else (0,)):
+                e = np.stack([dx - (rough_a + da) * L[0], dy, d0[:, 2] - (rough_c + dc) * L[2]],
+                             axis=1)
+                dist = np.einsum("ij,ij->i", e, e)
+                better = dist < best
+                best[better] = dist[better]
+                delta[better] = e[better]
+                kys[better] = b[better]
+    touch = best < (r[i] + r[j]) ** 2
+    pairs = np.stack([i[touch], j[touch]], axis=1).astype(np.int64)
+    return pairs, delta[touch], kys[touch]
+
+
+def _pair_data(scene: Scene, p, r, time):
+    """``(pairs, p_i - p_j per pair, k_y per pair)``: plain, or through the periodic box."""
+    box = PeriodicBox.of(scene)
+    if box is None:
+        pairs = contacts(p, r)
+        return pairs, p[pairs[:, 0]] - p[pairs[:, 1]], np.zeros(len(pairs))
+    return periodic_contacts(box, p, r, time)
+
+
 def coincident_direction(id_i, id_j) -> np.ndarray:
     """The fixed unit ``u_ij`` for coincident centres (docs/model.md, §4.1's division by zero).
 
@@ -84,10 +135,12 @@ def _frac(x):
     return x - np.floor(x)
 
 
-def _pair_geometry(positions, radii, ids, pairs):
-    """``d_ij``, ``R_ij`` and ``u_ij`` for each pair (coincident centres: :func:`coincident_direction`)."""
+def _pair_geometry(positions, radii, ids, pairs, delta=None):
+    """``d_ij``, ``R_ij`` and ``u_ij`` for each pair (coincident centres: :func:`coincident_direction`);
+    ``delta``: the pairs' ``p_i - p_j`` when given (a periodic box's nearest images)."""
     i, j = pairs[:, 0], pairs[:, 1]
-    delta = positions[i] - positions[j]
+    if delta is None:
+        delta = positions[i] - positions[j]
     d = np.linalg.norm(delta, axis=1)
     R = radii[i] + radii[j]
     coincident = d <= COINCIDENT * R
@@ -212,7 +265,7 @@ def _forces(scene: Scene, positions, radii, ids, time, timings=None):
     N = len(p)
 
     t0 = _time.perf_counter()
-    pairs = contacts(p, r)
+    pairs, delta, ky = _pair_data(scene, p, r, time)
     oc = object_contacts(scene, p, r, time)
     t1 = _time.perf_counter()
 
@@ -221,7 +274,7 @@ def _forces(scene: Scene, positions, radii, ids, time, timings=None):
     n_obj = np.bincount(oc.bubble, minlength=N)
 
     # §4.1 bubble - bubble: repulsion and attraction along u_ij
-    d, R, u = _pair_geometry(p, r, ids, pairs)
+    d, R, u = _pair_geometry(p, r, ids, pairs, delta)
     f = foam.k_r * (1.0 - d / R)
     if foam.k_a > 0:
         c_nb = 0.5 * (1.0 / n_nb[i] + 1.0 / n_nb[j])
@@ -242,6 +295,15 @@ def _forces(scene: Scene, positions, radii, ids, time, timings=None):
     g = _scatter(kb, oc.k_of[:, None] * oc.w, N) / touched[:, None]
 
     b = F_ra + g + np.asarray(foam.gravity, dtype=float)
+    box = PeriodicBox.of(scene)
+    if box is not None and box.shear_rate != 0.0:
+        # Lees-Edwards (docs/model.md): air drag against the streaming flow, and the neighbours'
+        # images across y moving at v_j + k_y gamma L_y (k_y of j seen from i; -k_y from j)
+        b[:, 0] += foam.k_air * box.streaming(p[:, 1])
+        if foam.k_v > 0:
+            shift = box.shear_rate * box.length[1]
+            ky_sum = np.bincount(i, weights=ky, minlength=N) - np.bincount(j, weights=ky, minlength=N)
+            b[:, 0] += foam.k_v * shift * ky_sum / np.maximum(n_nb, 1)
     if timings is not None:
         t2 = _time.perf_counter()
         timings["contacts"] = timings.get("contacts", 0.0) + (t1 - t0)
@@ -303,8 +365,8 @@ def potential_energy(scene: Scene, positions, radii, time: float = 0.0) -> float
     p = np.asarray(positions, dtype=float).reshape(-1, 3)
     r = np.asarray(radii, dtype=float).reshape(len(p))
     k_r = scene.foam.k_r
-    pairs = contacts(p, r)
-    d = np.linalg.norm(p[pairs[:, 0]] - p[pairs[:, 1]], axis=1)
+    pairs, delta, _ = _pair_data(scene, p, r, time)
+    d = np.linalg.norm(delta, axis=1)
     R = r[pairs[:, 0]] + r[pairs[:, 1]]
     U = float(np.sum(k_r * R / 2 * (1 - d / R) ** 2))
     oc = object_contacts(scene, p, r, time)

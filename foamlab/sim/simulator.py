@@ -26,6 +26,7 @@ from ._jit import runs
 from .allocator import keep_freed_memory
 from .integrators import StepControl, advance, step_velocity
 from .neighbours import NeighbourList, spatial_order
+from ..geometry.periodic import NOT_PERIODIC, PeriodicBox
 from ..geometry.surfaces import compile_surfaces
 
 # Bubbles are kept in spatial order (cells of the neighbour grid) for memory locality: a foam in
@@ -84,6 +85,8 @@ class Simulator:
         """A copy of the current frame (safe to read from any thread), in the caller's order: the
         initial state's, with bubbles born since appended and ruptured ones left out."""
         pos, rad, vel, ids, t, rank = self._snapshot
+        if self._box is not None:  # reported wrapped into the box (docs/model.md)
+            pos, vel = self._box.wrap(pos, t, vel)
         return FoamState(_unsort(pos, rank), _unsort(rad, rank), _unsort(vel, rank),
                          _unsort(ids, rank), t)
 
@@ -133,7 +136,19 @@ class Simulator:
         """The §4.4 quantities at the current positions: ``velocities``, ``b`` (= F^ra + g + F_g),
         ``drag`` (kof + k_air), ``n_nb`` (|NB_i|), ``n_obj`` (|NO_i|) and the solver ``residual``."""
         self._apply_pending()
-        v = self.rhs(self.t, self._pos)
+        if self._box is None:
+            v = self.rhs(self.t, self._pos)
+        else:
+            # at the reported (wrapped) positions: under shear b's x depends on which image of a
+            # bubble the arrays hold (docs/model.md); the list is rebuilt for the arrays' own after
+            saved = self._v_last
+            y, self._v_last = self._box.wrap(self._pos, self.t, saved if len(saved) else None)
+            if self._v_last is None:
+                self._v_last = saved
+            self._nl.invalidate()
+            v = self.rhs(self.t, y)
+            self._v_last = saved
+            self._nl.invalidate()
         b, D, n_nb, n_obj = self._last_eval
         k = self._rank
         return {"velocities": _unsort(v, k), "b": _unsort(b, k), "drag": _unsort(D, k),
@@ -145,13 +160,24 @@ class Simulator:
         pos, rad = self._pos, self._rad
         e = 0.0
         if len(rad) > 1:
-            self._nl.update(pos, rad)
+            self._nl.update(pos, rad, t=self.t)
             e += forces.pair_energy(pos, rad, self._nl.start, self._nl.index,
-                                    self._scene.foam.k_r, self._nl.half)
+                                    self._scene.foam.k_r, self._nl.half, self._box_array(self.t))
         if self._surf.count:
             s = self._surf
             e += forces.object_energy(pos, rad, s.kind, s.at(self.t), s.coef)
         return float(e)
+
+    def stress(self) -> dict:
+        """The foam's elastic (contact) stress now, from the virial of the bubble-bubble forces
+        (docs/model.md "Stress"): ``sigma = -(1/V) sum_pairs (p_i - p_j) (x) F_ij`` with ``V``
+        the periodic box's volume (for a scene without a box: the volume of the bubbles' bounding
+        box, a rough figure). Returns ``sigma`` (3, 3), ``pressure`` (``-tr(sigma)/3``),
+        ``shear`` (``sigma_xy``), ``contacts`` (pairs in contact) and ``z`` (mean contacts a
+        bubble, rattlers included)."""
+        from . import stress as _stress
+
+        return _stress.elastic_stress(self)
 
     # ------------------------------------------------------------------ pipeline assembly
     def _configure(self, scene: Scene) -> None:
@@ -162,11 +188,13 @@ class Simulator:
         self._control = StepControl(acc.integrator, acc.dt, acc.tol, acc.max_move, acc.cfl)
         self._surf = compile_surfaces(scene.simulated_objects(), f.k_r, f.k_a)
         self._gravity = np.array(f.gravity, float)
+        self._box = PeriodicBox.of(scene)
         skin = acc.skin * self._length
         # without attraction and viscosity nothing needs the contact graph: each pair once will do
         half = f.k_a == 0 and f.k_v == 0
-        if not hasattr(self, "_nl") or self._nl.skin != skin or self._nl.half != half:
-            self._nl = NeighbourList(skin, half)
+        if not hasattr(self, "_nl") or self._nl.skin != skin or self._nl.half != half \
+                or self._nl.box != self._box:
+            self._nl = NeighbourList(skin, half, box=self._box)
         eff = ["repulsion", "air"]
         if f.k_a > 0:
             eff.append("attraction")
@@ -182,6 +210,10 @@ class Simulator:
             eff.append("rupture")
         if any(s.rate > 0 for s in f.sources):
             eff.append("sources")
+        if self._box is not None:
+            eff.append("periodic")
+            if self._box.shear_rate != 0.0:
+                eff.append("shear")
         self._effects = tuple(eff)
         self.stats["effects"] = list(eff)
         self.stats["accuracy"] = acc.level
@@ -217,7 +249,12 @@ class Simulator:
         lam[:] = 0.0
         D = self._buffer("D", (n,))      # kof_i + k_air
         D[:] = self._scene.foam.k_air
-        contacts = self._bubble_forces(y, F, lam)
+        contacts = self._bubble_forces(t, y, F, lam)
+        if "shear" in self._effects and n:
+            k_v = self._scene.foam.k_v if "viscosity" in self._effects else 0.0
+            b = self._box
+            forces.shear_flow(y, contacts[1], contacts[0], contacts[2], self._box_array(t),
+                              b.shear_rate, 0.5 * (b.lo[1] + b.hi[1]), self._scene.foam.k_air, k_v, F)
         n_obj = self._object_forces(t, y, contacts[0], F, D, lam)
         v = self._solve_velocities(F, D, contacts)
         self._last_eval = (F, D, contacts[0], n_obj)
@@ -243,12 +280,16 @@ class Simulator:
             self._inv_r_of = self._rad
         return self._inv_r
 
+    def _box_array(self, t: float) -> np.ndarray:
+        """The periodic box as the kernels read it at time ``t`` (foamlab/geometry/periodic.py)."""
+        return NOT_PERIODIC if self._box is None else self._box.box_array(t)
+
     def _phase(self, name: str, t0: float) -> float:
         t1 = time.perf_counter()
         self.stats["phase_seconds"][name] += t1 - t0
         return t1
 
-    def _bubble_forces(self, y, F, lam):
+    def _bubble_forces(self, t, y, F, lam):
         """§4.1, §4.3: contacts from the Verlet list, repulsion, gravity, attraction.
         Returns the contact graph ``(n_nb, c_start, c_index)``."""
         rad, n = self._rad, len(self._rad)
@@ -259,27 +300,28 @@ class Simulator:
             F[:] = g
             return n_nb, np.zeros(n + 1, np.int64), np.zeros(0, np.int32)
         t0 = time.perf_counter()
-        if self._nl.update(y, rad):
+        if self._nl.update(y, rad, t=t):
             self.stats["neighbour_rebuilds"] += 1
         t0 = self._phase("neighbours", t0)
         nl = self._nl
+        box = self._box_array(t)
         if nl.half:
             chunks = runs(n)
             Fb = self._buffer("Fb", (chunks, n, 3))
             lb = self._buffer("lb", (chunks, n))
             cb = self._buffer("cb", (chunks, n), np.int32)
             forces.repulsion_half(y, rad, self._ids, nl.start, nl.index, f.k_r, chunks, Fb, lb, cb,
-                                  n >= forces.BRANCHLESS_MIN)
+                                  box, n >= forces.BRANCHLESS_MIN)
             forces.reduce_chunks(F, lam, n_nb, g, Fb, lb, cb)
             self._phase("forces", t0)
             return n_nb, np.zeros(n + 1, np.int64), np.zeros(0, np.int32)
         c_index = np.empty(len(nl.index), np.int32)
         inv_n = self._buffer("inv_n", (n,))
-        forces.find_contacts(y, rad, nl.start, nl.index, n_nb, inv_n, c_index,
+        forces.find_contacts(y, rad, nl.start, nl.index, n_nb, inv_n, c_index, box,
                              n >= forces.BRANCHLESS_MIN)
         k_a = f.k_a if "attraction" in self._effects else 0.0
         forces.contact_forces(y, rad, self._inv_radii(), self._ids, nl.start, n_nb, inv_n,
-                              c_index, f.k_r, k_a, g, F, lam)
+                              c_index, f.k_r, k_a, g, F, lam, box)
         self._phase("forces", t0)
         return n_nb, nl.start, c_index
 
@@ -398,10 +440,11 @@ class Simulator:
         if n < REORDER_MIN or rebuilds < self._reorder_at:
             return
         self._reorder_at = rebuilds + REORDER_EVERY
-        perm = spatial_order(self._pos, 2.0 * float(self._rad.max()) + self._nl.skin)
+        where = self._pos if self._box is None else self._box.wrap(self._pos, self.t)[0]
+        perm = spatial_order(where, 2.0 * float(self._rad.max()) + self._nl.skin)
         # only a clearly scattered order is worth it: a lattice-like one (a packing's own) steps
         # as fast as the cell order or faster, and costs a rebuild to change
-        if _scatter(self._pos) <= REORDER_GAIN * _scatter(self._pos[perm]):
+        if _scatter(where) <= REORDER_GAIN * _scatter(where[perm]):
             return
         self._pos, self._rad, self._ids = self._pos[perm], self._rad[perm], self._ids[perm]
         self._vel = self._vel[perm]
