@@ -194,6 +194,9 @@ class Periodic(_Strict):
     box: tuple[Vec3, Vec3]
     axes: tuple[bool, bool, bool] = (True, True, True)
     shear_rate: float = 0.0
+    # the Lees-Edwards strain at t = 0: the images one box up in y start slid by strain L_y in x
+    # (a static shear when shear_rate is 0, as for a shear modulus)
+    strain: float = 0.0
 
 
 # ------------------------------------------------------------------------------------- accuracy
@@ -440,10 +443,11 @@ def _check_periodic(per: Periodic, objects):
     _check_box(per.box, "periodic.box")
     if not any(per.axes):
         raise PresetError("periodic.axes", "at least one axis must be periodic, e.g. [true, true, false]")
-    if per.shear_rate != 0.0 and not (per.axes[0] and per.axes[1]):
-        raise PresetError("periodic.shear_rate", "Lees-Edwards shear slides the images along x "
-                          "across y: it needs axes x and y periodic, got axes "
-                          f"{[bool(a) for a in per.axes]}")
+    for key in ("shear_rate", "strain"):
+        if getattr(per, key) != 0.0 and not (per.axes[0] and per.axes[1]):
+            raise PresetError(f"periodic.{key}", "Lees-Edwards shear slides the images along x "
+                              "across y: it needs axes x and y periodic, got axes "
+                              f"{[bool(a) for a in per.axes]}")
     for i, o in enumerate(objects):
         if not o.simulate:
             continue

@@ -7,7 +7,8 @@ near the opposite face, as if the box were repeated along that axis without end.
 boundaries (Lees and Edwards 1972; LAMMPS ``fix deform ... remap v``, jax-md
 ``space.periodic_general``): the image of bubble j one box up in y sits at
 ``p_j + (delta(t), L_y, 0)`` and moves at ``v_j + (gamma L_y, 0, 0)``, with ``gamma`` the shear
-rate and ``delta(t) = gamma L_y t`` (modulo ``L_x``) the images' offset. The foam then shears
+rate and ``delta(t) = (strain + gamma t) L_y`` (modulo ``L_x``) the images' offset (``strain``:
+a fixed shear to start from, or to hold with no rate). The foam then shears
 steadily at ``gamma`` (the x velocity gained per unit of y) with no walls at all.
 
 Conventions (every kernel follows them):
@@ -63,15 +64,16 @@ class PeriodicBox:
     hi: tuple
     axes: tuple
     shear_rate: float = 0.0
+    strain: float = 0.0  # the Lees-Edwards strain at t = 0 (a static shear when the rate is 0)
 
     @classmethod
-    def of(cls, scene) -> "PeriodicBox | None":
+    def of(cls, scene) -> PeriodicBox | None:
         """The scene's box, or None when the scene has no ``periodic`` key."""
         p = getattr(scene, "periodic", None)
         if p is None:
             return None
         return cls(tuple(float(x) for x in p.box[0]), tuple(float(x) for x in p.box[1]),
-                   tuple(bool(a) for a in p.axes), float(p.shear_rate))
+                   tuple(bool(a) for a in p.axes), float(p.shear_rate), float(p.strain))
 
     @property
     def length(self) -> np.ndarray:
@@ -85,12 +87,18 @@ class PeriodicBox:
     def volume(self) -> float:
         return float(np.prod(self.length))
 
+    @property
+    def sliding(self) -> bool:
+        """Lees-Edwards: the images across y are offset in x (a shear rate or a strain)."""
+        return self.shear_rate != 0.0 or self.strain != 0.0
+
     def offset(self, t: float) -> float:
-        """``delta(t)``: how far along x the image one box up in y has slid, in ``[0, L_x)``."""
-        if self.shear_rate == 0.0:
+        """``delta(t) = (strain + gamma t) L_y``: how far along x the image one box up in y has
+        slid, in ``[0, L_x)``."""
+        if not self.sliding:
             return 0.0
         L = self.length
-        return float(np.mod(self.shear_rate * L[1] * t, L[0]))
+        return float(np.mod((self.strain + self.shear_rate * t) * L[1], L[0]))
 
     def streaming(self, y) -> np.ndarray:
         """The imposed flow's x velocity at heights ``y``: ``gamma (y - y_c)``, ``y_c`` the box's
@@ -165,7 +173,7 @@ class PeriodicBox:
             for sign, near in ((1.0, cp[:, a] < lo[a] + depth), (-1.0, cp[:, a] >= hi[a] - depth)):
                 q = cp[near].copy()
                 q[:, a] += sign * L[a]
-                if a == 1 and self.shear_rate != 0.0:
+                if a == 1 and self.sliding:
                     q[:, 0] += sign * self.offset(t)
                     if self.axes[0]:
                         q[:, 0] = lo[0] + np.mod(q[:, 0] - lo[0], L[0])

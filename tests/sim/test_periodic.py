@@ -256,3 +256,21 @@ def test_bad_periodic_settings_name_the_field(periodic, objects, path):
     with pytest.raises(PresetError) as e:
         Scene.from_dict({"periodic": periodic, "objects": objects})
     assert e.value.path == path, str(e.value)
+
+
+def test_a_static_strain_slides_the_images_by_strain_times_the_height():
+    """``strain`` offsets the image one box up by ``strain L_y`` in x: a pair facing each other
+    across the y faces at x 4.0 and 4.0 - strain L_y touches head-on (the force along y only), and
+    a strain of L_x / L_y is no strain at all."""
+    box = [[0.0, 0.0, 0.0], [8.0, 8.0, 8.0]]
+    foam = FoamState(np.array([[4.0, 7.6, 4.0], [4.0 - 0.25 * 8.0, 0.4, 4.0]]), np.array([0.5, 0.5]))
+
+    def b(strain):
+        sc = Scene.from_dict({"foam": {"k_r": 1.0, "k_v": 0.0, "k_air": 0.1},
+                              "periodic": {"box": box, "strain": strain}})
+        return Simulator(sc, state=foam).evaluate()["b"]
+
+    head_on = b(0.25)  # the image of bubble 2 one box up sits at (4.0, 8.4, 4.0): 0.8 above bubble 1
+    np.testing.assert_allclose(head_on, [[0, -(1 - 0.8), 0], [0, 1 - 0.8, 0]], atol=1e-12)
+    np.testing.assert_allclose(b(0.0), 0.0)  # 2.0 apart along x as well: no contact
+    np.testing.assert_allclose(b(1.0 + 0.25), head_on, atol=1e-12)  # a whole L_x more: the same
