@@ -22,6 +22,8 @@ MODES = ("paper", "path")
 MAX_DEPTH = 4096
 MAX_SIZE = 16384
 MAX_SAMPLES = 4096
+MAX_TILES = 64  # periodic_view tiles: nx ny nz at most (foamlab/geometry/tile.py)
+PERIODIC_VIEWS = ("tile", "off")
 
 DEFAULT_LIGHTS = [
     {"kind": "directional", "direction": [0.3, 0.5, -1.0], "color": [1.0, 0.97, 0.92], "intensity": 0.8},
@@ -69,6 +71,11 @@ SCHEMA_DOC = {
     "plateau_color": ([1.0, 1.0, 1.0], "path mode: the fraction of each colour a Plateau border passes "
                                        "on when it scatters light (the liquid's absorption), 3 numbers "
                                        "from 0 to 1"),
+    "periodic_view": ("tile", "a periodic scene's picture (foamlab/geometry/tile.py): \"tile\" (one box "
+                              "of the periodic foam, the bubbles and their images cut at the periodic "
+                              "faces), {\"tiles\": [nx, ny, nz]} (that box repeated, integers >= 1, 1 on "
+                              f"the axes that do not repeat, at most {MAX_TILES} boxes in all) or "
+                              "\"off\" (the wrapped spheres as they are); no effect without a periodic box"),
     "film_thickness": (None, "null (films reflect incoherently, §5.1) or {top_nm, bottom_nm, jitter}: "
                              "interference colours, films thinning from bottom_nm at the foam's "
                              "bottom to top_nm at its top (0 to 5000 nm), each bubble's "
@@ -216,6 +223,28 @@ def _map_path(v, path):
     return v
 
 
+def _periodic_view(v, path):
+    """``"tile"``, ``"off"`` or ``{"tiles": [nx, ny, nz]}`` (integers >= 1, at most MAX_TILES boxes);
+    whether the scene's axes allow it is checked with the scene (foamlab/geometry/tile.py view_tiles)."""
+    allowed = (f'"tile", "off" or {{"tiles": [nx, ny, nz]}} (integers >= 1, 1 on the axes that do not '
+               f'repeat, at most {MAX_TILES} boxes in all)')
+    if isinstance(v, str):
+        if v not in PERIODIC_VIEWS:
+            raise PresetError(path, f"must be {allowed}, got {v!r}")
+        return v
+    if not isinstance(v, dict):
+        raise PresetError(path, f"must be {allowed}, got {v!r}")
+    _obj(v, path, ("tiles",))
+    t = v.get("tiles")
+    if not isinstance(t, (list, tuple)) or len(t) != 3:
+        raise PresetError(path + ".tiles", f"must be a list of 3 integers >= 1 ([nx, ny, nz]), got {t!r}")
+    n = [_int(x, f"{path}.tiles[{i}]", 1, MAX_TILES) for i, x in enumerate(t)]
+    if n[0] * n[1] * n[2] > MAX_TILES:
+        raise PresetError(path + ".tiles", f"at most {MAX_TILES} boxes in all, got {n[0]} x {n[1]} x {n[2]} "
+                          f"= {n[0] * n[1] * n[2]}")
+    return {"tiles": n}
+
+
 def validate_render(d: Any, path: str = "render") -> dict:
     """Check a ``render`` section; return it normalised (defaults filled in). Raises PresetError."""
     if d is None:
@@ -273,6 +302,7 @@ def validate_render(d: Any, path: str = "render") -> dict:
         if x > 1.0:
             raise PresetError(f"{p('plateau_color')}[{i}]", f"must be a number from 0 to 1, got {x:g}")
     out["plateau_color"] = pc
+    out["periodic_view"] = _periodic_view(d.get("periodic_view", "tile"), p("periodic_view"))
     ft = d.get("film_thickness")
     if ft is not None:
         _obj(ft, p("film_thickness"), ("top_nm", "bottom_nm", "jitter"))

@@ -12,6 +12,9 @@ the signed distance ``s_k < r_i``):
   meets it in one interval ``[t0, t1]``.
 
 A bubble that lies wholly outside the free space (``s_k <= -r_i`` for some surface) is dropped.
+
+``clip`` adds half-spaces that clip every sphere the same way without being scene objects: the
+periodic faces of a tile (foamlab/geometry/tile.py), for the picture only.
 """
 
 from __future__ import annotations
@@ -53,8 +56,11 @@ def sphere_obstacle_at(obj: Sphere, time: float) -> tuple[np.ndarray, float]:
     return g[:3].copy(), float(g[3])
 
 
-def flatten_spheres(scene, positions: np.ndarray, radii: np.ndarray, time: float) -> FoamGeometry:
-    """§4.6: clip every sphere by the free space of the objects it cuts (see the module docstring)."""
+def flatten_spheres(scene, positions: np.ndarray, radii: np.ndarray, time: float,
+                    clip: np.ndarray | None = None) -> FoamGeometry:
+    """§4.6: clip every sphere by the free space of the objects it cuts (see the module docstring),
+    and by the half-spaces ``clip`` (K, 4) rows ``[m, o]`` (unit m, free side ``m . p >= o``) when
+    given, as if they were planes."""
     p = np.ascontiguousarray(positions, dtype=np.float64).reshape(-1, 3)
     r = np.ascontiguousarray(radii, dtype=np.float64).reshape(-1)
     n = len(r)
@@ -78,6 +84,13 @@ def flatten_spheres(scene, positions: np.ndarray, radii: np.ndarray, time: float
             ii, kk = np.nonzero((s < r[:, None]) & keep[:, None])
             for i, k in zip(ii, kk):
                 rows[i].append(h[k])
+    if clip is not None and len(clip):
+        h = np.ascontiguousarray(clip, dtype=np.float64).reshape(-1, 4)
+        s = p @ h[:, :3].T - h[:, 3]
+        keep &= np.all(s > -r[:, None], axis=1)
+        ii, kk = np.nonzero((s < r[:, None]) & keep[:, None])
+        for i, k in zip(ii, kk):
+            rows[i].append(h[k])
     idx = np.nonzero(keep)[0]
     counts = np.array([len(rows[i]) for i in idx], dtype=np.int64)
     start = np.zeros(len(idx) + 1, dtype=np.int64)

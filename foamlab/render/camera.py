@@ -47,15 +47,41 @@ def scene_up(scene) -> np.ndarray:
     return -g / n if n > 0 else np.array([0.0, 0.0, 1.0])
 
 
-def auto_frame(scene, state, fov: float, aspect: float, up=None) -> dict:
+def _framed_block(scene, periodic_view):
+    """The periodic block a picture of ``scene`` shows (a :class:`PeriodicBox`), or None."""
+    from ..geometry.periodic import PeriodicBox
+    from ..geometry.tile import block_box, view_tiles
+
+    if PeriodicBox.of(scene) is None:
+        return None
+    if periodic_view is None:
+        sec = scene.render if isinstance(scene.render, dict) else {}
+        periodic_view = sec.get("periodic_view", "tile")
+    tiles = view_tiles(scene, periodic_view)
+    return None if tiles is None else block_box(PeriodicBox.of(scene), tiles)
+
+
+def auto_frame(scene, state, fov: float, aspect: float, up=None, periodic_view=None) -> dict:
     """A camera that frames the foam (and the sphere obstacles and closed containers that are
     drawn): it looks at the centre of their bounding box from the front, 30 degrees above the
-    horizontal and 25 degrees to the side, far enough that the bounding sphere fits the view."""
+    horizontal and 25 degrees to the side, far enough that the bounding sphere fits the view.
+
+    A periodic scene drawn as a tile or a block (``periodic_view``, default the scene's own
+    ``render.periodic_view``; foamlab/geometry/tile.py) frames the tile or block: its bounds on the
+    periodic axes, the foam's on the others."""
     lo, hi = [], []
+    box = _framed_block(scene, periodic_view)
     if state is not None and len(state.radii):
         p, r = np.asarray(state.positions), np.asarray(state.radii)
         lo.append(np.min(p - r[:, None], axis=0))
         hi.append(np.max(p + r[:, None], axis=0))
+        if box is not None:
+            on = np.asarray(box.axes, bool)
+            lo[-1] = np.where(on, box.lo, lo[-1])
+            hi[-1] = np.where(on, box.hi, hi[-1])
+    elif box is not None:
+        lo.append(np.asarray(box.lo, float))
+        hi.append(np.asarray(box.hi, float))
     for obj in scene.objects:
         if obj.surface_appearance() == "hidden":
             continue

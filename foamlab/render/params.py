@@ -44,6 +44,7 @@ class RenderParams:
     roulette_depth: int = 8
     plateau_color: list = field(default_factory=lambda: [1.0, 1.0, 1.0])
     denoise: bool | str = "auto"
+    periodic_view: str | dict = "tile"  # a periodic scene's picture (foamlab/geometry/tile.py)
     extra: dict = field(default_factory=dict)
 
     def to_dict(self) -> dict:
@@ -76,11 +77,15 @@ def resolve(scene, state, *, width=None, height=None, samples=None, camera=None,
         if hasattr(camera, "to_dict"):
             camera = camera.to_dict()
         v["camera"] = _camera(camera, "camera")
+    from ..geometry.tile import view_tiles
+
+    view_tiles(scene, v["periodic_view"])  # the axes the scene repeats allow it (PresetError)
     cam = v["camera"] or {"fov": 40.0}
     if "position" not in cam:
         from .camera import auto_frame
 
-        cam = auto_frame(scene, state, cam["fov"], v["width"] / v["height"], cam.get("up"))
+        cam = auto_frame(scene, state, cam["fov"], v["width"] / v["height"], cam.get("up"),
+                         periodic_view=v["periodic_view"])
     v["camera"] = cam
     if v["plateau_width"] is None:
         v["plateau_width"] = default_plateau_width(state.radii)

@@ -18,6 +18,7 @@ from numba import njit, prange
 
 from ..errors import PresetError
 from ..geometry.flatten import FoamGeometry, flatten_spheres
+from ..geometry.tile import scene_tile
 from .accel import Grid, build_grid
 from .camera import camera_array, scene_up
 from .image import apply_exposure
@@ -69,10 +70,16 @@ def check_state(state) -> None:
 
 
 def prepare(scene, state, params: RenderParams) -> Frame:
-    """§4.6 geometry, the grid, objects, lights and camera for one frame."""
+    """§4.6 geometry, the grid, objects, lights and camera for one frame; a periodic scene's
+    spheres are its tile (``params.periodic_view``, foamlab/geometry/tile.py)."""
     check_state(state)
     t = float(state.time)
-    geo = flatten_spheres(scene, state.positions, state.radii, t)
+    tile = scene_tile(scene, state, params.periodic_view)
+    if tile is None:
+        geo = flatten_spheres(scene, state.positions, state.radii, t)
+    else:  # a periodic scene: its tile or block, cut at the periodic faces (foamlab/geometry/tile.py)
+        geo = flatten_spheres(scene, tile.positions, tile.radii, t, clip=tile.halfspaces)
+        geo.index = tile.index[geo.index]  # state rows: an image shades as its bubble
     grid = build_grid(geo)
     objs = pack_objects(scene, t)
     lights = params.lights
