@@ -1,13 +1,26 @@
 """The lab's 3D view: the bubbles as one instanced mesh streamed frame by frame, the scene's
-objects as meshes, and the camera new tabs get. Written by the UI thread only."""
+objects as meshes, a periodic scene's box as a thin wireframe, and the camera new tabs get.
+Written by the UI thread only."""
 
 from __future__ import annotations
 
 import numpy as np
 
+from ..geometry.periodic import PeriodicBox
 from ..scene import Plane
 from . import meshes
 from .cameras import preset_camera
+
+BOX_LINE_COLOR = (90, 160, 230)  # the periodic box's outline
+BOX_LINE_PX = 1.5  # its width on screen, pixels
+
+
+def box_edges(lo, hi) -> np.ndarray:
+    """The 12 edges of the box ``[lo, hi]`` as (12, 2, 3) float32 segments."""
+    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+    corner = lambda k: np.where([(k >> a) & 1 for a in range(3)], hi, lo)  # noqa: E731
+    edges = [(k, k | (1 << a)) for k in range(8) for a in range(3) if not (k >> a) & 1]
+    return np.array([[corner(a), corner(b)] for a, b in edges], np.float32)
 
 
 def _identity(n: int) -> np.ndarray:
@@ -88,7 +101,8 @@ class SceneView:
             h.position = tuple(float(x) * st.time for x in w)
 
     def show_objects(self, scene) -> None:
-        """The scene's visible objects as meshes (glass and liquids see-through), replacing any."""
+        """The scene's visible objects as meshes (glass and liquids see-through), and a periodic
+        scene's box as a wireframe of its 12 edges, replacing any."""
         for h, _ in self._object_handles:
             h.remove()
         self._object_handles = []
@@ -113,6 +127,11 @@ class SceneView:
                 self._object_handles.append((h, obj.velocity))
             else:
                 self._static_handles.append(h)
+        box = PeriodicBox.of(scene)
+        if box is not None:  # the bubbles come wrapped into it (docs/model.md "Periodic boxes")
+            self._static_handles.append(self.server.scene.add_line_segments(
+                "/periodic/box", box_edges(box.lo, box.hi), BOX_LINE_COLOR, thickness=BOX_LINE_PX,
+                thickness_units="screen"))
 
     def set_camera(self, scene, clients: bool) -> None:
         """Point new tabs (and, after a preset load, open ones) at the preset's camera. The
