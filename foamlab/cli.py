@@ -75,7 +75,7 @@ def simulate(argv: list[str]) -> int:
 def bench(argv: list[str]) -> int:
     p = Parser(prog="foamlab bench", description="Benchmarks that print tables.", add_help=False)
     p.add_argument("what", choices=["sim", "render", "app", "accuracy", "soak", "look", "geometry", "path",
-                                    "animate", "rheology"])
+                                    "animate", "rheology", "dry"])
     a, rest = p.parse_known_args(argv)
     if a.what == "sim":
         from .bench import sim as mod
@@ -95,6 +95,8 @@ def bench(argv: list[str]) -> int:
         from .bench import animate as mod
     elif a.what == "rheology":
         from .bench import rheology as mod
+    elif a.what == "dry":
+        from .bench import dry as mod
     else:
         from .bench import accuracy as mod
     return mod.run(rest)
@@ -122,7 +124,7 @@ def main(argv: list[str] | None = None) -> int:
               "  simulate PRESET --seconds S [--accuracy LEVEL] [--out FILE.npz]\n"
               "  render PRESET [--state FILE.npz --frame K | --seconds S] --out IMAGE.png [--reference]\n"
               "  animate PRESET --seconds S --out FILE.mp4 [--fps F] [--workers N | --scheduler ADDR] [--gif]\n"
-              "  bench {sim,render,app,accuracy,soak,look,geometry,path,animate,rheology} [--quick]")
+              "  bench {sim,render,app,accuracy,soak,look,geometry,path,animate,rheology,dry} [--quick]")
         return 0 if argv else 2
     cmd = COMMANDS.get(argv[0])
     try:

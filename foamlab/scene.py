@@ -1,6 +1,6 @@
 """Scenes and presets: the versioned JSON format, its validation and load/save.
 
-A preset is a JSON object with the top-level keys ``version``, ``name``, ``frame_rate``,
+A preset is a JSON object with the top-level keys ``version``, ``name``, ``description``, ``frame_rate``,
 ``duration``, ``foam``, ``objects``, ``periodic``, ``accuracy`` and ``render``. The schema is written once, as msgspec structs below; every
 error becomes a :class:`foamlab.PresetError` whose message starts with the field path
 (``foam.k_air``, ``objects[1].radius``) and says what is allowed. Formulas and conventions:
@@ -228,6 +228,8 @@ class Scene(_Strict):
 
     version: int = PRESET_VERSION
     name: str = "untitled"
+    # what the scene shows and the figures that matter for it, in plain words (the lab shows it)
+    description: str = ""
     frame_rate: Annotated[float, Meta(gt=0, le=1000)] = 25.0
     # the clip's length in simulated seconds: the lab starts the scene over when it is reached
     # (its Loop toggle); None: it runs on
@@ -288,6 +290,15 @@ class Scene(_Strict):
     # -- derived data
     def initial_state(self) -> FoamState:
         return make_initial_state(self.foam.initial)
+
+    def gravity_number(self, state: FoamState | None = None):
+        """The foam's gravity number (its weight against the cohesion the model measures for its
+        ``k_a / k_r``; foamlab/rheology.py, docs/model.md "Gravity number") for ``state`` or the
+        initial bubbles: a :class:`foamlab.rheology.GravityNumber` with the verdict in ``hint``."""
+        from .rheology import gravity_number
+
+        st = self.initial_state() if state is None else state
+        return gravity_number(self.foam, st.positions, st.radii)
 
     def simulated_objects(self) -> list:
         """The objects the simulation and the geometry see: all but the render-only ones

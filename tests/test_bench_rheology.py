@@ -31,6 +31,10 @@ def test_jamming_fit_recovers_phi_j_from_a_linear_pressure():
     assert fit["p0"] == pytest.approx(0.12, rel=1e-9)
     assert fit["z0"] == pytest.approx(8.0, rel=1e-9)
     assert fit["jammed"] == 4
+    # one packing of two at a volume fraction jammed: only it counts, not the mean of the two
+    rows += [{"phi": 0.65, "P": 0.12 * 0.005, "z": 6.0 + 8.0 * math.sqrt(0.005)},
+             {"phi": 0.65, "P": 1e-12, "z": 0.0}]
+    assert rh.fit_jamming(rows)["phi_J"] == pytest.approx(0.645, abs=1e-9)
 
 
 def test_power_law_fit_recovers_the_exponent():

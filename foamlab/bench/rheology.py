@@ -22,10 +22,19 @@ fraction counted with their overlaps, ``sum (4/3) pi r^3 / V``, as in the jammin
    three decades at ``phi_flow``; ``sigma_xy`` averaged over the strain after ``transient`` (blocks
    of ``block`` strain: the mean and its standard error over the blocks). Fit of Herschel-Bulkley
    ``sigma = sigma_y + K rate^n`` (``scipy.optimize.curve_fit`` weighted by the errors; parameter
-   errors from its covariance). The Durian-model literature (Durian PRL 75, 4780 (1995) and PRE 55,
+   errors from its covariance), free and with ``sigma_y`` fixed by athermal quasi-static shear
+   (:func:`aqs`: strain steps each followed by a quench, the limit of vanishing rate). The
+   Durian-model literature (Durian PRL 75, 4780 (1995) and PRE 55,
    1739 (1997); Langlois, Hutzler, Weaire, PRE 78, 021401 (2008)) reports a yield stress and ``n``
    between about 0.3 and 0.6.
-4. **Attraction**: the flow curve's yield stress at ``k_a / k_r`` in ``attraction`` (same packing).
+4. **Attraction: cohesion and friction.** At each ``k_a / k_r`` in ``attraction`` and each
+   ``phi`` in ``cohesion_phis``, athermal quasi-static shear gives the yield stress and the
+   pressure; a straight line ``sigma = c + mu P`` through them (a Mohr-Coulomb yield
+   criterion) gives the cohesion ``c`` (the shear stress the foam bears at zero pressure: what lets
+   a heap stand) and the friction coefficient ``mu``. Frictionless jammed packings have ``mu``
+   about 0.1 and no cohesion (Peyneau and Roux, PRE 78, 011307 (2008)); the attraction of the
+   model (§4.1) gives it a cohesion that grows with ``k_a / k_r``. The table of ``c`` is what
+   foamlab/rheology.py's gravity number uses.
 
 Outputs (``--out DIR``, default docs/; with ``--quick`` a temporary folder): ``rheology.md`` (every
 table, the fits, the comparison) and, with matplotlib (the ``chart`` extra),
@@ -53,11 +62,13 @@ RADII = (1.0, 1.4)
 FULL = dict(n=256, seeds=(1, 2), phis=(0.60, 0.62, 0.64, 0.65, 0.66, 0.68, 0.70, 0.75, 0.80, 0.90),
             force_tol=1e-9, quench_t=2e5, strain=1e-3,
             flow_n=256, phi_flow=0.80, rates=(1e-4, 3e-4, 1e-3, 3e-3, 1e-2, 3e-2, 1e-1),
-            strain_total=4.0, transient=1.0, block=0.5, attraction=(0.0, 0.1, 0.2, 0.4),
-            attraction_rates=(1e-4, 1e-3, 1e-2, 1e-1))
+            strain_total=4.0, transient=1.0, block=0.5, attraction=(0.0, 0.1, 0.2, 0.4, 0.8, 1.6),
+            cohesion_phis=(0.66, 0.72, 0.80), cohesion_n=128, aqs_step=0.01, aqs_strain=0.6,
+            aqs_tol=1e-6)
 QUICK = dict(n=64, seeds=(1,), phis=(0.62, 0.70, 0.80, 0.90), force_tol=1e-8, quench_t=3e4,
              strain=1e-3, flow_n=64, phi_flow=0.80, rates=(1e-2, 3e-2, 1e-1), strain_total=1.0,
-             transient=0.25, block=0.125, attraction=(0.0, 0.3), attraction_rates=(1e-2, 1e-1))
+             transient=0.25, block=0.125, attraction=(0.0, 0.8), cohesion_phis=(0.72, 0.80),
+             cohesion_n=48, aqs_step=0.02, aqs_strain=0.3, aqs_tol=1e-5)
 
 # the literature's figures the tables are compared with
 LIT_PHI_J = (0.64, 0.65)   # O'Hern et al. 2003, 3D bidisperse 1:1.4, harmonic
@@ -155,16 +166,15 @@ def jamming(cfg, say) -> list[dict]:
 
 def fit_jamming(rows, p_min: float = 1e-6) -> dict:
     """``phi_J`` and ``p_0`` from a straight line through ``(phi, P)`` of the jammed packings
-    (``P > p_min``; their mean over seeds at each ``phi``), with standard errors; ``z_0`` from
-    ``Z - 6 = z_0 (phi - phi_J)^(1/2)`` by least squares."""
-    phis = sorted({r["phi"] for r in rows})
-    P = np.array([np.mean([r["P"] for r in rows if r["phi"] == p]) for p in phis])
-    Z = np.array([np.mean([r["z"] for r in rows if r["phi"] == p]) for p in phis])
-    phis = np.array(phis)
+    (each packing with ``P > p_min`` one point), with standard errors; ``z_0`` from
+    ``Z - 6 = z_0 (phi - phi_J)^(1/2)`` by least squares over the same packings."""
+    phis = np.array([r["phi"] for r in rows], float)
+    P = np.array([r["P"] for r in rows], float)
+    Z = np.array([r["z"] for r in rows], float)
     jam = P > p_min
     out = {"phi_J": math.nan, "phi_J_err": math.nan, "p0": math.nan, "p0_err": math.nan,
            "z0": math.nan, "jammed": int(jam.sum())}
-    if jam.sum() >= 3:
+    if jam.sum() >= 3 and len(set(phis[jam].tolist())) >= 2:
         A = np.c_[phis[jam], np.ones(jam.sum())]
         coef, *_ = np.linalg.lstsq(A, P[jam], rcond=None)
         slope, icpt = coef
@@ -280,6 +290,97 @@ def flow_packing(cfg):
     return sim.state, side
 
 
+def aqs(state, side, k_a, cfg) -> dict:
+    """Athermal quasi-static shear (Maloney and Lemaitre 2006; Peyneau and Roux 2008): the
+    Lees-Edwards strain in steps of ``aqs_step``, each applied affinely and then quenched (``k_v =
+    0``: the force balance the steady state of every rate tends to) to a largest force below
+    ``aqs_tol``; over the last two thirds of ``aqs_strain``: the mean shear stress (the yield
+    stress in the limit of vanishing rate), the mean pressure, and their standard errors over four
+    blocks."""
+    from .. import FoamState, Simulator
+
+    t0 = time.perf_counter()
+    eps, st = 0.0, state
+    sig, P, steps = [], [], 0
+    n = round(cfg["aqs_strain"] / cfg["aqs_step"])
+    for k in range(n):
+        eps += cfg["aqs_step"]
+        pos = st.positions.copy()
+        pos[:, 0] += cfg["aqs_step"] * (pos[:, 1] - 0.5 * side)
+        sim = Simulator(periodic_scene(side, {"k_a": k_a, "k_v": 0.0, "k_air": 1.0}, strain=eps),
+                        state=FoamState(pos, st.radii, ids=st.ids))
+        chunk = 10.0
+        while sim.time < cfg["quench_t"] / 20:
+            if np.linalg.norm(sim.evaluate()["b"], axis=1).max() < cfg["aqs_tol"]:
+                break
+            sim.advance(chunk)
+            chunk = min(2.0 * chunk, 200.0)
+        steps += sim.stats["steps"]
+        st = sim.state
+        if k >= n // 3:
+            s = sim.stress()
+            sig.append(s["shear"])
+            P.append(s["pressure"])
+
+    def mean_err(x):
+        x = np.asarray(x)
+        b = np.array([blk.mean() for blk in np.array_split(x, 4) if len(blk)])
+        return float(x.mean()), (float(b.std(ddof=1) / np.sqrt(len(b))) if len(b) > 1 else math.nan)
+
+    (sm, se), (pm, pe) = mean_err(sig), mean_err(P)
+    return {"sigma": sm, "err": se, "P": pm, "P_err": pe, "steps": steps,
+            "wall": time.perf_counter() - t0}
+
+
+def cohesion(cfg, say) -> list[dict]:
+    """Section 4: at each ``k_a / k_r``, the quasi-static yield stress and pressure (:func:`aqs`)
+    at each ``phi``, and the line ``sigma = c + mu P`` through them (weighted by the points'
+    standard errors; parameter errors from the fit's covariance)."""
+    out = []
+    for k_a in cfg["attraction"]:
+        pts = []
+        for phi in cfg["cohesion_phis"]:
+            st, side = packing(cfg["cohesion_n"], phi, 7)
+            q, _, _ = quench(st, side, cfg["aqs_tol"], cfg["quench_t"] / 10)
+            r = aqs(q.state, side, k_a, cfg)
+            r["phi"] = phi
+            pts.append(r)
+            say(f"  cohesion k_a {k_a:g} phi {phi:.2f}: sigma_y {r['sigma']:.4g} +- {r['err']:.2g}, "
+                f"P {r['P']:.4g} ({r['wall']:.1f} s)")
+        x = np.array([p["P"] for p in pts])
+        y = np.array([p["sigma"] for p in pts])
+        e = np.array([p["err"] if np.isfinite(p["err"]) and p["err"] > 0 else 1e-4 for p in pts])
+        fit = {"c": math.nan, "c_err": math.nan, "mu": math.nan, "mu_err": math.nan}
+        if len(pts) >= 2 and np.ptp(x) > 0:
+            A = np.c_[np.ones(len(x)), x] / e[:, None]
+            coef, *_ = np.linalg.lstsq(A, y / e, rcond=None)
+            cov = np.linalg.inv(A.T @ A)
+            fit = {"c": float(coef[0]), "c_err": float(np.sqrt(cov[0, 0])), "mu": float(coef[1]),
+                   "mu_err": float(np.sqrt(cov[1, 1]))}
+        out.append({"k_a": k_a, "points": pts, **fit})
+        say(f"  k_a/k_r {k_a:g}: cohesion {fit['c']:.3g} +- {fit['c_err']:.2g}, mu {fit['mu']:.3g}")
+    return out
+
+
+def herschel_bulkley_fixed(rows, sigma_y: float) -> dict:
+    """``sigma - sigma_y = K rate^n`` with the yield stress given (from :func:`aqs`): ``K``, ``n``
+    and their standard errors, a straight line in log-log weighted by the errors."""
+    x = np.array([r["rate"] for r in rows])
+    y = np.array([r["sigma"] for r in rows]) - sigma_y
+    e = np.array([r["err"] for r in rows])
+    ok = y > 0
+    out = {"K": math.nan, "K_err": math.nan, "n": math.nan, "n_err": math.nan, "used": int(ok.sum())}
+    if ok.sum() < 2:
+        return out
+    w = y[ok] / np.where(np.isfinite(e[ok]) & (e[ok] > 0), e[ok], 0.05 * y[ok])  # 1 / error of log y
+    A = np.c_[np.ones(ok.sum()), np.log(x[ok])] * w[:, None]
+    coef, *_ = np.linalg.lstsq(A, np.log(y[ok]) * w, rcond=None)
+    cov = np.linalg.inv(A.T @ A)
+    out.update(K=float(np.exp(coef[0])), K_err=float(np.exp(coef[0]) * np.sqrt(cov[0, 0])),
+               n=float(coef[1]), n_err=float(np.sqrt(cov[1, 1])))
+    return out
+
+
 # --------------------------------------------------------------------------------- writing
 
 def _f(x, digits=3):
@@ -301,7 +402,7 @@ def verdict(ok) -> str:
     return "agrees" if ok else "differs"
 
 
-def write_markdown(path, cfg, info, jam, jfit, mod, gfit, flow, hb, attr, plot_name):
+def write_markdown(path, cfg, info, jam, jfit, mod, gfit, flow, hb, attr, plot_name, static, hbf):
     lines = ["# The model's rheology, measured\n",
              f"Generated by `python -m foamlab {info['cmd']}` on {info['date']} in {info['wall']:.0f} s; "
              f"{info['machine']}; load average {info['load'][0]:.2f} at start, {info['load'][1]:.2f} "
@@ -340,22 +441,43 @@ def write_markdown(path, cfg, info, jam, jfit, mod, gfit, flow, hb, attr, plot_n
                        [[_f(r["rate"]), _f(r["sigma"], 4), _f(r["err"], 2), r["blocks"], r["steps"],
                          _f(r["wall"])] for r in f0]))
     decades = math.log10(max(r["rate"] for r in f0) / min(r["rate"] for r in f0)) if f0 else 0.0
-    ok_n = (not math.isnan(hb["n"])) and LIT_HB_N[0] - 2 * hb["n_err"] <= hb["n"] <= LIT_HB_N[1] + 2 * hb["n_err"]
+    q = static
+    by_rate = sorted(f0, key=lambda r: r["rate"])
+    slow_drop = 100.0 * (1.0 - by_rate[0]["sigma"] / by_rate[1]["sigma"]) if len(by_rate) > 1 else math.nan
+    lines.append(
+        f"\nThe limit of vanishing rate, by athermal quasi-static shear (steps of {cfg['aqs_step']:g} "
+        f"to {cfg['aqs_strain']:g}, each quenched to max force < {cfg['aqs_tol']:g}; the same "
+        f"packing): **sigma_y = {_f(q['sigma'])} +- {_f(q['err'], 2)}** at pressure {_f(q['P'])} "
+        f"(sigma_y / P = {_f(q['sigma'] / q['P'] if q['P'] else math.nan)}; {q['steps']:,} steps, "
+        f"{q['wall']:.0f} s).\n")
+    ok_n = (not math.isnan(hbf["n"])) and LIT_HB_N[0] - 2 * hbf["n_err"] <= hbf["n"] <= LIT_HB_N[1] + 2 * hbf["n_err"]
     ok_y = (not math.isnan(hb["sigma_y"])) and hb["sigma_y"] > 2 * hb["sigma_y_err"]
     lines.append(
-        f"\nHerschel-Bulkley over {decades:.0f} decades of rate: **sigma_y = {_f(hb['sigma_y'])} +- "
-        f"{_f(hb['sigma_y_err'], 2)}, K = {_f(hb['K'])} +- {_f(hb['K_err'], 2)}, n = {_f(hb['n'])} +- "
-        f"{_f(hb['n_err'], 2)}** (chi^2 per degree of freedom {_f(hb['chi2_dof'], 2)}). The Durian-model "
-        f"literature reports a yield stress and n between {LIT_HB_N[0]} and {LIT_HB_N[1]}: the yield "
-        f"stress is {'resolved (more than two standard errors above 0)' if ok_y else 'not resolved'}, "
-        f"and n {verdict(ok_n)} (within two standard errors of that range).\n")
-    lines.append(f"\n## 4. Attraction and the yield stress (phi = {cfg['phi_flow']})\n\n")
-    lines.append(table(["k_a / k_r", "rates", "sigma_y", "error", "n", "sigma at the lowest rate"],
-                       [[_f(a["k_a"]), len(a["rows"]), _f(a["hb"]["sigma_y"]), _f(a["hb"]["sigma_y_err"], 2),
-                         _f(a["hb"]["n"]), _f(a["rows"][0]["sigma"], 4)] for a in attr]))
+        f"\nHerschel-Bulkley `sigma = sigma_y + K rate^n` over {decades:.0f} decades of rate, two ways. "
+        f"With sigma_y from the quasi-static shear: **K = {_f(hbf['K'])} +- {_f(hbf['K_err'], 2)}, "
+        f"n = {_f(hbf['n'])} +- {_f(hbf['n_err'], 2)}** ({hbf['used']} rates). All three free: "
+        f"sigma_y = {_f(hb['sigma_y'])} +- {_f(hb['sigma_y_err'], 2)}, K = {_f(hb['K'])} +- "
+        f"{_f(hb['K_err'], 2)}, n = {_f(hb['n'])} +- {_f(hb['n_err'], 2)} (chi^2 per degree of freedom "
+        f"{_f(hb['chi2_dof'], 2)}); the free fit {'resolves' if ok_y else 'does not resolve'} the yield "
+        f"stress on its own: between the two slowest rates the stress still falls by {slow_drop:.0f} %, "
+        "and a free three-parameter fit trades sigma_y against a smaller n. The "
+        f"Durian-model literature reports a yield stress and n between {LIT_HB_N[0]} and {LIT_HB_N[1]}: "
+        f"with the measured yield stress foamlab's n {verdict(ok_n)} (within two standard errors of "
+        "that range).\n")
+    lines.append(f"\n## 4. Attraction: cohesion and friction (sigma_y = c + mu P, quasi-static shear, "
+                 f"{cfg['cohesion_n']} bubbles, phi {', '.join(f'{p:g}' for p in cfg['cohesion_phis'])})\n\n")
+    rows4 = []
+    for a in attr:
+        pts = "; ".join(f"phi {p['phi']:g}: {p['sigma']:.3g} at P {p['P']:.3g}" for p in a["points"])
+        rows4.append([_f(a["k_a"]), _f(a["c"]), _f(a["c_err"], 2), _f(a["mu"]), _f(a["mu_err"], 2), pts])
+    lines.append(table(["k_a / k_r", "cohesion c", "error", "mu", "error", "points (sigma_xy at pressure P)"],
+                       rows4))
     lines.append(
-        "\nWith few rates the yield stress of this table comes from a three-parameter fit and is "
-        "uncertain; the stress at the lowest rate is the direct figure.\n")
+        "\nThe stresses are in `k_r / r_s^2` with `r_s` the small radius (the mixture's mean radius is "
+        "1.2 r_s). Frictionless jammed packings yield at `sigma / P` about 0.1 with no cohesion "
+        "(Peyneau and Roux 2008); the model's attraction adds a cohesion, the shear stress the foam "
+        "bears at zero pressure, which is what lets a heap stand (foamlab/rheology.py, docs/model.md "
+        "\"Gravity number\").\n")
     if plot_name:
         lines.append(f"\n![jamming, modulus and flow curve](img/{plot_name})\n")
     from ..state import atomic_write_bytes
@@ -363,7 +485,7 @@ def write_markdown(path, cfg, info, jam, jfit, mod, gfit, flow, hb, attr, plot_n
     atomic_write_bytes(path, "".join(lines).encode())
 
 
-def plot(path, jam, jfit, mod, gfit, flow, hb) -> bool:
+def plot(path, jam, jfit, mod, gfit, flow, hb, static=None) -> bool:
     try:
         import matplotlib
 
@@ -404,10 +526,8 @@ def plot(path, jam, jfit, mod, gfit, flow, hb) -> bool:
         ax[3].errorbar([r["rate"] for r in rs], [r["sigma"] for r in rs], yerr=[r["err"] for r in rs],
                        fmt="o", label=f"k_a {k_a:g}")
     f0 = [r for r in flow if r["k_a"] == 0.0]
-    if f0 and not math.isnan(hb["n"]):
-        x = np.geomspace(min(r["rate"] for r in f0), max(r["rate"] for r in f0), 40)
-        ax[3].plot(x, hb["sigma_y"] + hb["K"] * x ** hb["n"], "-", color="C3",
-                   label=f"HB n {hb['n']:.2f}")
+    if f0 and static is not None:
+        ax[3].axhline(static["sigma"], color="grey", lw=0.8, ls="--", label="quasi-static sigma_y")
     ax[3].set_xscale("log")
     ax[3].set_xlabel("shear rate 1/s")
     ax[3].set_ylabel("sigma_xy")
@@ -470,19 +590,11 @@ def run(argv: list[str]) -> int:
         say(f"  flow k_a 0 rate {rate:g}: sigma {r['sigma']:.4g} +- {r['err']:.2g} ({r['wall']:.1f} s)")
     hb = herschel_bulkley(flow)
     say(f"  Herschel-Bulkley: sigma_y {hb['sigma_y']:.3g} +- {hb['sigma_y_err']:.2g}, n {hb['n']:.3g}")
-    attr = []
-    for k_a in cfg["attraction"]:
-        if k_a == 0.0:
-            rows = [r for r in flow if r["rate"] in cfg["attraction_rates"]] or flow
-            rows_fit = flow
-        else:
-            rows = []
-            for rate in cfg["attraction_rates"]:
-                rows.append(flow_point(state, side, rate, k_a, cfg))
-                say(f"  flow k_a {k_a:g} rate {rate:g}: sigma {rows[-1]['sigma']:.4g} ({rows[-1]['wall']:.1f} s)")
-            flow.extend(rows)
-            rows_fit = rows
-        attr.append({"k_a": k_a, "rows": rows, "hb": herschel_bulkley(rows_fit)})
+    static = aqs(state, side, 0.0, cfg)
+    hbf = herschel_bulkley_fixed(flow, static["sigma"])
+    say(f"  quasi-static yield stress {static['sigma']:.4g} +- {static['err']:.2g} ({static['wall']:.1f} s); "
+        f"with it K {hbf['K']:.3g}, n {hbf['n']:.3g} +- {hbf['n_err']:.2g}")
+    attr = cohesion(cfg, say)
     for r in jam:
         r.pop("sim", None)
     info = {"cmd": "bench rheology" + "".join(f" {x}" for x in argv),
@@ -490,8 +602,18 @@ def run(argv: list[str]) -> int:
             "wall": time.perf_counter() - t_start, "machine": machine(),
             "load": (load0[0], os.getloadavg()[0])}
     plot_name = "rheology.png" if plot(os.path.join(out, "img", "rheology.png"), jam, jfit, mod, gfit,
-                                       flow, hb) else None
+                                       flow, hb, static) else None
     md = os.path.join(out, "rheology.md")
-    write_markdown(md, cfg, info, jam, jfit, mod, gfit, flow, hb, attr, plot_name)
+    write_markdown(md, cfg, info, jam, jfit, mod, gfit, flow, hb, attr, plot_name, static, hbf)
+    import json
+
+    from ..state import atomic_write_bytes
+
+    raw = {"config": {k: list(v) if isinstance(v, tuple) else v for k, v in cfg.items()}, "info": info,
+           "jamming": jam, "jamming_fit": jfit, "modulus": mod, "modulus_fit": list(gfit), "flow": flow,
+           "herschel_bulkley": hb, "quasi_static": static, "herschel_bulkley_fixed": hbf,
+           "cohesion": attr}
+    atomic_write_bytes(os.path.join(out, "rheology.json"),
+                       json.dumps(raw, indent=1, default=float).encode())
     say(f"wrote {md}" + (f" and img/{plot_name}" if plot_name else ""))
     return 0

@@ -694,6 +694,9 @@ class FoamLab:
             f"speed **{frame.ratio:.2f}x** real time (could run {frame.capacity:.2f}x)  \n"
             f"effects: {effects or '-'}")
         p.cost.content = cost_text(frame, self._base_scene)
+        if frame.seq != getattr(self, "_gravity_seq", None) and now_s() - getattr(self, "_gravity_at", 0.0) > 1.0:
+            self._gravity_seq, self._gravity_at = frame.seq, now_s()
+            p.gravity_hint.content = gravity_text(self._base_scene, frame.state)
 
     # ----------------------------------------------------------------- scene and camera
     def _show_loaded(self, scene) -> None:  # UI thread
@@ -768,6 +771,24 @@ def _with_param(scene: Scene, key: str, value) -> Scene:
         return scene.replace(foam=replace(foam, sources=[replace(s, rate=float(value))
                                                          for s in foam.sources]))
     return scene.replace(foam=replace(foam, **{key: value}))
+
+
+def now_s() -> float:
+    return time.perf_counter()
+
+
+def gravity_text(scene, state) -> str:
+    """The gravity number of the running foam and its verdict (markdown, beside the sliders)."""
+    try:
+        gn = scene.gravity_number(state)
+    except Exception as e:  # noqa: BLE001 - a hint only; never stop the UI for it
+        return f"gravity number: not available ({type(e).__name__})"
+    if gn.number == 0.0:
+        return f"gravity number **0**: {gn.hint}"
+    num = "inf" if gn.number == float("inf") else f"{gn.number:.3g}"
+    hold = f"; holds up to about **{gn.hold_height:.3g}** high" if 0 < gn.hold_height < float("inf") else ""
+    return (f"gravity number **{num}** (stands below {gn.critical:.1f}): {gn.hint}{hold} "
+            f"(foam {gn.height:.3g} high)")
 
 
 def cost_text(frame, scene) -> str:

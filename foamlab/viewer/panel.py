@@ -197,6 +197,8 @@ class Panel:
                         lab.set_param(key, event.target.value, event.client)
 
                 h.on_update(changed)
+            # the weight of the foam against its cohesion (foamlab/rheology.py), beside gravity
+            self.gravity_hint = gui.add_markdown("")
 
         # --------------------------------------------------------------------------- preset
         with gui.add_folder("Preset"):
