@@ -8,9 +8,10 @@ RGB floats (H, W, 3), already multiplied by ``2^exposure``, with width, height, 
 
 What the Mitsuba scene holds
 ----------------------------
-- The foam: the exact film geometry, ``foamlab.geometry.foam_films(state, scene).mesh(kinds=("outer",
-  "film", "border"), border_width=plateau_width)`` (``resolution`` as that method's default unless
-  ``mesh_resolution`` is given), a triangle mesh passed to Mitsuba in memory (``mi.Mesh`` filled through
+- The foam: the exact film geometry, ``foamlab.geometry.foam_films(state, scene,
+  periodic_view).mesh(kinds=("outer", "film", "border"), border_width=plateau_width)``
+  (``resolution`` as that method's default unless ``mesh_resolution`` is given; a periodic scene's
+  tile or block as the renderer draws it, its cut faces films), a triangle mesh passed to Mitsuba in memory (``mi.Mesh`` filled through
   ``mi.traverse``) with its vertex normals (the spheres', the film planes', the tubes' radial ones).
   Outer and separating films are thin liquid sheets, ``thindielectric`` (``int_ior`` = the render
   section's ``ior``, ``ext_ior`` 1); Plateau borders (closed tubes) are water, ``dielectric`` with the
@@ -311,7 +312,8 @@ def foam_mesh(scene, state, params, resolution=None):
     kw = {"kinds": ("outer", "film", "border"), "border_width": float(params.plateau_width)}
     if resolution is not None:
         kw["resolution"] = resolution
-    return geometry.foam_films(state, scene).mesh(**kw)
+    view = getattr(params, "periodic_view", None)  # a periodic scene: the renderer's tile
+    return geometry.foam_films(state, scene, periodic_view=view).mesh(**kw)
 
 
 def signed_volume(vertices: np.ndarray, faces: np.ndarray) -> float:

@@ -24,6 +24,13 @@ bubble wholly outside the free space, or wholly inside another bubble, owns no p
 and contributes nothing. Where films and outer films meet an object there are contact lines
 (``wall_length``).
 
+A periodic scene (docs/model.md "Periodic boxes") is taken as the renderer draws it (render key
+``periodic_view``, foamlab/geometry/tile.py): by default one box of the infinite foam, its bubbles
+and their images cut at the box's periodic faces. The faces clip like planes, but they are cuts,
+not walls: where a film or an outer film meets one there is no contact line, and each bubble's part
+of a face (the face inside its ball and its power cell) is a flat film of its own, a *cut face*
+(``cut_area``; in the mesh with the films), so the tile is closed as the renderer's is.
+
 Every area and length is computed in closed form from the boundary curves (segments and circle
 arcs), with no meshing: a film's area by Green's theorem over its boundary in its plane, an outer
 film's by integrating the 1-form ``(1 - cos theta) d phi`` (whose exterior derivative is the area
@@ -90,7 +97,12 @@ class FoamFilms:
     ``border_length = triple_length + rim_length``, the total length of the Plateau borders.
     ``triple_segments`` maps a sorted bubble triple to its border segments ((2, 3) arrays),
     ``rims`` maps a film's pair to its boundary arcs on the outer surface; ``walls`` lists the
-    contact lines with objects (segments and arcs)."""
+    contact lines with objects (segments and arcs).
+
+    For a periodic scene's tile the rows are the tile's spheres (``positions``, ``radii``; images
+    included), ``index`` the state row each is a copy of, and ``cut_area`` (rows) the area of each
+    sphere's cut faces (module docstring); without a tile ``index`` is ``0 .. N-1`` and
+    ``cut_area`` zeros."""
 
     positions: np.ndarray
     radii: np.ndarray
@@ -103,6 +115,8 @@ class FoamFilms:
     triple_segments: dict = field(default_factory=dict)
     rims: dict = field(default_factory=dict)
     walls: list = field(default_factory=list)
+    cut_area: np.ndarray | None = None
+    index: np.ndarray | None = None
     # internals the mesh needs
     _films: list = field(default_factory=list, repr=False)
     _caps: list = field(default_factory=list, repr=False)
@@ -369,17 +383,43 @@ def sphere_region(caps):
 
 # ------------------------------------------------------------------------------ the foam
 
-def foam_films(state, scene=None) -> FoamFilms:
+def _tile(scene, state, p, r, periodic_view):
+    """``(p, r, index, faces)``: a periodic scene's tile for ``periodic_view`` (None: the scene's
+    ``render.periodic_view``, else ``"tile"``), or the state as it is with no faces."""
+    from ..render_schema import _periodic_view
+    from .periodic import PeriodicBox
+    from .tile import periodic_tile, view_tiles
+
+    index, faces = np.arange(len(r), dtype=np.int64), np.zeros((0, 4))
+    path = "periodic_view"
+    if periodic_view is None:
+        sec = scene.render if scene is not None and isinstance(scene.render, dict) else {}
+        periodic_view, path = sec.get("periodic_view", "tile"), "render.periodic_view"
+    view = _periodic_view(periodic_view, path)
+    tiles = view_tiles(scene, view, path) if scene is not None else None
+    if tiles is None or not len(r):
+        return p, r, index, faces
+    tile = periodic_tile(PeriodicBox.of(scene), p, r, float(getattr(state, "time", 0.0)), tiles)
+    return tile.positions, tile.radii, tile.index, tile.halfspaces
+
+
+def foam_films(state, scene=None, periodic_view=None) -> FoamFilms:
     """The exact films of ``state`` (a :class:`foamlab.state.FoamState` or anything with
-    ``positions``, ``radii`` and ``time``), clipped by ``scene``'s objects when given.
+    ``positions``, ``radii`` and ``time``), clipped by ``scene``'s objects when given; a periodic
+    scene's as the renderer draws it (``periodic_view``: ``"tile"``, ``{"tiles": [nx, ny, nz]}`` or
+    ``"off"``; None: the scene's ``render.periodic_view``, default ``"tile"``; module docstring).
 
     Raises :class:`foamlab.errors.PresetError` naming ``state.positions[i]`` or ``state.radii[i]``
-    for non-finite centres or radii <= 0."""
+    for non-finite centres or radii <= 0, or the periodic view's field when it is not allowed."""
     from scipy.spatial import cKDTree
 
     p, r = _check_state(state)
+    p, r, index, faces = _tile(scene, state, p, r, periodic_view)
     n = len(r)
     hs, obst = _object_constraints(scene, getattr(state, "time", 0.0))
+    n_obj = len(hs)  # rows from n_obj on: the tile's periodic faces (cuts, not walls)
+    if len(faces):
+        hs = np.concatenate([hs, faces])
     scale = float(np.max(r)) if n else 1.0
 
     # bubbles that own no point of the foam: wholly outside the free space, or inside another ball
@@ -464,7 +504,7 @@ def foam_films(state, scene=None) -> FoamFilms:
             if rhs / ln >= a:  # the disc is wholly on the free side
                 continue
             lines.append((nv[0] / ln, nv[1] / ln, rhs / ln))
-            tags.append(("object", h_i))
+            tags.append(("object" if h_i < n_obj else "face", h_i))
         if empty:
             continue
         for o_i, c_o in enumerate(obst):
@@ -501,7 +541,7 @@ def foam_films(state, scene=None) -> FoamFilms:
                     triple_segments.setdefault(key, []).append(seg)
                     if idx > j:  # each triple segment is on three films: count it on one
                         triple_len += length
-                else:
+                elif kind == "object":  # a periodic face is a cut: no contact line
                     walls.append(("film", (i, j), seg))
                     wall_len += length
             elif pc[0] == "rim":
@@ -529,7 +569,7 @@ def foam_films(state, scene=None) -> FoamFilms:
             c = float(h[:3] @ p[i] - h[3]) / r[i]
             if c < 1.0:
                 caps.append((*(-h[:3]), c))
-                tags.append(("object", h_i))
+                tags.append(("object" if h_i < n_obj else "face", h_i))
         for o_i, c_o in enumerate(obst):
             v = c_o[:3] - p[i]
             dio = float(np.linalg.norm(v))
@@ -543,13 +583,87 @@ def foam_films(state, scene=None) -> FoamFilms:
         valid = [cp for cp in caps if cp[3] < 1.0]
         vtags = [t for cp, t in zip(caps, tags) if cp[3] < 1.0]
         for k, t0, t1 in arcs:
-            if vtags[k][0] == "bubble":
-                continue  # a rim: counted with its film
+            if vtags[k][0] in ("bubble", "face"):
+                continue  # a rim: counted with its film; or a cut face's edge, no wall
             q = np.asarray(valid[k][:3])
             c = float(valid[k][3])
             e1, e2 = basis(q)
             arc = Arc(p[i] + r[i] * c * q, e1, e2, r[i] * math.sqrt(max(0.0, 1 - c * c)), t0, t1)
             walls.append(("outer", (i,), arc))
             wall_len += arc.length
+    cut_area = np.zeros(n)
+    for f_i in range(n_obj, len(hs)):
+        _cut_faces(f_i, p, r, active, nb, hs, obst, scale, cut_area, films)
     return FoamFilms(p, r, np.array(out_pairs, dtype=np.int64).reshape(-1, 2), np.array(areas, float),
-                     outer, triple_len, rim_len, wall_len, triple_segments, rims, walls, films, caps_all)
+                     outer, triple_len, rim_len, wall_len, triple_segments, rims, walls, cut_area, index,
+                     films, caps_all)
+
+
+def _cut_faces(f_i, p, r, active, nb, hs, obst, scale, cut_area, films):
+    """The cut faces on periodic face ``hs[f_i]`` (``n . x >= o``): for each bubble crossing its
+    plane, the disc where the plane meets its ball, on its side of the radical line of each
+    neighbour (``pow_i <= pow_k``), on the free side of the other planes and outside the obstacles;
+    added to ``cut_area`` and, for the mesh, to ``films`` as ``(i, -1, ...)``."""
+    nf = hs[f_i, :3]
+    sd = p @ nf - hs[f_i, 3]
+    for i in np.nonzero(active & (sd < r))[0]:
+        i = int(i)
+        a2 = r[i] * r[i] - sd[i] * sd[i]
+        if a2 <= 0:
+            continue
+        a = math.sqrt(a2)
+        m = p[i] - sd[i] * nf
+        e1, e2 = basis(nf)
+        lines, tags, holes = [], [], []
+        empty = False
+        for k in nb[i]:
+            g = p[k] - p[i]
+            rhs = (float((m - p[k]) @ (m - p[k])) - float((m - p[i]) @ (m - p[i]))
+                   + r[i] * r[i] - r[k] * r[k]) / 2.0
+            nv = np.array([g @ e1, g @ e2])
+            ln = float(np.hypot(*nv))
+            if ln < 1e-14 * scale:
+                if rhs < 0:
+                    empty = True
+                    break
+                continue
+            lines.append((nv[0] / ln, nv[1] / ln, rhs / ln))
+            tags.append(("bubble", k))
+        for h_i, h in enumerate(hs):
+            if h_i == f_i or empty:
+                continue
+            nv = -np.array([h[:3] @ e1, h[:3] @ e2])
+            rhs = float(h[:3] @ m - h[3])
+            ln = float(np.hypot(*nv))
+            if ln < 1e-14:
+                if rhs < 0:
+                    empty = True
+                continue
+            if rhs / ln >= a:
+                continue
+            lines.append((nv[0] / ln, nv[1] / ln, rhs / ln))
+            tags.append(("plane", h_i))
+        for c_o in obst:
+            if empty:
+                break
+            v = c_o[:3] - m
+            delta = float(v @ nf)
+            rho2 = c_o[3] ** 2 - delta * delta
+            if rho2 <= 0:
+                continue
+            cx, cy = float(v @ e1), float(v @ e2)
+            rho = math.sqrt(rho2)
+            dc = math.hypot(cx, cy)
+            if dc >= rho + a:
+                continue
+            if dc + a <= rho:
+                empty = True
+                break
+            holes.append((cx, cy, rho))
+        if empty:
+            continue
+        area, pieces = planar_region(a, lines, holes, scale)
+        if area <= 0.0 and not pieces:
+            continue
+        cut_area[i] += area
+        films.append((i, -1, m, e1, e2, a, lines, tags, holes))

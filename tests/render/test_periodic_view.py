@@ -323,3 +323,65 @@ def test_a_scene_without_a_box_renders_bit_for_bit_as_before(mode, view):
     want = np.load(DATA / "nonperiodic.npz")[mode]
     assert want.std() > 0
     np.testing.assert_array_equal(img, want)
+
+
+# ------------------------------------------------------------- the exact films and the reference
+
+def test_the_exact_films_of_a_tile_are_one_box_of_the_periodic_foam():
+    """``foam_films`` of a tile against the plain films of the 27 boxes around it (no periodicity,
+    no cuts): per box, the periodic foam has the separating films with one or both bubbles in the
+    middle box (weight 1/2 or 1), the outer films of the middle box's bubbles, and the Plateau
+    borders weighted by their share of bubbles in the middle box. The tile's films, cut at its
+    faces, hold exactly that; a periodic face makes no contact line."""
+    from foamlab.geometry import foam_films
+
+    sc = periodic_scene()
+    st = random_foam(n=36, seed=11)
+    tile = foam_films(st, sc)
+    L = 4.0
+    shifts = np.array([[i, j, k] for i in (-1, 0, 1) for j in (-1, 0, 1) for k in (-1, 0, 1)]) * L
+    n = st.count
+    big = FoamState(np.concatenate([st.positions + s for s in shifts]), np.tile(st.radii, 27))
+    mid = np.zeros(27 * n, bool)
+    mid[13 * n:14 * n] = True  # shift (0, 0, 0)
+    ref = foam_films(big)
+    w_film = mid[ref.pairs].sum(axis=1) / 2.0
+    assert tile.film_area.sum() == pytest.approx(float(w_film @ ref.film_area), rel=1e-9)
+    assert tile.outer_area.sum() == pytest.approx(float(ref.outer_area[mid].sum()), rel=1e-9)
+    triple = sum(np.linalg.norm(seg[1] - seg[0]) * mid[list(key)].sum() / 3.0
+                 for key, segs in ref.triple_segments.items() for seg in segs[:1])
+    rim = sum(arc.length * mid[list(key)].sum() / 2.0 for key, arcs in ref.rims.items() for arc in arcs)
+    assert tile.triple_length == pytest.approx(triple, rel=1e-9)
+    assert tile.rim_length == pytest.approx(rim, rel=1e-9)
+    assert tile.wall_length == 0.0 and tile.count > n and tile.index.max() == n - 1
+
+
+def test_the_tiles_cut_faces_cover_the_foams_cross_section_of_each_face():
+    """The cut faces (each bubble's part of a face) add up to the area of the union of the balls
+    on the six faces (a 160 x 160 grid of points on each), and the film mesh the reference renders
+    (reference.foam_mesh) stays in the box, cut faces included."""
+    from foamlab import reference
+    from foamlab.geometry import foam_films
+
+    sc = periodic_scene()
+    st = random_foam(n=36, seed=11)
+    tile = foam_films(st, sc)
+    u = (np.arange(160) + 0.5) / 160 * 4.0
+    uu, vv = np.meshgrid(u, u)
+    covered = 0.0
+    for a in range(3):
+        for x in (0.0, 4.0):
+            pts = np.zeros((uu.size, 3))
+            pts[:, a] = x
+            pts[:, [b for b in range(3) if b != a]] = np.c_[uu.ravel(), vv.ravel()]
+            d2 = ((pts[:, None, :] - tile.positions[None]) ** 2).sum(axis=2)
+            covered += np.count_nonzero((d2 < tile.radii ** 2).any(axis=1)) * (4.0 / 160) ** 2
+    assert covered > 10
+    assert tile.cut_area.sum() == pytest.approx(covered, rel=0.02)
+    p = resolve(sc, st, width=8, height=6)
+    mesh = reference.foam_mesh(sc, st, p, resolution=24)
+    kinds = np.asarray(mesh.face_attributes["kind"])
+    v = np.asarray(mesh.vertices)[np.asarray(mesh.faces)[kinds != 2].ravel()]  # outer and films
+    assert v.min() > -0.01 and v.max() < 4.01
+    off = foam_films(st, sc, periodic_view="off")
+    assert off.count == st.count and not off.cut_area.any()
