@@ -31,9 +31,12 @@ BOX = [[0.0, 0.0, 0.0], [4.0, 4.0, 4.0]]
 FOAM_KEYS = {"k_r": 1.0, "k_a": 0.0, "k_v": 0.0, "k_air": 0.1}
 
 
-def periodic_scene(axes=(True, True, True), shear_rate=0.0, box=BOX, objects=(), **render_section):
-    return Scene.from_dict({"foam": FOAM_KEYS, "objects": list(objects),
-                            "periodic": {"box": box, "axes": list(axes), "shear_rate": shear_rate},
+def periodic_scene(axes=(True, True, True), shear_rate=0.0, box=BOX, objects=(), strain=0.0,
+                   **render_section):
+    per = {"box": box, "axes": list(axes), "shear_rate": shear_rate}
+    if strain:
+        per["strain"] = strain
+    return Scene.from_dict({"foam": FOAM_KEYS, "objects": list(objects), "periodic": per,
                             "render": {"exposure": 0, **render_section}})
 
 
@@ -168,14 +171,16 @@ def test_a_block_is_the_same_picture_one_box_along_x():
     assert lone[:, 1:-1].std() < 1e-6 * first.std() + 1e-12  # background only
 
 
-def test_lees_edwards_block_slides_the_copy_one_box_up_by_the_offset():
-    """Under shear (rate 0.3 at t = 2.5: delta = 0.3 * 4 * 2.5 = 3.0), ``tiles: [2, 2, 1]``: a
-    vertical ray at (x, y) through the first box meets exactly what the ray at (x + delta, y + L_y)
-    meets in the box above it (the same bubbles at the same heights): the copy one box up is the
-    first slid by delta, with the images it needs across the seams."""
-    sc = periodic_scene(axes=(True, True, True), shear_rate=0.3, periodic_view={"tiles": [2, 2, 1]})
-    st = random_foam(n=40, time=2.5)
-    delta = PeriodicBox.of(sc).offset(2.5)
+@pytest.mark.parametrize("rate, strain, t", [(0.3, 0.0, 2.5), (0.0, 0.75, 0.0)])
+def test_lees_edwards_block_slides_the_copy_one_box_up_by_the_offset(rate, strain, t):
+    """Under shear (rate 0.3 at t = 2.5, or a static strain of 0.75: delta = 3.0 either way),
+    ``tiles: [2, 2, 1]``: a vertical ray at (x, y) through the first box meets exactly what the ray
+    at (x + delta, y + L_y) meets in the box above it (the same bubbles at the same heights): the
+    copy one box up is the first slid by delta, with the images it needs across the seams."""
+    sc = periodic_scene(axes=(True, True, True), shear_rate=rate, strain=strain,
+                        periodic_view={"tiles": [2, 2, 1]})
+    st = random_foam(n=40, time=t)
+    delta = PeriodicBox.of(sc).offset(t)
     assert delta == pytest.approx(3.0)
     rng = np.random.default_rng(3)
     n_hits = 0
