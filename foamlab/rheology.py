@@ -1,9 +1,9 @@
 """The model's measured yield behaviour, and the gravity number a scene can be steered by.
 
-``python -m foamlab bench rheology`` (docs/rheology.md) measures, in periodic boxes under slow
-steady shear, that the model's foam yields like a cohesive-frictional solid: its shear stress at
-yield is ``sigma_y = c + mu P`` with a friction coefficient ``mu`` of about 0.1 (as for any
-frictionless jammed packing) and a cohesion ``c`` that the attraction ``k_a`` gives it (with
+``python -m foamlab bench rheology`` (docs/rheology.md) measures, in periodic boxes under athermal
+quasi-static shear, that the model's foam yields like a cohesive-frictional solid: its shear stress at
+yield is ``sigma_y = c + mu P`` with a friction coefficient ``mu`` of about 0.08 (as for any
+frictionless jammed packing, about 0.1) and a cohesion ``c`` that the attraction ``k_a`` gives it (with
 ``k_a = 0`` there is none). Forces between bubbles depend on overlaps relative to their radii
 only, so stresses scale as ``k_r / r^2``: ``c = c~(k_a / k_r) k_r / r^2``.
 
@@ -16,9 +16,9 @@ height ``H`` puts ``w H`` on its base. The number
 compares that with the cohesion. A block with vertical sides stands while ``H`` is below Rankine's
 critical height of a vertical cut in a cohesive-frictional material,
 ``H_c = 4 (c / w) tan(45 deg + atan(mu) / 2)`` (Rankine 1857; Terzaghi, *Theoretical Soil
-Mechanics*, 1943, §67), that is while ``N_g < N_c = 4 tan(45 deg + atan(mu) / 2)`` (4.4 for
-``mu = 0.1``); well above it the foam slumps and spreads, and without attraction it can keep no
-height at all beyond a slope of ``atan(mu)`` (about 6 degrees).
+Mechanics*, 1943, §67), that is while ``N_g < N_c = 4 tan(45 deg + atan(mu) / 2)`` (4.3 for
+``mu = 0.079``); well above it the foam slumps and spreads, and without attraction it can keep no
+height at all beyond a slope of ``atan(mu)`` (about 4.5 degrees).
 """
 
 from __future__ import annotations
@@ -30,9 +30,11 @@ import numpy as np
 
 # bench rheology, section 4 (docs/rheology.md): cohesion c~ in k_r / r_s^2 at each k_a / k_r, for
 # the bench's 50:50 mixture of radii r_s and 1.4 r_s (mean radius 1.2 r_s)
-COHESION = ((0.0, 0.0), (0.1, 0.00045), (0.8, 0.0028))
-COHESION_SOURCE = "python -m foamlab bench rheology, 2026-12-16 (prototype points; see docs/rheology.md)"
-MU = 0.1                 # the friction coefficient sigma_y / P of the model's foam without attraction
+COHESION = ((0.0, 0.0), (0.1, 0.000262), (0.2, 0.000754), (0.4, 0.0017), (0.8, 0.00383),
+            (1.6, 0.00646))
+COHESION_SOURCE = ("python -m foamlab bench rheology, 2026-12-16 (docs/rheology.md section 4: 128 "
+                   "bubbles, phi 0.66-0.80, the cohesion with mu held at the frictionless foam's)")
+MU = 0.079               # sigma_y / P of the model's foam without attraction (the same section)
 BENCH_MEAN_RADIUS = 1.2  # the bench mixture's mean radius in units of its small radius
 CRITICAL = 4.0 * math.tan(math.radians(45.0) + 0.5 * math.atan(MU))  # Rankine's N_c (vertical face)
 

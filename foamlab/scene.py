@@ -326,6 +326,10 @@ class Scene(_Strict):
             from . import render_schema
 
             render_schema.validate_render(self.render, "render")
+            if isinstance(self.render.get("periodic_view"), dict):
+                from .geometry.tile import view_tiles  # tiles only on the axes that repeat
+
+                view_tiles(self, self.render["periodic_view"])
 
 
 # --------------------------------------------------------------------------------- validation

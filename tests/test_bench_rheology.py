@@ -64,6 +64,11 @@ def test_quick_run_writes_consistent_tables(tmp_path, capsys):
     P = [p for _, p in sorted(jam)]
     assert all(b > a for a, b in itertools.pairwise(P))
     assert (tmp_path / "img" / "rheology.png").exists()
+    # the saved raw results give the same page again without simulating
+    again = tmp_path / "again"
+    (again / "img").mkdir(parents=True)
+    assert rh.run(["--from-json", str(tmp_path / "rheology.json"), "--out", str(again)]) == 0
+    assert (again / "rheology.md").read_text() == md
 
 
 def test_bad_out_folder_is_refused(tmp_path):

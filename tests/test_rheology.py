@@ -50,7 +50,7 @@ def test_gravity_number_definition():
 def test_a_heap_below_the_threshold_stands_and_one_far_above_it_spreads():
     """issue 15: a heap with the gravity number below the threshold keeps >= 80 % of its height
     over 20 s, one well above it spreads."""
-    low, high = heap(0.05), heap(1.0)
+    low, high = heap(0.05), heap(1.5)
     assert low.gravity_number().number < 0.5 * rh.CRITICAL
     assert high.gravity_number().number > 4 * rh.CRITICAL
     for sc, keeps in ((low, True), (high, False)):

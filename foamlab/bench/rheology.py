@@ -75,6 +75,7 @@ LIT_PHI_J = (0.64, 0.65)   # O'Hern et al. 2003, 3D bidisperse 1:1.4, harmonic
 LIT_G_EXPONENT = 0.5       # O'Hern et al. 2003, harmonic
 LIT_Z_EXPONENT = 0.5
 LIT_HB_N = (0.3, 0.6)      # Durian 1995/1997; Langlois, Hutzler, Weaire 2008
+LIT_MU = 0.1               # Peyneau and Roux 2008: sigma_y / P of frictionless packings
 
 
 # ---------------------------------------------------------------------------------- packings
@@ -359,7 +360,27 @@ def cohesion(cfg, say) -> list[dict]:
                    "mu_err": float(np.sqrt(cov[1, 1]))}
         out.append({"k_a": k_a, "points": pts, **fit})
         say(f"  k_a/k_r {k_a:g}: cohesion {fit['c']:.3g} +- {fit['c_err']:.2g}, mu {fit['mu']:.3g}")
-    return out
+    return with_fixed_friction(out)
+
+
+def with_fixed_friction(rows) -> list[dict]:
+    """Adds ``c_fixed``: the cohesion with the friction coefficient held at the frictionless foam's
+    (``mu_0``, the ``k_a = 0`` row's fit): the weighted mean of ``sigma_y - mu_0 P`` over the points,
+    with its standard error. Where attraction keeps the pressure of every packing near the same
+    value the free line cannot tell ``c`` from ``mu``; friction comes from the packing's geometry
+    and attraction adds cohesion, so this is the robust figure (foamlab/rheology.py's table)."""
+    base = next((r for r in rows if r["k_a"] == 0.0 and np.isfinite(r["mu"])), None)
+    mu0 = base["mu"] if base is not None else LIT_MU
+    for r in rows:
+        v = np.array([p["sigma"] - mu0 * p["P"] for p in r["points"]])
+        e = np.array([p["err"] if np.isfinite(p["err"]) and p["err"] > 0 else 1e-4 for p in r["points"]])
+        w = 1.0 / e ** 2
+        r["mu0"] = float(mu0)
+        r["c_fixed"] = float(np.sum(w * v) / np.sum(w)) if len(v) else math.nan
+        # the larger of the propagated error and the points' scatter about their mean
+        spread = float(v.std(ddof=1) / np.sqrt(len(v))) if len(v) > 1 else 0.0
+        r["c_fixed_err"] = max(float(1.0 / np.sqrt(np.sum(w))) if len(v) else math.nan, spread)
+    return rows
 
 
 def herschel_bulkley_fixed(rows, sigma_y: float) -> dict:
@@ -419,7 +440,7 @@ def write_markdown(path, cfg, info, jam, jfit, mod, gfit, flow, hb, attr, plot_n
     lo, hi = LIT_PHI_J
     ok_j = (not math.isnan(jfit["phi_J"])) and lo - 0.02 <= jfit["phi_J"] <= hi + 0.02
     lines.append(
-        f"\nFit `P = p_0 (phi - phi_J)` over the {jfit['jammed']} jammed volume fractions: "
+        f"\nFit `P = p_0 (phi - phi_J)` over the {jfit['jammed']} jammed packings: "
         f"**phi_J = {_f(jfit['phi_J'], 4)} +- {_f(jfit['phi_J_err'], 2)}**, p_0 = {_f(jfit['p0'])} +- "
         f"{_f(jfit['p0_err'], 2)}; `Z - 6 = z_0 (phi - phi_J)^0.5` with z_0 = {_f(jfit['z0'])}. "
         f"O'Hern et al. (2003) find phi_J = {lo}-{hi} for this mixture, Z = 6 at jamming rising as "
@@ -431,8 +452,14 @@ def write_markdown(path, cfg, info, jam, jfit, mod, gfit, flow, hb, attr, plot_n
                          f"{m['fmax']:.1e}", _f(m["wall"])] for m in mod]))
     ok_g = (not math.isnan(gfit[1])) and abs(gfit[1] - LIT_G_EXPONENT) <= max(0.15, 2 * gfit[2])
     lines.append(f"\nFit `G = g_0 (phi - phi_J)^b`: **b = {_f(gfit[1])} +- {_f(gfit[2], 2)}**, "
-                 f"g_0 = {_f(gfit[0])}. O'Hern et al. (2003): b = 0.5 for harmonic repulsion: "
-                 f"foamlab {verdict(ok_g)} (within 0.15 or two standard errors).\n")
+                 f"g_0 = {_f(gfit[0])}. O'Hern et al. (2003): b = 0.5 for harmonic repulsion; foamlab "
+                 f"{verdict(ok_g)} (the test: within 0.15 of it, or within two standard errors). "
+                 + ("" if ok_g else
+                    f"Why, most likely: {cfg['n']} bubbles and {len(cfg['seeds'])} packings a volume "
+                    "fraction, where O'Hern et al. averaged many packings of up to 1,024; close to "
+                    "jamming the packings differ most (the two at the lowest phi differ several-fold) "
+                    f"and a strain of {cfg['strain']:g} is no longer small against phi - phi_J, so "
+                    "rearrangements lower G there and steepen the fit.") + "\n")
     lines.append(f"\n## 3. Flow curve (Lees-Edwards, phi = {cfg['phi_flow']}, {cfg['flow_n']} bubbles, "
                  f"k_v = 1, k_air = 0.1; strain {cfg['strain_total']:g}, averaged after "
                  f"{cfg['transient']:g}, blocks of {cfg['block']:g})\n\n")
@@ -469,9 +496,18 @@ def write_markdown(path, cfg, info, jam, jfit, mod, gfit, flow, hb, attr, plot_n
     rows4 = []
     for a in attr:
         pts = "; ".join(f"phi {p['phi']:g}: {p['sigma']:.3g} at P {p['P']:.3g}" for p in a["points"])
-        rows4.append([_f(a["k_a"]), _f(a["c"]), _f(a["c_err"], 2), _f(a["mu"]), _f(a["mu_err"], 2), pts])
-    lines.append(table(["k_a / k_r", "cohesion c", "error", "mu", "error", "points (sigma_xy at pressure P)"],
-                       rows4))
+        rows4.append([_f(a["k_a"]), _f(a.get("c_fixed", math.nan)), _f(a.get("c_fixed_err", math.nan), 2),
+                      _f(a["c"]), _f(a["c_err"], 2), _f(a["mu"]), _f(a["mu_err"], 2), pts])
+    mu0 = attr[0].get("mu0", math.nan) if attr else math.nan
+    lines.append(table(["k_a / k_r", f"**cohesion c (mu = {_f(mu0, 2)})**", "error", "c (free line)", "error",
+                        "mu (free line)", "error", "points (sigma_y at pressure P)"], rows4))
+    lines.append(
+        f"\nThe cohesion in bold holds the friction coefficient at the frictionless foam's (mu = "
+        f"{_f(mu0, 2)}, the first row's free line): friction comes from the packing's geometry and "
+        "attraction adds cohesion, and where the attraction keeps every packing's pressure near the "
+        "same value the free line cannot tell the two apart (its large errors). Its error is the larger "
+        "of the propagated one and the points' scatter. Tewari and coworkers (2016) find this model's "
+        "threshold rising linearly with attraction; compare the bold column's growth with k_a / k_r.\n")
     lines.append(
         "\nThe stresses are in `k_r / r_s^2` with `r_s` the small radius (the mixture's mean radius is "
         "1.2 r_s). Frictionless jammed packings yield at `sigma / P` about 0.1 with no cohesion "
@@ -485,7 +521,7 @@ def write_markdown(path, cfg, info, jam, jfit, mod, gfit, flow, hb, attr, plot_n
     atomic_write_bytes(path, "".join(lines).encode())
 
 
-def plot(path, jam, jfit, mod, gfit, flow, hb, static=None) -> bool:
+def plot(path, jam, jfit, mod, gfit, flow, hb, static=None, hbf=None) -> bool:
     try:
         import matplotlib
 
@@ -528,6 +564,10 @@ def plot(path, jam, jfit, mod, gfit, flow, hb, static=None) -> bool:
     f0 = [r for r in flow if r["k_a"] == 0.0]
     if f0 and static is not None:
         ax[3].axhline(static["sigma"], color="grey", lw=0.8, ls="--", label="quasi-static sigma_y")
+        if hbf is not None and not math.isnan(hbf["n"]):
+            x = np.geomspace(min(r["rate"] for r in f0), max(r["rate"] for r in f0), 40)
+            ax[3].plot(x, static["sigma"] + hbf["K"] * x ** hbf["n"], "-", color="C3",
+                       label=f"sigma_y + K rate^n, n {hbf['n']:.2f}")
     ax[3].set_xscale("log")
     ax[3].set_xlabel("shear rate 1/s")
     ax[3].set_ylabel("sigma_xy")
@@ -560,6 +600,8 @@ def parse(argv):
     p.add_argument("--quick", action="store_true", help="small foams, few points (seconds to a minute)")
     p.add_argument("--out", default=None, help="folder for rheology.md and img/ (default docs/; "
                    "--quick: a new temporary folder)")
+    p.add_argument("--from-json", default=None, metavar="FILE",
+                   help="write rheology.md and the plot again from a run's rheology.json (no simulation)")
     return p.parse_args(argv)
 
 
@@ -573,6 +615,8 @@ def run(argv: list[str]) -> int:
     def say(text):
         print(text, flush=True)
 
+    if a.from_json:
+        return rewrite(a.from_json, out, say)
     load0 = os.getloadavg()
     t_start = time.perf_counter()
     say(f"{PROG}: {'quick' if a.quick else 'full'} run, writing to {out}")
@@ -602,7 +646,7 @@ def run(argv: list[str]) -> int:
             "wall": time.perf_counter() - t_start, "machine": machine(),
             "load": (load0[0], os.getloadavg()[0])}
     plot_name = "rheology.png" if plot(os.path.join(out, "img", "rheology.png"), jam, jfit, mod, gfit,
-                                       flow, hb, static) else None
+                                       flow, hb, static, hbf) else None
     md = os.path.join(out, "rheology.md")
     write_markdown(md, cfg, info, jam, jfit, mod, gfit, flow, hb, attr, plot_name, static, hbf)
     import json
@@ -616,4 +660,31 @@ def run(argv: list[str]) -> int:
     atomic_write_bytes(os.path.join(out, "rheology.json"),
                        json.dumps(raw, indent=1, default=float).encode())
     say(f"wrote {md}" + (f" and img/{plot_name}" if plot_name else ""))
+    return 0
+
+
+def rewrite(path: str, out: str, say) -> int:
+    """``--from-json``: the tables, fits and plot of a saved run again (the fits are recomputed)."""
+    import json
+
+    from ..cliutil import UsageError
+
+    try:
+        with open(path, encoding="utf-8") as f:
+            raw = json.load(f)
+        cfg, info = raw["config"], raw["info"]
+        jam, mod, flow, static = raw["jamming"], raw["modulus"], raw["flow"], raw["quasi_static"]
+        attr = raw["cohesion"]
+    except (OSError, ValueError, KeyError, TypeError) as e:
+        raise UsageError(f"--from-json: cannot read a bench rheology result from {path}: {e}", PROG) from None
+    jfit = fit_jamming(jam)
+    gfit = power_law([m["dphi"] for m in mod], [m["G"] for m in mod])
+    hb = herschel_bulkley([r for r in flow if r["k_a"] == 0.0])
+    hbf = herschel_bulkley_fixed([r for r in flow if r["k_a"] == 0.0], static["sigma"])
+    attr = with_fixed_friction(attr)
+    plot_name = "rheology.png" if plot(os.path.join(out, "img", "rheology.png"), jam, jfit, mod, gfit,
+                                       flow, hb, static, hbf) else None
+    md = os.path.join(out, "rheology.md")
+    write_markdown(md, cfg, info, jam, jfit, mod, gfit, flow, hb, attr, plot_name, static, hbf)
+    say(f"wrote {md} from {path}")
     return 0
