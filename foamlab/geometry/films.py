@@ -507,21 +507,7 @@ def foam_films(state, scene=None, periodic_view=None) -> FoamFilms:
             tags.append(("object" if h_i < n_obj else "face", h_i))
         if empty:
             continue
-        for o_i, c_o in enumerate(obst):
-            v = c_o[:3] - m
-            delta = float(v @ e)
-            rho2 = c_o[3] ** 2 - delta * delta
-            if rho2 <= 0:
-                continue
-            cx, cy = float(v @ e1), float(v @ e2)
-            rho = math.sqrt(rho2)
-            dc = math.hypot(cx, cy)
-            if dc >= rho + a:
-                continue
-            if dc + a <= rho:
-                empty = True
-                break
-            holes.append((cx, cy, rho))
+        empty = _obstacle_holes(obst, m, e, e1, e2, a, holes)
         if empty:
             continue
         area, pieces = planar_region(a, lines, holes, scale)
@@ -643,23 +629,8 @@ def _cut_faces(f_i, p, r, active, nb, hs, obst, scale, cut_area, films):
                 continue
             lines.append((nv[0] / ln, nv[1] / ln, rhs / ln))
             tags.append(("plane", h_i))
-        for c_o in obst:
-            if empty:
-                break
-            v = c_o[:3] - m
-            delta = float(v @ nf)
-            rho2 = c_o[3] ** 2 - delta * delta
-            if rho2 <= 0:
-                continue
-            cx, cy = float(v @ e1), float(v @ e2)
-            rho = math.sqrt(rho2)
-            dc = math.hypot(cx, cy)
-            if dc >= rho + a:
-                continue
-            if dc + a <= rho:
-                empty = True
-                break
-            holes.append((cx, cy, rho))
+        if not empty:
+            empty = _obstacle_holes(obst, m, nf, e1, e2, a, holes)
         if empty:
             continue
         area, pieces = planar_region(a, lines, holes, scale)
@@ -667,3 +638,25 @@ def _cut_faces(f_i, p, r, active, nb, hs, obst, scale, cut_area, films):
             continue
         cut_area[i] += area
         films.append((i, -1, m, e1, e2, a, lines, tags, holes))
+
+
+def _obstacle_holes(obst, m, normal, e1, e2, a, holes) -> bool:
+    """The sphere obstacles ``obst`` (rows ``c, R``) cut from a disc of radius ``a`` about ``m`` in
+    the plane of unit ``normal`` (in-plane axes ``e1``, ``e2``): each obstacle that reaches into the
+    disc appends its circle ``(cx, cy, rho)`` to ``holes``; returns True when one covers the whole
+    disc (nothing of it is left)."""
+    for c_o in obst:
+        v = c_o[:3] - m
+        delta = float(v @ normal)
+        rho2 = c_o[3] ** 2 - delta * delta
+        if rho2 <= 0:
+            continue
+        cx, cy = float(v @ e1), float(v @ e2)
+        rho = math.sqrt(rho2)
+        dc = math.hypot(cx, cy)
+        if dc >= rho + a:
+            continue
+        if dc + a <= rho:
+            return True
+        holes.append((cx, cy, rho))
+    return False

@@ -288,12 +288,20 @@ def test_bad_periodic_views_name_the_key_and_what_is_allowed(value, path):
 
 
 def test_tiles_must_be_one_on_axes_that_do_not_repeat_and_need_a_box():
-    sc = periodic_scene(axes=(True, True, False), periodic_view={"tiles": [2, 2, 2]})
+    """Refused when the preset loads (Scene._check), and by the renderer for a scene whose render
+    section was changed after loading."""
+    with pytest.raises(PresetError, match=r"z is not a periodic axis") as e:
+        periodic_scene(axes=(True, True, False), periodic_view={"tiles": [2, 2, 2]})
+    assert e.value.path == "render.periodic_view.tiles[2]"
+    with pytest.raises(PresetError, match="no 'periodic' key") as e:
+        Scene.from_dict({"render": {"periodic_view": {"tiles": [2, 1, 1]}}})
+    assert e.value.path == "render.periodic_view.tiles"
     st = random_foam(n=5)
+    sc = periodic_scene(axes=(True, True, False))
+    sc = sc.replace(render={**sc.render, "periodic_view": {"tiles": [2, 2, 2]}})  # not validated
     with pytest.raises(PresetError, match=r"z is not a periodic axis") as e:
         render(sc, st, width=8, height=6)
-    assert e.value.path == "render.periodic_view.tiles[2]"
-    plain = Scene.from_dict({"render": {"periodic_view": {"tiles": [2, 1, 1]}}})
+    plain = Scene.from_dict({}).replace(render={"periodic_view": {"tiles": [2, 1, 1]}})
     with pytest.raises(PresetError, match="no 'periodic' key") as e:
         render(plain, st, width=8, height=6)
     assert e.value.path == "render.periodic_view.tiles"
