@@ -389,11 +389,13 @@ def test_render_look_controls_validate_and_reach_the_render(make_lab):
     assert lab.scene.render.get("mode", "paper") == "paper"  # the preset itself is untouched
 
 
-@pytest.mark.parametrize("name, seconds", [("wet", 600.0), ("dry", 600.0), ("glass", 30.0)])
+@pytest.mark.parametrize("name, seconds", [("wet", 600.0), ("dry", 120.0), ("glass", 30.0)])
 def test_the_other_presets_keep_their_foam_in_the_default_view(name, seconds):
     """Left running, wet and dry (no gravity, no objects) still show all their foam after 10
-    minutes; glass holds its foam in the glass (30 s here: sources and rupture near their balance;
-    600 s were checked by hand, 2026-12-16: every bubble in view, 960-1,040 of them)."""
+    minutes (dry 2 minutes here: as dry as the model allows it is stiff, and 600 s take 90 s of
+    the suite; 600 s passed this test on 2026-12-16); glass holds its foam in the glass (30 s here:
+    sources and rupture near their balance; 600 s were checked by hand, 2026-12-16: every bubble in
+    view, 960-1,040 of them)."""
     from foamlab import Simulator
 
     sc = Scene.load(Path(__file__).resolve().parents[2] / "presets" / f"{name}.json")
