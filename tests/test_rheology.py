@@ -69,3 +69,25 @@ def test_the_heap_preset_stands():
     gn = sc.gravity_number()
     assert gn.number < rh.CRITICAL and "holds" in gn.hint
     assert f"{gn.number:.1f}" in sc.description
+
+
+def test_the_heap_creeps_when_tilted_a_little_and_flows_when_tilted_far():
+    """presets/heap.json on its rough plate (docs/model.md "Gravity number"): at 35 degrees the
+    block keeps its shape (its top moves with its bottom), at 65 degrees it flows within itself."""
+    import json
+    import os
+
+    with open(os.path.join(os.path.dirname(__file__), "..", "presets", "heap.json")) as f:
+        d = json.load(f)
+    g = float(np.linalg.norm(d["foam"]["gravity"]))
+    shear = {}
+    for deg in (35, 65):
+        t = math.radians(deg)
+        d["foam"]["gravity"] = [g * math.sin(t), 0.0, -g * math.cos(t)]
+        st = Simulator(Scene.from_dict(d)).advance(20.0)
+        z = st.positions[:, 2]
+        top, bottom = z > np.percentile(z, 80), z < np.percentile(z, 20)
+        shear[deg] = (st.velocities[top, 0].mean() - st.velocities[bottom, 0].mean(),
+                      st.velocities[bottom, 0].mean())
+    assert abs(shear[35][0]) < 0.01, shear
+    assert shear[65][0] > 0.05 and shear[65][0] > 2 * shear[65][1], shear
