@@ -36,6 +36,25 @@ def test_sliders_change_the_running_simulation(make_lab):
     wait_until(lambda: lab.frames_sent > 0, what="a frame to reach the scene")
 
 
+def test_the_gravity_number_shows_beside_the_sliders_and_follows_gravity(make_lab):
+    """The Foam folder says the running foam's gravity number and its verdict
+    (foamlab/rheology.py); raising gravity raises the number."""
+    from foamlab.viewer.lab import gravity_text
+
+    lab = make_lab()
+    text = wait_until(lambda: lab.panel.gravity_hint.content, what="the gravity number")
+    assert "gravity number" in text and "foam" in text
+    low = lab.scene.gravity_number(lab.wait_for_frame().state).number
+    lab.panel.gravity.value = 3.0
+    wait_until(lambda: lab.simulator.scene.foam.gravity[2] == pytest.approx(-3.0), what="gravity")
+    high = lab.scene.gravity_number(lab.wait_for_frame().state).number
+    assert high > 5 * low
+    wait_until(lambda: lab.panel.gravity_hint.content != text, timeout=30,
+               what="the hint to follow gravity")
+    flat = Scene.from_dict({**lab.scene.to_dict(), "foam": {**lab.scene.to_dict()["foam"], "k_a": 0.0}})
+    assert "liquid" in gravity_text(flat, lab.wait_for_frame().state)
+
+
 def test_slider_ranges_suit_the_preset(make_lab):
     lab = make_lab()
     for key in ("k_r", "k_a", "k_v", "k_air", "gravity"):
