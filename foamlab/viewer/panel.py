@@ -204,6 +204,7 @@ class Panel:
         with gui.add_folder("Preset"):
             self.preset = gui.add_dropdown("Preset", preset_options, initial_value=preset_value,
                                            hint="Scenes in presets/")
+            self.description = gui.add_markdown(scene.description)  # what the preset shows
 
             @self.preset.on_update
             def _(event):
@@ -389,3 +390,4 @@ class Panel:
             h.visible = True
         level = scene.accuracy if isinstance(scene.accuracy, str) else scene.accuracy.level
         self.accuracy.value = level
+        self.description.content = scene.description

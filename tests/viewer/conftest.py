@@ -8,6 +8,7 @@ import pytest
 
 SMALL = {
     "name": "small",
+    "description": "fifty bubbles in a box",
     "frame_rate": 25.0,
     "foam": {"k_r": 1.0, "k_a": 0.1, "k_v": 0.5, "k_air": 0.2, "gravity": [0.0, 0.0, -0.3],
              "initial": {"count": 50, "box": [[-1, -1, 0.2], [1, 1, 1.4]], "radius_mean": 0.15,

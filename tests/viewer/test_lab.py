@@ -51,6 +51,7 @@ def test_the_gravity_number_shows_beside_the_sliders_and_follows_gravity(make_la
     assert high > 5 * low
     wait_until(lambda: lab.panel.gravity_hint.content != text, timeout=30,
                what="the hint to follow gravity")
+    assert lab.panel.description.content == lab.scene.description  # the preset's own words
     flat = Scene.from_dict({**lab.scene.to_dict(), "foam": {**lab.scene.to_dict()["foam"], "k_a": 0.0}})
     assert "liquid" in gravity_text(flat, lab.wait_for_frame().state)
 
