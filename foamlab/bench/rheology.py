@@ -59,8 +59,8 @@ PROG = "foamlab bench rheology"
 REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 RADII = (1.0, 1.4)
 
-FULL = dict(n=256, seeds=(1, 2), phis=(0.60, 0.62, 0.64, 0.65, 0.66, 0.68, 0.70, 0.75, 0.80, 0.90),
-            force_tol=1e-9, quench_t=2e5, strain=1e-3,
+FULL = dict(n=512, seeds=(11, 12, 13), phis=(0.60, 0.62, 0.64, 0.65, 0.66, 0.68, 0.70, 0.75, 0.80, 0.90),
+            force_tol=1e-10, quench_t=4e5, strain=1e-4,
             flow_n=256, phi_flow=0.80, rates=(1e-4, 3e-4, 1e-3, 3e-3, 1e-2, 3e-2, 1e-1),
             strain_total=4.0, transient=1.0, block=0.5, attraction=(0.0, 0.1, 0.2, 0.4, 0.8, 1.6),
             cohesion_phis=(0.66, 0.72, 0.80), cohesion_n=128, aqs_step=0.01, aqs_strain=0.6,
@@ -158,6 +158,7 @@ def jamming(cfg, say) -> list[dict]:
             s = sim.stress()
             z_all, z_nr, rat = contact_numbers(sim)
             rows.append({"phi": phi, "seed": seed, "side": side, "P": s["pressure"],
+                         "contacts": s["contacts"],
                          "z_all": z_all, "z": z_nr, "rattlers": rat, "fmax": fmax, "t": t,
                          "sigma_xy": s["shear"], "wall": time.perf_counter() - t0, "sim": sim})
             say(f"  jamming phi {phi:.3f} seed {seed}: P {s['pressure']:.3g}, Z {z_nr:.2f}, "
@@ -210,12 +211,24 @@ def shear_modulus(rows, cfg, phi_j, say) -> list[dict]:
 
         sheared = FoamState(pos, st.radii, ids=st.ids)
         sim, fmax, _ = quench(sheared, side, cfg["force_tol"], cfg["quench_t"], strain=eps)
-        s1 = sim.stress()["shear"]
-        G = (s1 - r["sigma_xy"]) / eps
+        s1 = sim.stress()
+        G = (s1["shear"] - r["sigma_xy"]) / eps
+        # a packing that rearranged under the strain (its stress fell, or its contact network
+        # changed by more than the odd contact at its threshold) measures a plastic event, not the
+        # modulus: kept in the table, left out of the fit
+        moved = G <= 0.0 or abs(s1["contacts"] - r["contacts"]) > max(2, 0.005 * r["contacts"])
         out.append({"phi": r["phi"], "seed": r["seed"], "dphi": r["phi"] - phi_j, "G": G,
-                    "P": r["P"], "fmax": fmax, "wall": time.perf_counter() - t0})
-        say(f"  modulus phi {r['phi']:.3f} seed {r['seed']}: G {G:.3g} ({out[-1]['wall']:.1f} s)")
+                    "P": r["P"], "fmax": fmax, "rearranged": bool(moved),
+                    "wall": time.perf_counter() - t0})
+        say(f"  modulus phi {r['phi']:.3f} seed {r['seed']}: G {G:.3g}{' (rearranged)' if moved else ''} "
+            f"({out[-1]['wall']:.1f} s)")
     return out
+
+
+def modulus_points(mod):
+    """``(phi - phi_J, G)`` of the packings that did not rearrange under the strain."""
+    keep = [m for m in mod if not m.get("rearranged", False)]
+    return [m["dphi"] for m in keep], [m["G"] for m in keep]
 
 
 def power_law(x, y) -> tuple[float, float, float]:
@@ -447,9 +460,10 @@ def write_markdown(path, cfg, info, jam, jfit, mod, gfit, flow, hb, attr, plot_n
         f"(phi - phi_J)^0.5 and P linear in phi - phi_J for harmonic repulsion: foamlab "
         f"{verdict(ok_j)} on phi_J (within 0.02 of their range).\n")
     lines.append(f"\n## 2. Static shear modulus (strain {cfg['strain']:g}, quenched again)\n\n")
-    lines.append(table(["phi", "seed", "phi - phi_J", "G", "P", "max force", "wall s"],
+    lines.append(table(["phi", "seed", "phi - phi_J", "G", "P", "max force", "rearranged (left out)", "wall s"],
                        [[_f(m["phi"]), m["seed"], _f(m["dphi"]), _f(m["G"]), _f(m["P"]),
-                         f"{m['fmax']:.1e}", _f(m["wall"])] for m in mod]))
+                         f"{m['fmax']:.1e}", "yes" if m.get("rearranged") else "", _f(m["wall"])]
+                        for m in mod]))
     ok_g = (not math.isnan(gfit[1])) and abs(gfit[1] - LIT_G_EXPONENT) <= max(0.15, 2 * gfit[2])
     lines.append(f"\nFit `G = g_0 (phi - phi_J)^b`: **b = {_f(gfit[1])} +- {_f(gfit[2], 2)}**, "
                  f"g_0 = {_f(gfit[0])}. O'Hern et al. (2003): b = 0.5 for harmonic repulsion; foamlab "
@@ -457,9 +471,11 @@ def write_markdown(path, cfg, info, jam, jfit, mod, gfit, flow, hb, attr, plot_n
                  + ("" if ok_g else
                     f"Why, most likely: {cfg['n']} bubbles and {len(cfg['seeds'])} packings a volume "
                     "fraction, where O'Hern et al. averaged many packings of up to 1,024; close to "
-                    "jamming the packings differ most (the two at the lowest phi differ several-fold) "
-                    f"and a strain of {cfg['strain']:g} is no longer small against phi - phi_J, so "
-                    "rearrangements lower G there and steepen the fit.") + "\n")
+                    "jamming the packings differ most, and the exponent moves with phi_J itself "
+                    "(a shift of 0.005 in phi_J moves the lowest points' phi - phi_J by half).")
+                 + " Packings whose stress fell or whose contact network changed by more than 0.5 % "
+                 "under the strain (a rearrangement: a plastic event, not the modulus) are in the "
+                 "table and left out of the fit.\n")
     lines.append(f"\n## 3. Flow curve (Lees-Edwards, phi = {cfg['phi_flow']}, {cfg['flow_n']} bubbles, "
                  f"k_v = 1, k_air = 0.1; strain {cfg['strain_total']:g}, averaged after "
                  f"{cfg['transient']:g}, blocks of {cfg['block']:g})\n\n")
@@ -546,8 +562,7 @@ def plot(path, jam, jfit, mod, gfit, flow, hb, static=None, hbf=None) -> bool:
     ax[1].set_xlabel("phi")
     ax[1].set_ylabel("pressure P")
     if mod:
-        d = np.array([m["dphi"] for m in mod])
-        G = np.array([m["G"] for m in mod])
+        d, G = (np.array(v) for v in modulus_points(mod))
         ok = (d > 0) & (G > 0)
         ax[2].loglog(d[ok], G[ok], "o")
         if not math.isnan(gfit[1]):
@@ -625,7 +640,7 @@ def run(argv: list[str]) -> int:
     say(f"  phi_J = {jfit['phi_J']:.4f} +- {jfit['phi_J_err']:.2g}")
     phi_j = jfit["phi_J"] if not math.isnan(jfit["phi_J"]) else LIT_PHI_J[0]
     mod = shear_modulus(jam, cfg, phi_j, say)
-    gfit = power_law([m["dphi"] for m in mod], [m["G"] for m in mod])
+    gfit = power_law(*modulus_points(mod))
     state, side = flow_packing(cfg)
     flow = []
     for rate in cfg["rates"]:
@@ -678,7 +693,7 @@ def rewrite(path: str, out: str, say) -> int:
     except (OSError, ValueError, KeyError, TypeError) as e:
         raise UsageError(f"--from-json: cannot read a bench rheology result from {path}: {e}", PROG) from None
     jfit = fit_jamming(jam)
-    gfit = power_law([m["dphi"] for m in mod], [m["G"] for m in mod])
+    gfit = power_law(*modulus_points(mod))
     hb = herschel_bulkley([r for r in flow if r["k_a"] == 0.0])
     hbf = herschel_bulkley_fixed([r for r in flow if r["k_a"] == 0.0], static["sigma"])
     attr = with_fixed_friction(attr)
