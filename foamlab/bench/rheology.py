@@ -468,6 +468,11 @@ def write_markdown(path, cfg, info, jam, jfit, mod, gfit, flow, hb, attr, plot_n
     lines.append(f"\nFit `G = g_0 (phi - phi_J)^b`: **b = {_f(gfit[1])} +- {_f(gfit[2], 2)}**, "
                  f"g_0 = {_f(gfit[0])}. O'Hern et al. (2003): b = 0.5 for harmonic repulsion; foamlab "
                  f"{verdict(ok_g)} (the test: within 0.15 of it, or within two standard errors). "
+                 + (f"The fit's exponent lies {abs(gfit[1] - LIT_G_EXPONENT) / gfit[2]:.1f} standard "
+                    "errors from 0.5: the scaling is a law near phi_J, and far from it (phi 0.8-0.9) G "
+                    "grows more slowly, which flattens a fit over the whole range; more packings near "
+                    "jamming would tell. "
+                    if ok_g and abs(gfit[1] - LIT_G_EXPONENT) > 2 * gfit[2] else "")
                  + ("" if ok_g else
                     f"Why, most likely: {cfg['n']} bubbles and {len(cfg['seeds'])} packings a volume "
                     "fraction, where O'Hern et al. averaged many packings of up to 1,024; close to "
