@@ -477,20 +477,7 @@ def foam_films(state, scene=None, periodic_view=None) -> FoamFilms:
         m = p[i] + x0 * e
         e1, e2 = basis(e)
         lines, tags, holes = [], [], []
-        empty = False
-        for k in sorted(nbset[i] & nbset[j]):
-            g = p[k] - p[i]
-            rhs = (float((m - p[k]) @ (m - p[k])) - float((m - p[i]) @ (m - p[i]))
-                   + r[i] * r[i] - r[k] * r[k]) / 2.0
-            nv = np.array([g @ e1, g @ e2])
-            ln = float(np.hypot(*nv))
-            if ln < 1e-14 * scale:
-                if rhs < 0:
-                    empty = True
-                    break
-                continue
-            lines.append((nv[0] / ln, nv[1] / ln, rhs / ln))
-            tags.append(("bubble", k))
+        empty = _bubble_lines(sorted(nbset[i] & nbset[j]), p, r, i, m, e1, e2, scale, lines, tags)
         for h_i, h in enumerate(hs):
             # m_o . (m + x) >= o  ->  (-m_o . e1, -m_o . e2) . x <= m_o . m - o
             nv = -np.array([h[:3] @ e1, h[:3] @ e2])
@@ -601,20 +588,7 @@ def _cut_faces(f_i, p, r, active, nb, hs, obst, scale, cut_area, films):
         m = p[i] - sd[i] * nf
         e1, e2 = basis(nf)
         lines, tags, holes = [], [], []
-        empty = False
-        for k in nb[i]:
-            g = p[k] - p[i]
-            rhs = (float((m - p[k]) @ (m - p[k])) - float((m - p[i]) @ (m - p[i]))
-                   + r[i] * r[i] - r[k] * r[k]) / 2.0
-            nv = np.array([g @ e1, g @ e2])
-            ln = float(np.hypot(*nv))
-            if ln < 1e-14 * scale:
-                if rhs < 0:
-                    empty = True
-                    break
-                continue
-            lines.append((nv[0] / ln, nv[1] / ln, rhs / ln))
-            tags.append(("bubble", k))
+        empty = _bubble_lines(nb[i], p, r, i, m, e1, e2, scale, lines, tags)
         for h_i, h in enumerate(hs):
             if h_i == f_i or empty:
                 continue
@@ -659,4 +633,24 @@ def _obstacle_holes(obst, m, normal, e1, e2, a, holes) -> bool:
         if dc + a <= rho:
             return True
         holes.append((cx, cy, rho))
+    return False
+
+
+def _bubble_lines(ks, p, r, i, m, e1, e2, scale, lines, tags) -> bool:
+    """The power-diagram cuts of bubbles ``ks`` on bubble i's disc about ``m`` (in-plane axes
+    ``e1``, ``e2``): each appends a line ``(n_x, n_y, offset)`` (the part of the plane nearer i than
+    k in power) to ``lines`` and ``("bubble", k)`` to ``tags``; returns True when one bubble's cut
+    leaves nothing of the plane (its centre straight above or below, and nearer)."""
+    for k in ks:
+        g = p[k] - p[i]
+        rhs = (float((m - p[k]) @ (m - p[k])) - float((m - p[i]) @ (m - p[i]))
+               + r[i] * r[i] - r[k] * r[k]) / 2.0
+        nv = np.array([g @ e1, g @ e2])
+        ln = float(np.hypot(*nv))
+        if ln < 1e-14 * scale:
+            if rhs < 0:
+                return True
+            continue
+        lines.append((nv[0] / ln, nv[1] / ln, rhs / ln))
+        tags.append(("bubble", k))
     return False
