@@ -28,12 +28,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-# bench rheology, section 4 (docs/rheology.md): cohesion c~ in k_r / r_s^2 at each k_a / k_r, for
-# the bench's 50:50 mixture of radii r_s and 1.4 r_s (mean radius 1.2 r_s)
+# bench rheology, section 4 (docs/rheology.md, 2026-12-16: 128 bubbles, phi 0.66-0.80, the cohesion
+# with mu held at the frictionless foam's): cohesion c~ in k_r / r_s^2 at each k_a / k_r, for the
+# bench's 50:50 mixture of radii r_s and 1.4 r_s (mean radius 1.2 r_s)
 COHESION = ((0.0, 0.0), (0.1, 0.000325), (0.2, 0.000754), (0.4, 0.0017), (0.8, 0.00383),
             (1.6, 0.00646))
-COHESION_SOURCE = ("python -m foamlab bench rheology, 2026-12-16 (docs/rheology.md section 4: 128 "
-                   "bubbles, phi 0.66-0.80, the cohesion with mu held at the frictionless foam's)")
 MU = 0.079               # sigma_y / P of the model's foam without attraction (the same section)
 BENCH_MEAN_RADIUS = 1.2  # the bench mixture's mean radius in units of its small radius
 CRITICAL = 4.0 * math.tan(math.radians(45.0) + 0.5 * math.atan(MU))  # Rankine's N_c (vertical face)

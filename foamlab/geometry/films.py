@@ -478,21 +478,8 @@ def foam_films(state, scene=None, periodic_view=None) -> FoamFilms:
         e1, e2 = basis(e)
         lines, tags, holes = [], [], []
         empty = _bubble_lines(sorted(nbset[i] & nbset[j]), p, r, i, m, e1, e2, scale, lines, tags)
-        for h_i, h in enumerate(hs):
-            # m_o . (m + x) >= o  ->  (-m_o . e1, -m_o . e2) . x <= m_o . m - o
-            nv = -np.array([h[:3] @ e1, h[:3] @ e2])
-            rhs = float(h[:3] @ m - h[3])
-            ln = float(np.hypot(*nv))
-            if ln < 1e-14:
-                if rhs < 0:
-                    empty = True
-                    break
-                continue
-            if rhs / ln >= a:  # the disc is wholly on the free side
-                continue
-            lines.append((nv[0] / ln, nv[1] / ln, rhs / ln))
-            tags.append(("object" if h_i < n_obj else "face", h_i))
-        if empty:
+        if empty or _plane_lines(hs, m, e1, e2, a, lines, tags,
+                                 lambda h_i: "object" if h_i < n_obj else "face"):
             continue
         empty = _obstacle_holes(obst, m, e, e1, e2, a, holes)
         if empty:
@@ -589,20 +576,8 @@ def _cut_faces(f_i, p, r, active, nb, hs, obst, scale, cut_area, films):
         e1, e2 = basis(nf)
         lines, tags, holes = [], [], []
         empty = _bubble_lines(nb[i], p, r, i, m, e1, e2, scale, lines, tags)
-        for h_i, h in enumerate(hs):
-            if h_i == f_i or empty:
-                continue
-            nv = -np.array([h[:3] @ e1, h[:3] @ e2])
-            rhs = float(h[:3] @ m - h[3])
-            ln = float(np.hypot(*nv))
-            if ln < 1e-14:
-                if rhs < 0:
-                    empty = True
-                continue
-            if rhs / ln >= a:
-                continue
-            lines.append((nv[0] / ln, nv[1] / ln, rhs / ln))
-            tags.append(("plane", h_i))
+        if not empty:
+            empty = _plane_lines(hs, m, e1, e2, a, lines, tags, lambda h_i: "plane", skip=f_i)
         if not empty:
             empty = _obstacle_holes(obst, m, nf, e1, e2, a, holes)
         if empty:
@@ -653,4 +628,27 @@ def _bubble_lines(ks, p, r, i, m, e1, e2, scale, lines, tags) -> bool:
             continue
         lines.append((nv[0] / ln, nv[1] / ln, rhs / ln))
         tags.append(("bubble", k))
+    return False
+
+
+def _plane_lines(hs, m, e1, e2, a, lines, tags, kind, skip=-1) -> bool:
+    """The half-spaces ``hs`` (rows ``m_o, o``: free where ``m_o . p >= o``) as cuts of a disc of
+    radius ``a`` about ``m`` (in-plane axes ``e1``, ``e2``): ``m_o . (m + x) >= o`` is
+    ``(-m_o . e1, -m_o . e2) . x <= m_o . m - o``. Each half-space that reaches into the disc
+    appends its line to ``lines`` and ``(kind(h_i), h_i)`` to ``tags``; row ``skip`` is left out.
+    Returns True when one parallel to the disc leaves nothing of it."""
+    for h_i, h in enumerate(hs):
+        if h_i == skip:
+            continue
+        nv = -np.array([h[:3] @ e1, h[:3] @ e2])
+        rhs = float(h[:3] @ m - h[3])
+        ln = float(np.hypot(*nv))
+        if ln < 1e-14:
+            if rhs < 0:
+                return True
+            continue
+        if rhs / ln >= a:  # the disc is wholly on the free side
+            continue
+        lines.append((nv[0] / ln, nv[1] / ln, rhs / ln))
+        tags.append((kind(h_i), h_i))
     return False

@@ -497,7 +497,6 @@ class NeighbourList:
         self._build_plain(aug_pos, aug_rad, False)  # the full list: every real row complete
         owner = np.concatenate([np.arange(n), src]).astype(np.int32)
         self.start, self.index = _fold_images(self.start, self.index, owner, n, self.half)
-        self.ghosts = len(src)
 
     def _build_plain(self, pos, rad, half):
         n = len(rad)

@@ -642,6 +642,7 @@ class FoamLab:
 
     # ------------------------------------------------------------------------- UI thread
     _status = "starting"
+    _gravity_seq, _gravity_at = None, 0.0  # the frame and time the gravity number was last shown
 
     def _ui_loop(self) -> None:
         sent_seq, last_send, last_stats = -1, 0.0, 0.0
@@ -694,8 +695,9 @@ class FoamLab:
             f"speed **{frame.ratio:.2f}x** real time (could run {frame.capacity:.2f}x)  \n"
             f"effects: {effects or '-'}")
         p.cost.content = cost_text(frame, self._base_scene)
-        if frame.seq != getattr(self, "_gravity_seq", None) and now_s() - getattr(self, "_gravity_at", 0.0) > 1.0:
-            self._gravity_seq, self._gravity_at = frame.seq, now_s()
+        now = time.perf_counter()
+        if frame.seq != self._gravity_seq and now - self._gravity_at > 1.0:  # at most once a second
+            self._gravity_seq, self._gravity_at = frame.seq, now
             p.gravity_hint.content = gravity_text(self._base_scene, frame.state)
 
     # ----------------------------------------------------------------- scene and camera
@@ -771,10 +773,6 @@ def _with_param(scene: Scene, key: str, value) -> Scene:
         return scene.replace(foam=replace(foam, sources=[replace(s, rate=float(value))
                                                          for s in foam.sources]))
     return scene.replace(foam=replace(foam, **{key: value}))
-
-
-def now_s() -> float:
-    return time.perf_counter()
 
 
 def gravity_text(scene, state) -> str:
