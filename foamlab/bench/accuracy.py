@@ -23,12 +23,18 @@ mean contact number ``|NB_i|``, each reported as the value and its difference fr
 To isolate the integrator, the sweeps set ``max_move`` to 1 (its largest allowed value) and ``cfl`` to
 0 (fixed steps are exactly ``dt``); the named levels keep their own settings.
 
+Stiffness study (issue 15: a stiffer foam needs smaller steps): the ``slide`` and ``dry`` presets
+with their attraction ``k_a / k_r`` varied (the cohesion that lets a heap stand, foamlab/rheology.py)
+and ``slide`` as it was before it became a cohesive heap; for each variant a reference of its own and
+the three named levels: steps a frame over the first ``stiff_frames_s`` seconds, wall time a frame,
+and the error at the end of the study's time against that reference.
+
 Render study (§5): samples per pixel and image size against a many-sample reference at the largest
 size; a smaller image is compared after pixel replication to the reference size, so its error also
 holds what the lower resolution loses.
 
 Outputs (``--out DIR``, default ``docs/``), each written atomically: ``accuracy.csv`` (one row per
-run), ``accuracy.md`` (tables, measured convergence orders, the explanation), and, when matplotlib
+run), ``accuracy-stiffness.csv`` (the stiffness study's rows), ``accuracy.md`` (tables, measured convergence orders, the explanation), and, when matplotlib
 imports (``pip install foamlab[chart]``), ``img/accuracy.png`` and ``img/accuracy-render.png``
 (log-log error against wall time, one line per method, the Pareto front marked).
 """
@@ -65,6 +71,7 @@ FULL = dict(
     ref_tol=1e-8, check_tol=1e-7,
     render_sizes=((96, 72), (192, 144), (384, 288)), render_spp=(1, 2, 4, 8, 16, 32),
     render_ref_spp=256,
+    stiff_tol=1e-7, stiff_check_tol=1e-6, stiff_frames_s=2.0,
 )
 QUICK = dict(
     seconds=0.1, repeats=1,
@@ -75,6 +82,7 @@ QUICK = dict(
     ref_tol=1e-6, check_tol=1e-5,
     render_sizes=((96, 72), (192, 144)), render_spp=(1, 4, 16),
     render_ref_spp=64,
+    stiff_tol=1e-5, stiff_check_tol=1e-4, stiff_frames_s=0.4,
 )
 SOLVER_STEP = {"integrator": "heun", "dt": 0.0025}  # the integrator under the solver/skin sweeps
 
@@ -100,6 +108,35 @@ def study_scenes() -> dict[str, Scene]:
     return {"slide": Scene.load(os.path.join(REPO, "presets", "slide.json")),
             "jammed": jammed_scene(),
             "dry": Scene.load(os.path.join(REPO, "presets", "dry.json"))}
+
+
+# slide before issue 15 made it a cohesive heap (commit 2fc290a): weak attraction, full gravity
+SLIDE_BEFORE = {"k_a": 2.0, "gravity": [0.422618, 0.0, -0.906308], "plane_k_of": 0.1}
+LEVELS = ("draft", "balanced", "accurate")
+
+
+def stiffness_variants() -> list[tuple[str, str, Scene]]:
+    """``(family, label, scene)``: ``slide`` and ``dry`` with ``k_a / k_r`` varied around the
+    presets' (marked "preset"), and ``slide`` as it was before issue 15."""
+    out = []
+    for family, k_as in (("slide", (0.0, 4.0, 16.0, 32.0)), ("dry", (8.0, 16.0, 32.0, 64.0))):
+        base = Scene.load(os.path.join(REPO, "presets", f"{family}.json"))
+        for k_a in k_as:
+            d = base.to_dict()
+            preset = k_a == d["foam"]["k_a"]
+            d["foam"]["k_a"] = k_a
+            label = f"k_a/k_r {k_a / d['foam']['k_r']:g}" + (" (preset)" if preset else "")
+            out.append((family, label, Scene.from_dict(d)))
+        if family == "slide":
+            d = base.to_dict()
+            d["foam"]["k_a"] = SLIDE_BEFORE["k_a"]
+            d["foam"]["gravity"] = SLIDE_BEFORE["gravity"]
+            for o in d["objects"]:
+                if o["kind"] == "plane":
+                    o["k_of"] = SLIDE_BEFORE["plane_k_of"]
+            label = f"k_a/k_r {SLIDE_BEFORE['k_a'] / d['foam']['k_r']:g}, before issue 15"
+            out.append((family, label, Scene.from_dict(d)))
+    return out
 
 
 def settings(cfg) -> list[tuple[str, str, dict]]:
@@ -282,6 +319,42 @@ def sim_study(cfg, say, farm=None):
     return results, refs
 
 
+def stiffness_study(cfg, say, variants=None):
+    """For each variant of :func:`stiffness_variants`: the gravity number, a reference of its own
+    (``rk45`` at ``stiff_tol``, checked at ``stiff_check_tol``) over the study's time, and per
+    named level the steps a frame over ``stiff_frames_s`` s, the wall time a frame there (median of
+    ``repeats``), and the error at the study's time against the reference."""
+    T = cfg["seconds"]
+    rows = []
+    for family, label, scene in (variants if variants is not None else stiffness_variants()):
+        t0 = time.perf_counter()
+        warm_up(scene)
+        _, ref = run_once(scene, {**BASE, "integrator": "rk45", "tol": cfg["stiff_tol"]}, T)
+        _, chk = run_once(scene, {**BASE, "integrator": "rk45", "tol": cfg["stiff_check_tol"]}, T)
+        g = scene.gravity_number()
+        check = rms_error(chk.state, ref.state)
+        fps = scene.frame_rate
+        frames = cfg["stiff_frames_s"] * fps
+        for level in LEVELS:
+            _, sim = run_once(scene, level, T)
+            err = rms_error(sim.state, ref.state)
+            walls = []
+            for _ in range(cfg["repeats"]):
+                w, long = run_once(scene, level, cfg["stiff_frames_s"])
+                walls.append(w)
+            rows.append({"family": family, "variant": label, "k_a_over_k_r":
+                         scene.foam.k_a / scene.foam.k_r, "gravity_number": g.number,
+                         "level": level, "ref_steps": ref.stats["steps"], "check_err": check,
+                         "steps_per_frame": long.stats["steps"] / frames,
+                         "wall_per_frame_s": statistics.median(walls) / frames,
+                         "rms_err": err})
+        say(f"  stiffness {family} {label}: N_g {g.number:.3g}, reference "
+            f"{ref.stats['steps']} steps (check {check:.2g} r); steps a frame "
+            + ", ".join(f"{r['level']} {r['steps_per_frame']:.2f}" for r in rows[-3:])
+            + f" ({time.perf_counter() - t0:.0f} s)")
+    return rows
+
+
 def _upsample(img, shape):
     fy, fx = shape[0] // img.shape[0], shape[1] // img.shape[1]
     return np.repeat(np.repeat(img, fy, axis=0), fx, axis=1)
@@ -401,7 +474,61 @@ steps are as accurate or more accurate (the Pareto front).
 """
 
 
-def write_markdown(path, cfg, results, refs, render_rows, render_info, orders, wall_total, load):
+def _ng(n: float) -> str:
+    return "∞ (no cohesion)" if math.isinf(n) else ("0 (no gravity)" if n == 0 else _fmt(n))
+
+
+def stiffness_markdown(cfg, rows) -> str:
+    """The stiffness study's section of accuracy.md."""
+    if not rows:
+        return ""
+    intro = ("A cohesive foam (larger `k_a / k_r`, foamlab/rheology.py) holds a heap where a weak one "
+             "spreads, but its bubbles push and pull harder and the steps that keep each level's "
+             "error bound get shorter. Each variant below is a preset with only `k_a` changed "
+             "(the `slide` row \"before issue 15\" is the preset as it was: `k_a` 2, gravity 2.5 "
+             "times today's, slope `k_of` 0.1). **N_g** is the gravity number at the start "
+             "(docs/model.md; 4.3 is where a vertical face gives way); **steps a frame** counts "
+             f"accepted steps over the first {cfg['stiff_frames_s']:g} s at the preset's frame rate, "
+             f"**wall a frame** is the median over {cfg['repeats']} run(s) of that window; **rms err** "
+             f"is the error after {cfg['seconds']:g} s against the variant's own reference (`rk45` "
+             f"tol {cfg['stiff_tol']:g}, CG 1e-12; **check**: its difference from the same at tol "
+             f"{cfg['stiff_check_tol']:g}, in mean radii).\n")
+    parts = ["## Stiffness against steps\n", intro]
+    parts.append(_md_table(
+        ["scene", "variant", "N_g", "reference steps", "check (r)", "level", "steps a frame",
+         "wall a frame, s", "rms err"],
+        [[r["family"], r["variant"], _ng(r["gravity_number"]), r["ref_steps"], r["check_err"],
+          r["level"], r["steps_per_frame"], r["wall_per_frame_s"], r["rms_err"]] for r in rows]))
+    for family in dict.fromkeys(r["family"] for r in rows):
+        bal = [r for r in rows if r["family"] == family and r["level"] == "balanced"
+               and "before" not in r["variant"]]
+        if len(bal) >= 2:
+            lo = min(bal, key=lambda r: r["k_a_over_k_r"])
+            hi = max(bal, key=lambda r: r["k_a_over_k_r"])
+            parts.append(f"`{family}` at `balanced`: from `k_a / k_r` {lo['k_a_over_k_r']:g} to "
+                         f"{hi['k_a_over_k_r']:g} the steps a frame go from "
+                         f"{lo['steps_per_frame']:.2f} to {hi['steps_per_frame']:.2f} "
+                         f"({hi['steps_per_frame'] / lo['steps_per_frame']:.2f} x) and the wall "
+                         f"time a frame {hi['wall_per_frame_s'] / lo['wall_per_frame_s']:.2f} x; "
+                         f"the error {lo['rms_err']:.2g} -> {hi['rms_err']:.2g}.\n")
+    return "\n".join(parts)
+
+
+STIFF_FIELDS = ["family", "variant", "k_a_over_k_r", "gravity_number", "level", "ref_steps",
+                "check_err", "steps_per_frame", "wall_per_frame_s", "rms_err"]
+
+
+def write_stiffness_csv(path, rows):
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(STIFF_FIELDS)
+    for r in rows:
+        w.writerow([r[f] for f in STIFF_FIELDS])
+    _atomic_text(path, buf.getvalue())
+
+
+def write_markdown(path, cfg, results, refs, render_rows, render_info, orders, wall_total, load,
+                   stiff_rows=()):
     parts = ["# Accuracy against time\n",
              "Generated by `python -m foamlab bench accuracy" + (" --quick" if cfg is QUICK else "")
              + f"` in {wall_total:.0f} s (load average {load[0]:.2f} at start, {load[1]:.2f} at "
@@ -442,6 +569,7 @@ def write_markdown(path, cfg, results, refs, render_rows, render_info, orders, w
             [[r["method"], r["setting"], r["wall_s"], r["steps"], r["rejected"], r["rms_err"],
               r["residual"], r["overlap"], r["d_overlap"], r["contacts"], r["d_contacts"],
               "★" if r["pareto"] else ""] for r in rows]))
+    parts.append(stiffness_markdown(cfg, stiff_rows))
     if not render_rows:  # --no-render
         _atomic_text(path, "\n".join(parts))
         return
@@ -555,6 +683,8 @@ def _parse(argv):
     ap.add_argument("--out", default=os.path.join(REPO, "docs"),
                     help="folder for accuracy.csv, accuracy.md and img/ (default docs/)")
     ap.add_argument("--no-render", action="store_true", help="skip the render study")
+    ap.add_argument("--no-stiffness", action="store_true",
+                    help="skip the stiffness study (k_a / k_r against steps a frame)")
     where = ap.add_mutually_exclusive_group()
     where.add_argument("--workers", type=int, metavar="N",
                        help="run the simulation study's settings on a local Dask cluster of N worker "
@@ -608,6 +738,7 @@ def run(argv: list[str]) -> int:
             floor = 3 * refs[name]["check_err"]
             orders[(name, m)] = convergence_order(
                 [r for r in rows if r["method"] == m and r["rms_err"] > floor])
+    stiff_rows = [] if a.no_stiffness else stiffness_study(cfg, say)
     if a.no_render:
         render_rows, render_info = [], {"size": "-", "samples": 0, "wall_s": math.nan,
                                         "check_err": math.nan, "check_samples": 0, "n": 0}
@@ -636,10 +767,15 @@ def run(argv: list[str]) -> int:
         for r in render_rows:
             say(f"  {r['size']:8} {r['samples']:4} {_fmt(r['wall_s']):>9} {_fmt(r['rms_err']):>9}"
                 f"{' *' if r['pareto'] else ''}")
-    cfg_used = cfg
+    if stiff_rows:
+        say("\nstiffness: scene variant N_g level steps/frame wall/frame rms_err")
+        for r in stiff_rows:
+            say(f"  {r['family']:5} {r['variant']:30} {_fmt(r['gravity_number']):>6} {r['level']:8} "
+                f"{r['steps_per_frame']:6.2f} {_fmt(r['wall_per_frame_s']):>9} {_fmt(r['rms_err']):>9}")
+        write_stiffness_csv(os.path.join(a.out, "accuracy-stiffness.csv"), stiff_rows)
     write_csv(os.path.join(a.out, "accuracy.csv"), results, render_rows)
-    write_markdown(os.path.join(a.out, "accuracy.md"), cfg_used, results, refs, render_rows,
-                   render_info, orders, wall_total, (load0[0], load1[0]))
+    write_markdown(os.path.join(a.out, "accuracy.md"), cfg, results, refs, render_rows,
+                   render_info, orders, wall_total, (load0[0], load1[0]), stiff_rows)
     if write_charts(a.out, results, refs, render_rows):
         say(f"\nwrote {a.out}/accuracy.csv, accuracy.md, img/accuracy.png"
             + (", img/accuracy-render.png" if render_rows else ""))
