@@ -1,6 +1,7 @@
 """bench path: the cost and convergence study of path mode writes its table (and chart)."""
 
 import importlib.util
+import re
 
 import pytest
 
@@ -18,6 +19,9 @@ def test_quick_bench_path_writes_its_table(tmp_path, capsys):
     flip1, flip16 = (float(r.split("|")[2]) for r in rows)
     assert 0 < flip16 < flip1 < 1  # more samples, closer to the converged image
     assert "µs per sample per pixel" in md
+    # the floor: another 64-sample image against the 64-sample converged one, below the 1-spp error
+    m = re.search(r"The floor: another 64-sample image \(seed 2\) scores FLIP ([0-9.]+)", md)
+    assert m is not None and 0 < float(m.group(1)) < flip1
     if importlib.util.find_spec("matplotlib") is not None:
         assert (tmp_path / "img" / "path-convergence.png").stat().st_size > 1000
 

@@ -14,6 +14,8 @@ auto-framed one):
    window (``--window``, default 200x158, a sixteenth of the frame): each pixel's samples depend
    only on the seed and the pixel's index, so a window's pixels are exactly the full frame's, and
    the low-sample images are compared on the same window.
+   The floor: another image of as many samples with seed 2, against the converged one: no
+   image of this estimator can be expected to score below it.
 3. **The answer.** The least samples with FLIP <= ``--target`` (default 0.05) and what a full frame
    with them costs, ``a + b s``, against the issue's 10 s.
 
@@ -43,7 +45,7 @@ FULL = dict(preset="slide-3000", seconds=2.0, width=800, height=630, window=(200
 QUICK = dict(preset="slide", seconds=0.0, width=160, height=126, window=(48, 36), spp=(1, 4, 16),
              ref_samples=64, repeats=1, target=0.05)
 NOTE = ("The converged image is itself a Monte Carlo estimate: FLIP against it includes its own noise, "
-        "so the error of the last rows flattens towards that floor. Path mode's grain is the films' "
+        "so the error of the last rows flattens towards the floor above. Path mode's grain is the films' "
         "glints of the studio's boxes (each film reflects a few per cent, so a glint is found by few "
         "paths) and the paths that scatter many times inside the foam.\n")
 TARGET_S = 10.0  # the issue's budget for a converged-looking 800x630 frame on this machine
@@ -189,6 +191,11 @@ def _run(cfg, out, argv) -> int:
     gain = 2.0 ** stops
     ref_s = to_srgb(ref * gain, base.tonemap)
     print(f"  converged image: {cfg['ref_samples']} spp on a {ww}x{wh} window in {t_ref:.0f} s", flush=True)
+    # the floor: the same number of samples with another seed, against the converged image
+    floor_img = render_frame(prepare(*frame_for(cfg["ref_samples"], seed=2)), window=win)
+    floor, floor_p95, _ = flip_stats(ref_s, to_srgb(floor_img * gain, base.tonemap))
+    floor = float(floor)
+    print(f"  floor: another {cfg['ref_samples']}-spp image (seed 2) against it: FLIP {floor:.3f}", flush=True)
     t_dn = math.nan
     if can_denoise:  # the denoiser's cost on a full frame
         full_img = render_frame(prepare(*frame_for(1)))
@@ -260,6 +267,13 @@ def _run(cfg, out, argv) -> int:
             best = min(rows, key=lambda r: r["dn_flip"])
             verdict += (f" Denoised: the least FLIP is {best['dn_flip']:.3f} at {best['spp']} samples per pixel "
                         f"({best['dn_s']:.1f} s a full frame); not {cfg['target']:g} within the samples tried.")
+    verdict += (f" The floor: another {cfg['ref_samples']}-sample image (seed 2) scores FLIP {floor:.3f} "
+                f"(p95 {float(floor_p95):.3f}) against the converged one, the least any image of this "
+                "estimator can score against it; "
+                + (f"FLIP <= {cfg['target']:g} is below that floor, so no number of samples reaches it "
+                   "without an estimator of less variance (or a converged image of many more samples)."
+                   if floor > cfg["target"] else
+                   f"the target of {cfg['target']:g} lies above it, so samples can reach it."))
     lines.append(verdict + "\n")
     lines.append(NOTE)
     chart = _chart(os.path.join(out, "img", "path-convergence.png"), rows, cfg, a_path, b_path)
