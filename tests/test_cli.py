@@ -140,3 +140,14 @@ def test_every_command_checks_where_it_will_write_before_it_works(args):
     assert r.returncode == 2, r.stderr
     last = r.stderr.strip().splitlines()[-1]
     assert ("--out" in last or "--markdown" in last) and "no-such-folder" in last and "Traceback" not in r.stderr
+
+
+def test_generated_pages_show_repository_paths_not_this_machines():
+    import os
+
+    from foamlab.bench import REPO, shown_command
+
+    words = ["bench", "look", "--out", os.path.join(REPO, "docs"), "--ref-cache",
+             os.path.join(REPO, "out", "look-cache"), "--x", "/elsewhere/file", REPO + "-other/y"]
+    assert shown_command(words) == ("bench look --out docs --ref-cache " + os.path.join("out", "look-cache")
+                                    + " --x /elsewhere/file " + REPO + "-other/y")

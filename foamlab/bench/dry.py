@@ -38,6 +38,7 @@ import time
 import numpy as np
 
 from ..cliutil import Parser, check_writable_folder
+from . import shown_command
 
 PROG = "foamlab bench dry"
 REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
@@ -220,7 +221,7 @@ def run(argv: list[str]) -> int:
     rows = []
     for ratio in cfg["ratios"]:
         rows.extend(run_ratio(ratio, cfg, rng, lambda s: print(s, flush=True)))
-    info = {"cmd": "bench dry" + "".join(f" {x}" for x in argv), "machine": machine(),
+    info = {"cmd": shown_command(["bench", "dry", *argv]), "machine": machine(),
             "date": datetime.datetime.now().strftime("%Y-%m-%d %H:%M"), "wall": time.perf_counter() - t0}
     path = os.path.join(out, "dry.md")
     write_markdown(path, rows, info)

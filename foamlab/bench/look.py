@@ -43,7 +43,8 @@ import types
 
 import numpy as np
 
-from ..cliutil import Parser, UsageError, positive_ints, check_writable_folder
+from ..cliutil import Parser, UsageError, check_writable_folder, positive_ints
+from . import shown_command
 
 PROG = "foamlab bench look"
 REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
@@ -699,7 +700,7 @@ def _run(a, cfg, out, argv, reference) -> int:
 
     load0 = os.getloadavg()
     t_start = time.perf_counter()
-    cmd = "bench look" + "".join(f" {x}" for x in argv)
+    cmd = shown_command(["bench", "look", *argv])
     say(f"{PROG}: {cfg['width']}x{cfg['height']}, foamlab {cfg['samples']} spp, reference "
         f"{cfg['ref_samples']} spp, presets {', '.join(cfg['presets'])}; writing to {out}")
     os.makedirs(os.path.join(out, "img"), exist_ok=True)

@@ -54,6 +54,7 @@ import time
 import numpy as np
 
 from ..cliutil import Parser, check_writable_folder
+from . import shown_command
 
 PROG = "foamlab bench rheology"
 REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
@@ -661,7 +662,7 @@ def run(argv: list[str]) -> int:
     attr = cohesion(cfg, say)
     for r in jam:
         r.pop("sim", None)
-    info = {"cmd": "bench rheology" + "".join(f" {x}" for x in argv),
+    info = {"cmd": shown_command(["bench", "rheology", *argv]),
             "date": datetime.datetime.now().strftime("%Y-%m-%d %H:%M"),
             "wall": time.perf_counter() - t_start, "machine": machine(),
             "load": (load0[0], os.getloadavg()[0])}
