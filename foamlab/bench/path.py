@@ -257,9 +257,12 @@ def _run(cfg, out, argv) -> int:
             slope = math.log(last["flip"] / rows[-2]["flip"]) / math.log(last["spp"] / rows[-2]["spp"])
         need = last["spp"] * (cfg["target"] / last["flip"]) ** (1.0 / slope)
         verdict = (f"FLIP stays above {cfg['target']:g} up to {last['spp']} samples per pixel "
-                   f"({last['flip']:.3f}); at the rate of the last two points (FLIP ~ spp^{slope:.2f}) about "
-                   f"{need:.0f} would reach it, a full frame in about {a_path + b_path * need:.0f} s, "
-                   f"{against(a_path + b_path * need)}.")
+                   f"({last['flip']:.3f}, FLIP ~ spp^{slope:.2f} over the last two points)")
+        if floor > cfg["target"]:  # the floor below says why no extrapolation applies
+            verdict += f", {against(math.inf)}."
+        else:
+            verdict += (f"; at that rate about {need:.0f} would reach it, a full frame in about "
+                        f"{a_path + b_path * need:.0f} s, {against(a_path + b_path * need)}.")
     if can_denoise:
         if dn_hit is not None:
             verdict += (f" Denoised: FLIP <= {cfg['target']:g} from {dn_hit['spp']} samples per pixel, a full frame "
