@@ -778,9 +778,10 @@ def run(argv: list[str]) -> int:
                    render_info, orders, wall_total, (load0[0], load1[0]), stiff_rows)
     if write_charts(a.out, results, refs, render_rows):
         say(f"\nwrote {a.out}/accuracy.csv, accuracy.md, img/accuracy.png"
-            + (", img/accuracy-render.png" if render_rows else ""))
+            + (", img/accuracy-render.png" if render_rows else "")
+            + (", accuracy-stiffness.csv" if stiff_rows else ""))
     else:
-        say(f"\nwrote {a.out}/accuracy.csv and accuracy.md; NOTE: matplotlib is not installed, so "
+        say(f"\nwrote {a.out}/accuracy.csv{', accuracy-stiffness.csv' if stiff_rows else ''} and accuracy.md; NOTE: matplotlib is not installed, so "
             "no chart was drawn (pip install 'foamlab[chart]' or matplotlib, then run again)")
     say(f"total {wall_total:.0f} s; load average at the end {load1[0]:.2f}")
     return 0
