@@ -34,9 +34,10 @@ size; a smaller image is compared after pixel replication to the reference size,
 holds what the lower resolution loses.
 
 Outputs (``--out DIR``, default ``docs/``), each written atomically: ``accuracy.csv`` (one row per
-run), ``accuracy-stiffness.csv`` (the stiffness study's rows), ``accuracy.md`` (tables, measured convergence orders, the explanation), and, when matplotlib
-imports (``pip install foamlab[chart]``), ``img/accuracy.png`` and ``img/accuracy-render.png``
-(log-log error against wall time, one line per method, the Pareto front marked).
+run), ``accuracy-stiffness.csv`` (the stiffness study's rows), ``accuracy.md`` (tables, measured
+convergence orders, the explanation), and, when matplotlib imports (``pip install foamlab[chart]``),
+``img/accuracy.png`` and ``img/accuracy-render.png`` (log-log error against wall time, one line per
+method, the Pareto front marked).
 """
 
 from __future__ import annotations
@@ -54,8 +55,7 @@ import numpy as np
 
 from ..cliutil import Parser, UsageError, check_writable_folder
 from ..scene import Scene
-
-REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+from . import REPO
 
 # Sweeps leave the integrator alone: largest move cap, no CFL shortening, exact-ish velocities.
 BASE = {"level": "accurate", "solver": "cg", "solver_tol": 1e-12, "cg_max_iter": 100_000,
@@ -322,8 +322,9 @@ def sim_study(cfg, say, farm=None):
 def stiffness_study(cfg, say, variants=None):
     """For each variant of :func:`stiffness_variants`: the gravity number, a reference of its own
     (``rk45`` at ``stiff_tol``, checked at ``stiff_check_tol``) over the study's time, and per
-    named level the steps a frame over ``stiff_frames_s`` s, the wall time a frame there (median of
-    ``repeats``), and the error at the study's time against the reference."""
+    named level the steps a frame over ``stiff_frames_s`` s (at least the study's time), the wall
+    time a frame there (median of ``repeats``), and the error at the study's time against the
+    reference, taken on the way."""
     T = cfg["seconds"]
     rows = []
     for family, label, scene in (variants if variants is not None else stiffness_variants()):
@@ -336,12 +337,13 @@ def stiffness_study(cfg, say, variants=None):
         fps = scene.frame_rate
         frames = cfg["stiff_frames_s"] * fps
         for level in LEVELS:
-            _, sim = run_once(scene, level, T)
-            err = rms_error(sim.state, ref.state)
-            walls = []
-            for _ in range(cfg["repeats"]):
-                w, long = run_once(scene, level, cfg["stiff_frames_s"])
-                walls.append(w)
+            walls, err = [], math.nan
+            for _ in range(cfg["repeats"]):  # each run: the study's time (its error), then the rest
+                w0, long = run_once(scene, level, T)
+                err = rms_error(long.state, ref.state)
+                t1 = time.perf_counter()
+                long.advance(cfg["stiff_frames_s"] - T)
+                walls.append(w0 + time.perf_counter() - t1)
             rows.append({"family": family, "variant": label, "k_a_over_k_r":
                          scene.foam.k_a / scene.foam.k_r, "gravity_number": g.number,
                          "level": level, "ref_steps": ref.stats["steps"], "check_err": check,

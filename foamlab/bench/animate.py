@@ -32,10 +32,9 @@ import tempfile
 import time
 
 from ..cliutil import Parser, UsageError, check_writable_folder
-from . import shown_command
+from . import REPO, shown_command
 
 PROG = "foamlab bench animate"
-REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 FULL = dict(preset="slide-3000", seconds=4.0, fps=25.0, width=800, height=630, samples=1, overhead_frames=12)
 QUICK = dict(preset="slide", seconds=0.4, fps=25.0, width=200, height=158, samples=1, overhead_frames=4)
 

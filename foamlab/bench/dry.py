@@ -38,10 +38,9 @@ import time
 import numpy as np
 
 from ..cliutil import Parser, check_writable_folder
-from . import shown_command
+from . import REPO, shown_command
 
 PROG = "foamlab bench dry"
-REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 FULL = dict(ratios=(0.2, 0.4, 0.8, 1.6, 3.2, 6.4, 12.8), seconds=(1.0, 4.0), n=400)
 QUICK = dict(ratios=(0.2, 0.8, 3.2), seconds=(0.5,), n=120)
 

@@ -44,10 +44,9 @@ import types
 import numpy as np
 
 from ..cliutil import Parser, UsageError, check_writable_folder, positive_ints
-from . import shown_command
+from . import REPO, shown_command
 
 PROG = "foamlab bench look"
-REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 INSTALL = "pip install -e '.[reference]'"
 DEFAULT_CACHE = os.path.join(REPO, "out", "look-cache")  # /out/ is git-ignored
 

@@ -37,10 +37,9 @@ import time
 import numpy as np
 
 from ..cliutil import Parser, UsageError, check_writable_folder, positive_ints
-from . import shown_command
+from . import REPO, shown_command
 
 PROG = "foamlab bench path"
-REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 FULL = dict(preset="slide-3000", seconds=2.0, width=800, height=630, window=(200, 158),
             spp=(1, 2, 4, 8, 16, 32, 64, 128, 256), ref_samples=1024, repeats=3, target=0.05)
 QUICK = dict(preset="slide", seconds=0.0, width=160, height=126, window=(48, 36), spp=(1, 4, 16),
@@ -255,12 +254,12 @@ def _run(cfg, out, argv) -> int:
         slope = -0.5
         if len(rows) >= 2 and rows[-2]["flip"] > last["flip"] > 0:
             slope = math.log(last["flip"] / rows[-2]["flip"]) / math.log(last["spp"] / rows[-2]["spp"])
-        need = last["spp"] * (cfg["target"] / last["flip"]) ** (1.0 / slope)
         verdict = (f"FLIP stays above {cfg['target']:g} up to {last['spp']} samples per pixel "
                    f"({last['flip']:.3f}, FLIP ~ spp^{slope:.2f} over the last two points)")
         if floor > cfg["target"]:  # the floor below says why no extrapolation applies
             verdict += f", {against(math.inf)}."
         else:
+            need = last["spp"] * (cfg["target"] / last["flip"]) ** (1.0 / slope)
             verdict += (f"; at that rate about {need:.0f} would reach it, a full frame in about "
                         f"{a_path + b_path * need:.0f} s, {against(a_path + b_path * need)}.")
     if can_denoise:

@@ -54,10 +54,9 @@ import time
 import numpy as np
 
 from ..cliutil import Parser, check_writable_folder
-from . import shown_command
+from . import REPO, shown_command
 
 PROG = "foamlab bench rheology"
-REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 RADII = (1.0, 1.4)
 
 FULL = dict(n=512, seeds=(11, 12, 13), phis=(0.60, 0.62, 0.64, 0.65, 0.66, 0.68, 0.70, 0.75, 0.80, 0.90),

@@ -45,6 +45,7 @@ import numpy as np
 
 from ..cliutil import Parser, UsageError, check_writable_file
 from ..scene import Scene
+from . import REPO
 
 LEVELS = ("draft", "balanced", "accurate")
 FULL_SIZES = (1_000, 3_000, 10_000, 30_000, 100_000)
@@ -56,7 +57,6 @@ RADIUS_MEAN, RADIUS_STD = 1.0, 0.12
 # "matched": foamlab taking the reference's own step (explicit Euler, CG to 1e-6, dt 0.01)
 MATCHED = {"level": "draft", "integrator": "euler", "dt": DT, "solver": "cg", "solver_tol": 1e-6,
            "cg_max_iter": 10_000}
-REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 
 # ------------------------------------------------------------------------------------- scenes

@@ -25,8 +25,7 @@ import time
 
 from ..cliutil import Parser, UsageError
 from ..scene import Scene
-
-REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+from . import REPO
 
 
 def rss_mb() -> float:
