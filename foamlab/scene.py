@@ -215,6 +215,7 @@ class AccuracySettings(_Strict):
     skin: Optional[NonNegative] = None
     max_move: Optional[Annotated[float, Meta(gt=0, le=1)]] = None
     cfl: Optional[NonNegative] = None
+    subcycle: Optional[bool] = None
 
 
 Accuracy = Union[Literal["draft", "balanced", "accurate"], AccuracySettings]

@@ -18,6 +18,9 @@ Warm-started Jacobi sweeps (``"solver": "jacobi"``) are cheaper per solve but co
 a viscous foam (``k_v >> k_air``): ``bench accuracy`` measured 4 sweeps at 40x the error of CG to
 1e-3 for the same time, so no level uses them by default.
 
+With the fixed steps (draft, balanced) a lone bubble against an object takes substeps of its own
+(``subcycle``, foamlab/sim/subcycle.py), so that it does not set the whole foam's step.
+
 ``r`` is the mean bubble radius at the start (skin) or each bubble's own radius (max move, tol).
 A preset's ``accuracy`` can also be an object: ``{"level": "balanced", "dt": 0.002, ...}`` overrides
 single settings (see ``foamlab.scene.AccuracySettings``).
@@ -43,6 +46,7 @@ class Accuracy:
     skin: float       # as a fraction of the mean radius
     max_move: float   # as a fraction of each bubble's radius
     cfl: float
+    subcycle: bool = True  # fixed steps: lone bubbles against objects take substeps (sim/subcycle.py)
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -51,7 +55,7 @@ class Accuracy:
 LEVELS = {
     "draft": Accuracy("draft", "euler", 0.04, 1e-2, "cg", 1e-2, 4, 200, 0.5, 0.3, 0.9),
     "balanced": Accuracy("balanced", "heun", 0.02, 1e-3, "cg", 3e-3, 8, 500, 0.5, 0.25, 0.8),
-    "accurate": Accuracy("accurate", "rk23", 0.002, 1e-4, "cg", 1e-7, 20, 2000, 0.4, 0.05, 0.5),
+    "accurate": Accuracy("accurate", "rk23", 0.002, 1e-4, "cg", 1e-7, 20, 2000, 0.4, 0.05, 0.5, False),
 }
 
 

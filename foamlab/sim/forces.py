@@ -362,12 +362,15 @@ def shear_flow(pos, c_start, n_nb, c_index, box, shear_rate, y_mid, k_air, k_v, 
 
 
 @kernel
-def stiffest(lam, D, n_nb, k_v):
+def stiffest(lam, D, n_nb, k_v, n_obj, skip_lone):
     """``max_i lam_i / (D_i + k_v [|NB_i| > 0])``, the stiffness over the drag each bubble feels
     (air, friction, and viscosity when it has neighbours): the stable explicit step is ``2 /``
-    this."""
+    this. With ``skip_lone``, over the bubbles that have neighbours or touch no surface only (the
+    others take substeps of their own: foamlab/sim/subcycle.py)."""
     m = 0.0
     for i in nb.prange(len(lam)):
+        if skip_lone and n_nb[i] == 0 and n_obj[i] > 0:
+            continue
         drag = D[i] + (k_v if n_nb[i] > 0 else 0.0)
         m = max(m, lam[i] / drag)
     return m

@@ -123,8 +123,9 @@ def step_velocity(y_new, y, h):
     return v
 
 
-def rk_step(f, t, y, h, k1, tab: Tableau):
-    """One step of tableau ``tab``: (y_new, error estimate or None, last stage or None)."""
+def rk_step(f, t, y, h, k1, tab: Tableau, rows=None):
+    """One step of tableau ``tab``: (y_new, error estimate or None, last stage or None). ``rows``:
+    bubbles whose velocity in every stage is the one ``k1`` gives them (subcycled ones)."""
     s = len(tab.c)
     if s == 1:  # explicit Euler: the one stage as a view, nothing to store
         y_new = np.empty_like(y)
@@ -138,6 +139,8 @@ def rk_step(f, t, y, h, k1, tab: Tableau):
         coef[:st] = tab.a[st]
         _combine(ys, y, h * coef, ks, st)
         ks[st] = f(t + tab.c[st] * h, ys)
+        if rows is not None:
+            ks[st][rows] = k1[rows]
     y_new = np.empty_like(y)
     _combine(y_new, y, h * np.asarray(tab.b, float), ks, s)
     err = None
@@ -176,19 +179,26 @@ def advance(system, duration: float, ctl: StepControl, stats: dict):
 
     ``system`` provides ``t``, ``y`` (positions), ``radii``, ``rhs(t, y) -> v``, ``stable_dt``
     (from the last ``rhs``), ``accept(t, y, h, v)`` (commits a step, runs events) and ``version``
-    (changes when events or parameters change the unknowns; a cached stage is then dropped)."""
+    (changes when events or parameters change the unknowns; a cached stage is then dropped).
+    Optionally, for fixed steps, ``lone_rates()`` (right after a first stage: ``(rows, mu)`` of
+    bubbles that may step on their own, or None) and ``subcycle(t, y, h, rows, k)`` (their mean
+    velocities over the step into ``k[rows]``): a bubble of those whose ``mu h`` exceeds the
+    stable ``2 cfl`` is subcycled, and ``stable_dt`` leaves them out (foamlab/sim/subcycle.py)."""
     tab = TABLEAUS[ctl.integrator]
     adaptive = ctl.integrator in ADAPTIVE
     t_end = system.t + duration
     eps = 1e-12 * max(1.0, abs(t_end))
     h_next = getattr(system, "h_next", None) or ctl.dt
     k1, k1_version, vr = None, None, None
+    lone_rates = getattr(system, "lone_rates", None) if not adaptive and ctl.cfl > 0 else None
+    lone = None
     rejects = 0
     while t_end - system.t > eps:
         t, y, r = system.t, system.y, system.radii
         if k1 is None or k1_version != system.version:
             k1 = system.rhs(t, y)
             k1_version = system.version
+            lone = lone_rates() if lone_rates is not None else None
             vr = _ratio(k1, r)  # max |v_i| / r_i
             if vr == np.inf:
                 raise SimulationError(
@@ -206,13 +216,24 @@ def advance(system, duration: float, ctl: StepControl, stats: dict):
             h = remaining / math.ceil(remaining / h_fix - 1e-9) if h_fix < remaining else remaining
             if rejects:
                 h = min(h, h_next)
-        if h * vr > ctl.max_move:
-            h = 0.9 * ctl.max_move / vr  # 0.9: later stages may move a little further
+        kh, vh, rows = k1, vr, None
+        for _cap in range(4):
+            if lone is not None:  # lone bubbles the step is too long for take substeps
+                rows = lone[0][lone[1] * h > 2.0 * ctl.cfl]
+                if len(rows):
+                    kh = k1.copy()
+                    system.subcycle(t, y, h, rows, kh)
+                    vh = _ratio(kh, r)
+                else:
+                    kh, vh, rows = k1, vr, None
+            if h * vh <= ctl.max_move:
+                break
+            h = 0.9 * ctl.max_move / vh  # 0.9: later stages may move a little further
             stats["capped_steps"] += 1
-        y_new, err, k_last = rk_step(system.rhs, t, y, h, k1, tab)
+        y_new, err, k_last = rk_step(system.rhs, t, y, h, kh, tab, rows)
         reason = None
         # one stage: the move is h |k1| (k1 was checked finite); else measure it
-        moved = h * vr if len(tab.c) == 1 else _moved(y_new, y, r)
+        moved = h * vh if len(tab.c) == 1 else _moved(y_new, y, r)
         if moved == np.inf or (err is not None and _ratio(err, r) == np.inf):
             reason, shrink = "non-finite", 0.25
         else:

@@ -21,7 +21,7 @@ from ..errors import PresetError
 from ..scene import Scene
 from ..state import FoamState
 from . import accuracy as _accuracy
-from . import events, forces, velocity
+from . import events, forces, subcycle as _subcycle, velocity
 from ._jit import runs
 from .allocator import keep_freed_memory
 from .integrators import StepControl, advance, step_velocity
@@ -73,7 +73,7 @@ class Simulator:
                       "phase_seconds": {p: 0.0 for p in PHASES}, "solver_iterations": 0,
                       "residual": 0.0, "stable_dt": math.inf, "ruptured": 0, "born": 0,
                       "kept_inside": 0, "solver_iterations_total": 0, "rejected_by": {},
-                      "reorders": 0, "evaluations": 0}
+                      "reorders": 0, "evaluations": 0, "subcycled": 0, "substeps": 0}
         mean_r = float(self._rad.mean()) if len(self._rad) else _source_mean_radius(scene)
         self._length = mean_r
         self._configure(scene)
@@ -215,6 +215,11 @@ class Simulator:
             if self._box.shear_rate != 0.0:
                 eff.append("shear")
         self._effects = tuple(eff)
+        # lone bubbles against objects step on their own (foamlab/sim/subcycle.py): fixed steps
+        # only (an adaptive pair's error control already sizes its steps), not under shear (whose
+        # flow term is not in the lone bubble's velocity)
+        self.subcycling = bool(acc.subcycle and acc.integrator not in ("rk23", "rk45") and acc.cfl > 0
+                               and self._surf.count and "shear" not in eff)
         self.stats["effects"] = list(eff)
         self.stats["accuracy"] = acc.level
         self.version += 1
@@ -259,10 +264,34 @@ class Simulator:
         v = self._solve_velocities(F, D, contacts)
         self._last_eval = (F, D, contacts[0], n_obj)
         k_v = self._scene.foam.k_v if "viscosity" in self._effects else 0.0
-        lmax = forces.stiffest(lam, D, contacts[0], k_v) if n else 0.0
+        lmax = forces.stiffest(lam, D, contacts[0], k_v, n_obj, self.subcycling) if n else 0.0
         self.stable_dt = 2.0 / lmax if lmax > 0 else math.inf
         self.stats["stable_dt"] = self.stable_dt
         return v
+
+    def lone_rates(self):
+        """The bubbles that step on their own when the step is too long for them, from the last
+        :meth:`rhs` (the integrator asks right after a step's first stage): ``(rows, mu)``, or
+        None when subcycling is off (foamlab/sim/subcycle.py)."""
+        if not self.subcycling or not len(self._rad):
+            return None
+        _F, D, n_nb, n_obj = self._last_eval
+        s = self._surf
+        return _subcycle.lone_rates(self._pos, self._rad, self._buffers["lam"], D, n_nb, n_obj, s.kind,
+                                    s.at(self.t), self.accuracy.max_move)
+
+    def subcycle(self, t: float, y: np.ndarray, h: float, rows: np.ndarray, k: np.ndarray) -> int:
+        """Write into ``k[rows]`` the mean velocities over ``(t, t + h)`` of the lone bubbles
+        ``rows`` from positions ``y``, each advanced by substeps of its own; returns the number of
+        substeps."""
+        s = self._surf
+        g = self._gravity if "gravity" in self._effects else np.zeros(3)
+        acc = self.accuracy
+        n = _subcycle.subcycle(rows, y, self._rad, h, s.kind, s.at(t), s.coef, s.velocity, g,
+                               self._scene.foam.k_air, acc.cfl, acc.max_move, k)
+        self.stats["subcycled"] += len(rows)
+        self.stats["substeps"] += int(n)
+        return int(n)
 
     def _buffer(self, name: str, shape: tuple, dtype=np.float64) -> np.ndarray:
         """A work array kept between evaluations (contents undefined), reallocated when the number
