@@ -201,10 +201,11 @@ def reduce_chunks(F, lam, n_nb, gravity, Fb, lb, cb):
 
 
 @kernel
-def object_forces(pos, rad, n_nb, kind, geom, coef, svel, F, D, n_obj, lam):
+def object_forces(pos, rad, n_nb, kind, geom, coef, svel, F, D, n_obj, lam, lam_obj):
     """Adds the object repulsion and attraction of every touching surface (s < r), and the
     friction terms of §4.2 over the touching surfaces: ``g_i = mean k_of w`` (the surfaces'
-    velocities ``w``) into ``F`` and ``kof_i = mean k_of`` into the drag ``D``."""
+    velocities ``w``) into ``F`` and ``kof_i = mean k_of`` into the drag ``D``. ``lam_obj[i]``:
+    the surfaces' share of the stiffness ``lam[i]`` (for :func:`rigid_stiffest`)."""
     for i in nb.prange(len(rad)):
         x, y, z, r = pos[i, 0], pos[i, 1], pos[i, 2], rad[i]
         touching = 0
@@ -213,6 +214,7 @@ def object_forces(pos, rad, n_nb, kind, geom, coef, svel, F, D, n_obj, lam):
             if s < r:
                 touching += 1
         n_obj[i] = touching
+        lam_obj[i] = 0.0
         if touching == 0:
             continue
         contacts = n_nb[i] + touching
@@ -239,6 +241,7 @@ def object_forces(pos, rad, n_nb, kind, geom, coef, svel, F, D, n_obj, lam):
         F[i, 2] += fz + gz / touching
         D[i] += ko / touching
         lam[i] += l
+        lam_obj[i] = l
 
 
 @kernel
@@ -359,6 +362,46 @@ def shear_flow(pos, c_start, n_nb, c_index, box, shear_rate, y_mid, k_air, k_v, 
                 ky_sum += ky
             fx += k_v * shear_rate * box[1] * ky_sum / n_nb[i]
         F[i, 0] += fx
+
+
+@nb.njit(cache=True)
+def _root(parent, i):
+    while parent[i] != i:
+        parent[i] = parent[parent[i]]
+        i = parent[i]
+    return i
+
+
+@nb.njit(cache=True)
+def rigid_stiffest(c_start, n_nb, c_index, lam_obj, D):
+    """``max_c sum_{i in c} lam^o_i / sum_{i in c} D_i`` over the clusters ``c`` of more than one
+    bubble (connected components of the contact graph) that touch a surface. :func:`stiffest`
+    divides a bubble's stiffness by its drag plus ``k_v``, which holds for motion relative to its
+    neighbours; a cluster moving against a surface as one body is not damped by viscosity at
+    all, only by the air and the surfaces' friction (``D_i``), while the surfaces push it with
+    their stiffness ``lam^o_i`` (the share of ``lam_i`` that :func:`object_forces` adds). This is
+    the rigid mode's rate (an upper bound of it: the normals are taken as aligned). Serial
+    union-find, one pass over the contacts."""
+    n = len(D)
+    parent = np.arange(n)
+    for i in range(n):
+        for k in range(c_start[i], c_start[i] + n_nb[i]):
+            a, b = _root(parent, i), _root(parent, c_index[k])
+            if a != b:
+                parent[max(a, b)] = min(a, b)
+    num = np.zeros(n)
+    den = np.zeros(n)
+    size = np.zeros(n, np.int64)
+    for i in range(n):
+        r = _root(parent, i)
+        num[r] += lam_obj[i]
+        den[r] += D[i]
+        size[r] += 1
+    m = 0.0
+    for r in range(n):
+        if size[r] > 1 and num[r] > 0.0:
+            m = max(m, num[r] / den[r])
+    return m
 
 
 @kernel

@@ -180,8 +180,8 @@ def advance(system, duration: float, ctl: StepControl, stats: dict):
     ``system`` provides ``t``, ``y`` (positions), ``radii``, ``rhs(t, y) -> v``, ``stable_dt``
     (from the last ``rhs``), ``accept(t, y, h, v)`` (commits a step, runs events) and ``version``
     (changes when events or parameters change the unknowns; a cached stage is then dropped).
-    Optionally, for fixed steps, ``lone_rates()`` (right after a first stage: ``(rows, mu)`` of
-    bubbles that may step on their own, or None) and ``subcycle(t, y, h, rows, k)`` (their mean
+    Optionally, for fixed steps, ``step_limits()`` (right after a first stage; it may tighten
+    ``stable_dt`` and returns ``(rows, mu)`` of bubbles that may step on their own, or None) and ``subcycle(t, y, h, rows, k)`` (their mean
     velocities over the step into ``k[rows]``): a bubble of those whose ``mu h`` exceeds the
     stable ``2 cfl`` is subcycled, and ``stable_dt`` leaves them out (foamlab/sim/subcycle.py)."""
     tab = TABLEAUS[ctl.integrator]
@@ -190,7 +190,7 @@ def advance(system, duration: float, ctl: StepControl, stats: dict):
     eps = 1e-12 * max(1.0, abs(t_end))
     h_next = getattr(system, "h_next", None) or ctl.dt
     k1, k1_version, vr = None, None, None
-    lone_rates = getattr(system, "lone_rates", None) if not adaptive and ctl.cfl > 0 else None
+    step_limits = getattr(system, "step_limits", None) if not adaptive and ctl.cfl > 0 else None
     lone = None
     rejects = 0
     while t_end - system.t > eps:
@@ -198,7 +198,7 @@ def advance(system, duration: float, ctl: StepControl, stats: dict):
         if k1 is None or k1_version != system.version:
             k1 = system.rhs(t, y)
             k1_version = system.version
-            lone = lone_rates() if lone_rates is not None else None
+            lone = step_limits() if step_limits is not None else None
             vr = _ratio(k1, r)  # max |v_i| / r_i
             if vr == np.inf:
                 raise SimulationError(

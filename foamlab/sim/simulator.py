@@ -263,19 +263,31 @@ class Simulator:
         n_obj = self._object_forces(t, y, contacts[0], F, D, lam)
         v = self._solve_velocities(F, D, contacts)
         self._last_eval = (F, D, contacts[0], n_obj)
+        self._last_contacts = contacts
         k_v = self._scene.foam.k_v if "viscosity" in self._effects else 0.0
         lmax = forces.stiffest(lam, D, contacts[0], k_v, n_obj, self.subcycling) if n else 0.0
         self.stable_dt = 2.0 / lmax if lmax > 0 else math.inf
         self.stats["stable_dt"] = self.stable_dt
         return v
 
-    def lone_rates(self):
-        """The bubbles that step on their own when the step is too long for them, from the last
-        :meth:`rhs` (the integrator asks right after a step's first stage): ``(rows, mu)``, or
-        None when subcycling is off (foamlab/sim/subcycle.py)."""
-        if not self.subcycling or not len(self._rad):
+    def step_limits(self):
+        """Called by fixed-step integrators right after a step's first stage (the last
+        :meth:`rhs` is at the step's start). Tightens ``stable_dt`` by the rigid modes of clusters
+        against surfaces (forces.rigid_stiffest; with viscosity only: without it
+        ``stable_dt`` already divides every stiffness by the bare drag) and returns the bubbles
+        that step on their own when the step is too long for them, ``(rows, mu)``, or None when
+        subcycling is off (foamlab/sim/subcycle.py)."""
+        if not self._surf.count or not len(self._rad):
             return None
         _F, D, n_nb, n_obj = self._last_eval
+        if "viscosity" in self._effects:
+            _n, c_start, c_index = self._last_contacts
+            m = forces.rigid_stiffest(c_start, n_nb, c_index, self._buffers["lam_obj"], D)
+            if m > 0.0 and 2.0 / m < self.stable_dt:
+                self.stable_dt = 2.0 / m
+                self.stats["stable_dt"] = self.stable_dt
+        if not self.subcycling:
+            return None
         s = self._surf
         return _subcycle.lone_rates(self._pos, self._rad, self._buffers["lam"], D, n_nb, n_obj, s.kind,
                                     s.at(self.t), self.accuracy.max_move)
@@ -364,7 +376,7 @@ class Simulator:
         s = self._surf
         n_obj = np.empty(n, np.int32)
         forces.object_forces(y, self._rad, n_nb, s.kind, s.at(t), s.coef, s.velocity,
-                             F, D, n_obj, lam)
+                             F, D, n_obj, lam, self._buffer("lam_obj", (n,)))
         self._phase("objects", t0)
         return n_obj
 

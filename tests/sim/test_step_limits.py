@@ -1,5 +1,7 @@
-"""Subcycling (foamlab/sim/subcycle.py): a lone bubble against a stiff surface takes substeps of its
-own, so it no longer sets the step of the whole foam, and it moves as a fine solution says."""
+"""The step limits of the fixed-step levels against surfaces: subcycling (foamlab/sim/subcycle.py),
+where a lone bubble against a stiff surface takes substeps of its own, so it no longer sets the step
+of the whole foam, and moves as a fine solution says; and the rigid modes of clusters
+(forces.rigid_stiffest), which viscosity does not damp."""
 
 import numpy as np
 import pytest
@@ -104,3 +106,26 @@ def test_adaptive_levels_do_not_subcycle():
 def test_subcycle_setting_is_validated():
     with pytest.raises(PresetError, match="accuracy.subcycle"):
         scene(accuracy={"level": "balanced", "subcycle": "yes"})
+
+
+@pytest.mark.parametrize("level", ["draft", "balanced"])
+@pytest.mark.parametrize("k_r_plane", [10.0, 40.0])
+def test_pair_on_a_stiff_plane_rests_where_the_balance_says(level, k_r_plane):
+    """Two touching bubbles on a stiff, nearly frictionless plane: their motion against it as one
+    body is damped by the air and the friction alone (k_v acts only between them), so the stable
+    step is 2 / (sum lam^o / sum D). With the per-bubble estimate (lam / (D + k_v)) the pair stayed
+    0.01 r clear of the plane (k_r 10) or bounced by 0.2 r (k_r 40). Each bubble's balance, with
+    c^o_nb = 1 / (|NB| + |NO|) = 1/2: k_r (1 - s/r) - k_a (2s - r) / (2r) = g."""
+    k_a, g, r = 0.5, 0.2, 1.0
+    sc = scene({"k_r": 1.0, "k_a": k_a, "k_v": 2.0, "k_air": 0.05, "gravity": [0, 0, -g]},
+               [{**PLANE, "k_of": 0.02, "k_r": k_r_plane}], accuracy=level)
+    sim = Simulator(sc, state=FoamState(np.array([[0.0, 0.0, 0.98], [1.8, 0.0, 0.98]]), np.ones(2)))
+    sim.advance(2.0)
+    expect = r * (k_r_plane + k_a / 2 - g) / (k_r_plane + k_a)
+    for _ in range(4):  # at rest, every step
+        sim.advance(0.01)
+        np.testing.assert_allclose(sim.state.positions[:, 2], expect, rtol=1e-6)
+    sim.rhs(sim.t, sim.y)  # a step's first stage, then the limits the integrator asks for
+    sim.step_limits()
+    lam_o = k_r_plane / r + 2 * k_a / (r * 2)
+    assert sim.stable_dt == pytest.approx(2.0 / (2 * lam_o / (2 * 0.07)), rel=1e-9)
