@@ -281,8 +281,14 @@ class Simulator:
             return None
         _F, D, n_nb, n_obj = self._last_eval
         if "viscosity" in self._effects:
-            _n, c_start, c_index = self._last_contacts
-            m = forces.rigid_stiffest(c_start, n_nb, c_index, self._buffers["lam_obj"], D)
+            lam_obj = self._buffers["lam_obj"]
+            # a cluster's rate is at most its stiffest touching member's lam^o_i / D_i: the pass
+            # over the contacts is needed only where that could shorten the step
+            bound = float(np.max(lam_obj / D))
+            m = 0.0
+            if bound > 0.0 and 2.0 / bound < self.stable_dt:
+                _n, c_start, c_index = self._last_contacts
+                m = forces.rigid_stiffest(c_start, n_nb, c_index, lam_obj, D)
             if m > 0.0 and 2.0 / m < self.stable_dt:
                 self.stable_dt = 2.0 / m
                 self.stats["stable_dt"] = self.stable_dt
