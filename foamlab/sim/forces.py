@@ -200,48 +200,62 @@ def reduce_chunks(F, lam, n_nb, gravity, Fb, lb, cb):
         n_nb[i] = m
 
 
+@nb.njit(cache=True, inline="always")
+def surface_terms(x, y, z, r, n_nb, tau, kind, geom, coef, svel):
+    """The §4.2 terms of the surfaces a bubble of radius r at p touches (s < r), with ``n_nb``
+    bubble neighbours, ``tau`` after the geometry ``geom`` (each surface moved by its velocity
+    times ``tau``): ``(|NO|, F_x, F_y, F_z, sum k_of, sum k_of w_x, sum k_of w_y, sum k_of w_z,
+    lam^o)``, F the repulsion and attraction summed, ``lam^o`` their stiffness."""
+    touching = 0
+    for k in range(len(kind)):
+        s, _nx, _ny, _nz = surface_distance(kind, geom, k, x - svel[k, 0] * tau, y - svel[k, 1] * tau,
+                                            z - svel[k, 2] * tau)
+        if s < r:
+            touching += 1
+    fx, fy, fz = 0.0, 0.0, 0.0
+    ko, gx, gy, gz, l = 0.0, 0.0, 0.0, 0.0, 0.0
+    if touching == 0:
+        return 0, fx, fy, fz, ko, gx, gy, gz, l
+    contacts = n_nb + touching
+    for k in range(len(kind)):
+        s, nx, ny, nz = surface_distance(kind, geom, k, x - svel[k, 0] * tau, y - svel[k, 1] * tau,
+                                         z - svel[k, 2] * tau)
+        if s >= r:
+            continue
+        f = object_repulsion(coef[k, 0], s, r)
+        if coef[k, 1] != 0.0:
+            f -= object_attraction(coef[k, 1], contacts, s, r)
+            l += 2.0 * coef[k, 1] / (r * contacts)
+        fx += f * nx
+        fy += f * ny
+        fz += f * nz
+        l += coef[k, 0] / r
+        ko += coef[k, 2]
+        gx += coef[k, 2] * svel[k, 0]
+        gy += coef[k, 2] * svel[k, 1]
+        gz += coef[k, 2] * svel[k, 2]
+    return touching, fx, fy, fz, ko, gx, gy, gz, l
+
+
 @kernel
 def object_forces(pos, rad, n_nb, kind, geom, coef, svel, F, D, n_obj, lam, lam_obj):
     """Adds the object repulsion and attraction of every touching surface (s < r), and the
     friction terms of §4.2 over the touching surfaces: ``g_i = mean k_of w`` (the surfaces'
-    velocities ``w``) into ``F`` and ``kof_i = mean k_of`` into the drag ``D``. ``lam_obj[i]``:
-    the surfaces' share of the stiffness ``lam[i]`` (for :func:`rigid_stiffest`)."""
+    velocities ``w``) into ``F`` and ``kof_i = mean k_of`` into the drag ``D``
+    (:func:`surface_terms`). ``lam_obj[i]``: the surfaces' share of the stiffness ``lam[i]`` (for
+    :func:`rigid_stiffest`)."""
     for i in nb.prange(len(rad)):
-        x, y, z, r = pos[i, 0], pos[i, 1], pos[i, 2], rad[i]
-        touching = 0
-        for k in range(len(kind)):
-            s, nx, ny, nz = surface_distance(kind, geom, k, x, y, z)
-            if s < r:
-                touching += 1
+        touching, fx, fy, fz, ko, gx, gy, gz, l = surface_terms(pos[i, 0], pos[i, 1], pos[i, 2], rad[i],
+                                                                n_nb[i], 0.0, kind, geom, coef, svel)
         n_obj[i] = touching
-        lam_obj[i] = 0.0
+        lam_obj[i] = l
         if touching == 0:
             continue
-        contacts = n_nb[i] + touching
-        fx, fy, fz = 0.0, 0.0, 0.0
-        ko, gx, gy, gz, l = 0.0, 0.0, 0.0, 0.0, 0.0
-        for k in range(len(kind)):
-            s, nx, ny, nz = surface_distance(kind, geom, k, x, y, z)
-            if s >= r:
-                continue
-            f = object_repulsion(coef[k, 0], s, r)
-            if coef[k, 1] != 0.0:
-                f -= object_attraction(coef[k, 1], contacts, s, r)
-                l += 2.0 * coef[k, 1] / (r * contacts)
-            fx += f * nx
-            fy += f * ny
-            fz += f * nz
-            l += coef[k, 0] / r
-            ko += coef[k, 2]
-            gx += coef[k, 2] * svel[k, 0]
-            gy += coef[k, 2] * svel[k, 1]
-            gz += coef[k, 2] * svel[k, 2]
         F[i, 0] += fx + gx / touching
         F[i, 1] += fy + gy / touching
         F[i, 2] += fz + gz / touching
         D[i] += ko / touching
         lam[i] += l
-        lam_obj[i] = l
 
 
 @kernel

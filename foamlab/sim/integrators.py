@@ -181,9 +181,10 @@ def advance(system, duration: float, ctl: StepControl, stats: dict):
     (from the last ``rhs``), ``accept(t, y, h, v)`` (commits a step, runs events) and ``version``
     (changes when events or parameters change the unknowns; a cached stage is then dropped).
     Optionally, for fixed steps, ``step_limits()`` (right after a first stage; it may tighten
-    ``stable_dt`` and returns ``(rows, mu)`` of bubbles that may step on their own, or None) and ``subcycle(t, y, h, rows, k)`` (their mean
-    velocities over the step into ``k[rows]``): a bubble of those whose ``mu h`` exceeds the
-    stable ``2 cfl`` is subcycled, and ``stable_dt`` leaves them out (foamlab/sim/subcycle.py)."""
+    ``stable_dt`` and returns ``(rows, mu)`` of bubbles that may step on their own, or None) and
+    ``subcycle(t, y, h, rows, k)`` (their mean velocities over the step into ``k[rows]``): a bubble
+    of those whose ``mu h`` exceeds the stable ``2 cfl`` is subcycled, and ``stable_dt`` leaves
+    them out (foamlab/sim/subcycle.py)."""
     tab = TABLEAUS[ctl.integrator]
     adaptive = ctl.integrator in ADAPTIVE
     t_end = system.t + duration

@@ -33,7 +33,7 @@ import numpy as np
 
 from ..geometry.surfaces import surface_distance
 from ._jit import kernel
-from .forces import object_attraction, object_repulsion
+from .forces import surface_terms
 
 MAX_SUBSTEPS = 100_000  # per bubble and step: a guard, far above what a stable substep needs
 
@@ -41,39 +41,14 @@ MAX_SUBSTEPS = 100_000  # per bubble and step: a guard, far above what a stable 
 @nb.njit(cache=True)
 def lone_velocity(x, y, z, r, tau, kind, geom, coef, svel, gx, gy, gz, k_air):
     """``(v_x, v_y, v_z, mu)`` of a bubble with no bubble neighbours at ``p`` and time ``tau`` after
-    the geometry ``geom`` (surfaces moving with ``svel``): the module docstring's ``v_i`` and its
-    stiffness over its drag (``lam_i / D_i`` as foamlab/sim/forces.py accumulates it)."""
-    touching = 0
-    for k in range(len(kind)):
-        s, _nx, _ny, _nz = surface_distance(kind, geom, k, x - svel[k, 0] * tau, y - svel[k, 1] * tau,
-                                            z - svel[k, 2] * tau)
-        if s < r:
-            touching += 1
+    the geometry ``geom`` (surfaces moving with ``svel``): the module docstring's ``v_i`` (the
+    terms of foamlab/sim/forces.py ``surface_terms``) and its stiffness over its drag."""
+    touching, fx, fy, fz, ko, wx, wy, wz, lam = surface_terms(x, y, z, r, 0, tau, kind, geom, coef, svel)
     if touching == 0:
         return gx / k_air, gy / k_air, gz / k_air, 0.0
-    fx, fy, fz = gx, gy, gz
-    ko, wx, wy, wz, lam = 0.0, 0.0, 0.0, 0.0, 0.0
-    for k in range(len(kind)):
-        s, nx, ny, nz = surface_distance(kind, geom, k, x - svel[k, 0] * tau, y - svel[k, 1] * tau,
-                                         z - svel[k, 2] * tau)
-        if s >= r:
-            continue
-        f = object_repulsion(coef[k, 0], s, r)
-        if coef[k, 1] != 0.0:
-            f -= object_attraction(coef[k, 1], touching, s, r)
-            lam += 2.0 * coef[k, 1] / (r * touching)
-        fx += f * nx
-        fy += f * ny
-        fz += f * nz
-        lam += coef[k, 0] / r
-        ko += coef[k, 2]
-        wx += coef[k, 2] * svel[k, 0]
-        wy += coef[k, 2] * svel[k, 1]
-        wz += coef[k, 2] * svel[k, 2]
-    drag = k_air + ko / touching
-    inv = 1.0 / drag
-    return ((fx + wx / touching) * inv, (fy + wy / touching) * inv, (fz + wz / touching) * inv,
-            lam * inv)
+    inv = 1.0 / (k_air + ko / touching)
+    return ((gx + fx + wx / touching) * inv, (gy + fy + wy / touching) * inv,
+            (gz + fz + wz / touching) * inv, lam * inv)
 
 
 @kernel
