@@ -24,7 +24,7 @@ from . import accuracy as _accuracy
 from . import events, forces, subcycle as _subcycle, velocity
 from ._jit import runs
 from .allocator import keep_freed_memory
-from .integrators import StepControl, advance, step_velocity
+from .integrators import ADAPTIVE, StepControl, advance, step_velocity
 from .neighbours import NeighbourList, spatial_order
 from ..geometry.periodic import NOT_PERIODIC, PeriodicBox
 from ..geometry.surfaces import compile_surfaces
@@ -218,7 +218,7 @@ class Simulator:
         # lone bubbles against objects step on their own (foamlab/sim/subcycle.py): fixed steps
         # only (an adaptive pair's error control already sizes its steps), not under shear (whose
         # flow term is not in the lone bubble's velocity)
-        self.subcycling = bool(acc.subcycle and acc.integrator not in ("rk23", "rk45") and acc.cfl > 0
+        self.subcycling = bool(acc.subcycle and acc.integrator not in ADAPTIVE and acc.cfl > 0
                                and self._surf.count and "shear" not in eff)
         self.stats["effects"] = list(eff)
         self.stats["accuracy"] = acc.level
