@@ -107,15 +107,19 @@ def jacobi(b, D, n_nb, c_start, c_index, k_v, v, sweeps):
 def _cg_impl(b, D, n_nb, c_start, c_index, k_v, x, tol, max_iter):
     """Jacobi-preconditioned CG on the three columns at once (each with its own alpha, beta).
 
-    Two parallel loops an iteration: the new search direction ``p = z + beta p`` is formed inside
-    the product ``A p`` (from ``z`` and the old ``p`` of each neighbour, into a second buffer), then
-    ``x``, ``r`` and ``z = M^-1 r`` are updated together with the dot products."""
+    Two parallel loops an iteration. The product is taken of the preconditioned residual ``z``
+    alone, and the new direction's product follows from the recurrence of the directions:
+    ``p = z + beta p`` gives ``A p = A z + beta A p`` (both formed row by row in the product's
+    pass), so the pass gathers three numbers a contact (``z`` of each neighbour) instead of the
+    six that forming ``A (z + beta p)`` directly needs: 0.72 x the time an iteration at N =
+    10,000 (docs/performance.md). Then ``x``, ``r`` and ``z = M^-1 r`` are updated together with
+    the dot products."""
     n = len(D)
     inv_diag = np.empty(n)
+    diag_a = np.empty(n)
     r = np.empty((n, 3))
     z = np.empty((n, 3))
-    p = np.empty((n, 3))  # zeroed in the first pass
-    q = np.empty((n, 3))
+    p = np.empty((n, 3))  # zeroed in the first pass, as is Ap
     Ap = np.empty((n, 3))
     bb = np.zeros(3)
     rz = np.zeros(3)
@@ -125,9 +129,11 @@ def _cg_impl(b, D, n_nb, c_start, c_index, k_v, x, tol, max_iter):
         diag, h0, h1, h2, e0, e1, e2 = _row_residual(b, D, n_nb, c_start, c_index, k_v, x, i)
         w = 1.0 / diag
         inv_diag[i] = w
+        diag_a[i] = diag
         r[i, 0], r[i, 1], r[i, 2] = e0, e1, e2
         z[i, 0], z[i, 1], z[i, 2] = e0 * w, e1 * w, e2 * w
         p[i, 0], p[i, 1], p[i, 2] = 0.0, 0.0, 0.0
+        Ap[i, 0], Ap[i, 1], Ap[i, 2] = 0.0, 0.0, 0.0
         b0 += h0 * h0
         b1 += h1 * h1
         b2 += h2 * h2
@@ -147,26 +153,20 @@ def _cg_impl(b, D, n_nb, c_start, c_index, k_v, x, tol, max_iter):
         if rr[0] <= tol2 * bb[0] and rr[1] <= tol2 * bb[1] and rr[2] <= tol2 * bb[2]:
             break
         d0, d1, d2 = 0.0, 0.0, 0.0
-        for i in nb.prange(n):  # q = z + beta p (the new direction) and Ap = A q
-            diag = k_v * n_nb[i] + max(n_nb[i], 1) * D[i]
-            sx, sy, sz = 0.0, 0.0, 0.0
-            for k in range(c_start[i], c_start[i] + n_nb[i]):
-                j = c_index[k]
-                sx += z[j, 0] + be0 * p[j, 0]
-                sy += z[j, 1] + be1 * p[j, 1]
-                sz += z[j, 2] + be2 * p[j, 2]
+        for i in nb.prange(n):  # p = z + beta p and A p = A z + beta A p
+            diag = diag_a[i]
+            sx, sy, sz = _neighbour_sum(z, n_nb, c_start, c_index, i)
             q0 = z[i, 0] + be0 * p[i, 0]
             q1 = z[i, 1] + be1 * p[i, 1]
             q2 = z[i, 2] + be2 * p[i, 2]
-            q[i, 0], q[i, 1], q[i, 2] = q0, q1, q2
-            a0 = diag * q0 - k_v * sx
-            a1 = diag * q1 - k_v * sy
-            a2 = diag * q2 - k_v * sz
+            p[i, 0], p[i, 1], p[i, 2] = q0, q1, q2
+            a0 = diag * z[i, 0] - k_v * sx + be0 * Ap[i, 0]
+            a1 = diag * z[i, 1] - k_v * sy + be1 * Ap[i, 1]
+            a2 = diag * z[i, 2] - k_v * sz + be2 * Ap[i, 2]
             Ap[i, 0], Ap[i, 1], Ap[i, 2] = a0, a1, a2
             d0 += q0 * a0
             d1 += q1 * a1
             d2 += q2 * a2
-        p, q = q, p
         al0 = rz[0] / d0 if rr[0] > tol2 * bb[0] and d0 > 0 else 0.0
         al1 = rz[1] / d1 if rr[1] > tol2 * bb[1] and d1 > 0 else 0.0
         al2 = rz[2] / d2 if rr[2] > tol2 * bb[2] and d2 > 0 else 0.0
