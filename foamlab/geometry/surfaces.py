@@ -36,6 +36,8 @@ class Surfaces:
 
     def __post_init__(self):
         self.moving = bool(self.velocity.any())  # asked twice a step: worked out once
+        # the fastest surface's speed: no surface's distance from a point changes faster
+        self.speed = float(np.sqrt((self.velocity ** 2).sum(axis=1)).max()) if self.count else 0.0
 
     @property
     def count(self) -> int:

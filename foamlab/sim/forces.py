@@ -205,17 +205,20 @@ def surface_terms(x, y, z, r, n_nb, tau, kind, geom, coef, svel):
     """The §4.2 terms of the surfaces a bubble of radius r at p touches (s < r), with ``n_nb``
     bubble neighbours, ``tau`` after the geometry ``geom`` (each surface moved by its velocity
     times ``tau``): ``(|NO|, F_x, F_y, F_z, sum k_of, sum k_of w_x, sum k_of w_y, sum k_of w_z,
-    lam^o)``, F the repulsion and attraction summed, ``lam^o`` their stiffness."""
+    lam^o, min_k s_k)``, F the repulsion and attraction summed, ``lam^o`` their stiffness, the last
+    the distance to the nearest surface (``inf`` without surfaces)."""
     touching = 0
+    s_min = np.inf
     for k in range(len(kind)):
         s, _nx, _ny, _nz = surface_distance(kind, geom, k, x - svel[k, 0] * tau, y - svel[k, 1] * tau,
                                             z - svel[k, 2] * tau)
+        s_min = min(s_min, s)
         if s < r:
             touching += 1
     fx, fy, fz = 0.0, 0.0, 0.0
     ko, gx, gy, gz, l = 0.0, 0.0, 0.0, 0.0, 0.0
     if touching == 0:
-        return 0, fx, fy, fz, ko, gx, gy, gz, l
+        return 0, fx, fy, fz, ko, gx, gy, gz, l, s_min
     contacts = n_nb + touching
     for k in range(len(kind)):
         s, nx, ny, nz = surface_distance(kind, geom, k, x - svel[k, 0] * tau, y - svel[k, 1] * tau,
@@ -234,19 +237,51 @@ def surface_terms(x, y, z, r, n_nb, tau, kind, geom, coef, svel):
         gx += coef[k, 2] * svel[k, 0]
         gy += coef[k, 2] * svel[k, 1]
         gz += coef[k, 2] * svel[k, 2]
-    return touching, fx, fy, fz, ko, gx, gy, gz, l
+    return touching, fx, fy, fz, ko, gx, gy, gz, l, s_min
+
+
+# A bubble's clearance: ``clear[i] = (x, y, z, t, c)`` records that at the point (x, y, z) and time
+# t the nearest surface was ``c + r_i`` away (``c = min_k s_k - r_i``; ``-inf``: nothing recorded).
+# A surface's distance changes by at most as much as the centre moves (a half-space's and a sphere's
+# distance are 1-Lipschitz in p), and a surface moves at most ``speed |t' - t|`` (its constant
+# velocity), so ``c - |p - (x, y, z)| - speed |t' - t|`` bounds ``min_k s_k - r_i`` at p and t' from
+# below. The kernels below skip the surfaces of a bubble this bound proves clear of all of them
+# (most of a foam's bubbles, far from the walls) and refresh the record wherever they evaluate
+# the surfaces: no list to build or keep valid, and a bubble that moves is simply looked at again.
+CLEAR_EPS = 1e-9  # of the radius: what the bound must clear by (rounding)
+
+
+@nb.njit(cache=True, inline="always")
+def clearance_bound(clear, i, x, y, z, t, speed):
+    """The lower bound on ``min_k s_k - r_i`` at p and t from bubble i's record (see above)."""
+    dx, dy, dz = x - clear[i, 0], y - clear[i, 1], z - clear[i, 2]
+    return clear[i, 4] - np.sqrt(dx * dx + dy * dy + dz * dz) - speed * abs(t - clear[i, 3])
+
+
+@nb.njit(cache=True, inline="always")
+def _record(clear, i, x, y, z, t, c):
+    clear[i, 0], clear[i, 1], clear[i, 2], clear[i, 3], clear[i, 4] = x, y, z, t, c
 
 
 @kernel
-def object_forces(pos, rad, n_nb, kind, geom, coef, svel, F, D, n_obj, lam, lam_obj):
+def object_forces(pos, rad, n_nb, kind, geom, coef, svel, F, D, n_obj, lam, lam_obj, clear, t, speed):
     """Adds the object repulsion and attraction of every touching surface (s < r), and the
     friction terms of §4.2 over the touching surfaces: ``g_i = mean k_of w`` (the surfaces'
     velocities ``w``) into ``F`` and ``kof_i = mean k_of`` into the drag ``D``
     (:func:`surface_terms`). ``lam_obj[i]``: the surfaces' share of the stiffness ``lam[i]`` (for
-    :func:`rigid_stiffest`)."""
+    :func:`rigid_stiffest`). ``clear``: the bubbles' clearance records (above; ``t`` the time of
+    ``geom``, ``speed`` the fastest surface's), read and refreshed. Returns ``max_i lam^o_i / D_i``,
+    the bound on any cluster's rigid rate that decides whether :func:`rigid_stiffest` is needed."""
+    m = 0.0
     for i in nb.prange(len(rad)):
-        touching, fx, fy, fz, ko, gx, gy, gz, l = surface_terms(pos[i, 0], pos[i, 1], pos[i, 2], rad[i],
-                                                                n_nb[i], 0.0, kind, geom, coef, svel)
+        x, y, z, r = pos[i, 0], pos[i, 1], pos[i, 2], rad[i]
+        if clearance_bound(clear, i, x, y, z, t, speed) > CLEAR_EPS * r:
+            n_obj[i] = 0
+            lam_obj[i] = 0.0
+            continue
+        touching, fx, fy, fz, ko, gx, gy, gz, l, s_min = surface_terms(x, y, z, r, n_nb[i], 0.0, kind,
+                                                                       geom, coef, svel)
+        _record(clear, i, x, y, z, t, s_min - r)
         n_obj[i] = touching
         lam_obj[i] = l
         if touching == 0:
@@ -254,17 +289,21 @@ def object_forces(pos, rad, n_nb, kind, geom, coef, svel, F, D, n_obj, lam, lam_
         F[i, 0] += fx + gx / touching
         F[i, 1] += fy + gy / touching
         F[i, 2] += fz + gz / touching
-        D[i] += ko / touching
+        d = D[i] + ko / touching
+        D[i] = d
         lam[i] += l
+        m = max(m, l / d)
+    return m
 
 
 @kernel
-def keep_free(pos, kind, geom):
+def keep_free(pos, kind, geom, rad, clear, t, speed):
     """Puts a centre that has crossed an object surface (``s < 0``) back on it, for every surface,
     three sweeps (a corner needs more than one); sphere obstacles first and half-spaces (planes,
     container faces) last, so that where they conflict (an obstacle pressing into a wall) the
     container wins. The springs of §4.2 are soft: an over-filled container would otherwise let
-    bubbles through. Returns how many centres were moved."""
+    bubbles through. A centre whose clearance record (:func:`object_forces`) proves it on the
+    free side of every surface is passed over. Returns how many centres were moved."""
     moved = 0
     m = len(kind)
     spheres = 0
@@ -272,6 +311,8 @@ def keep_free(pos, kind, geom):
         spheres += kind[k] == SPHERE
     for i in nb.prange(len(pos)):
         x, y, z = pos[i, 0], pos[i, 1], pos[i, 2]
+        if clearance_bound(clear, i, x, y, z, t, speed) + rad[i] > CLEAR_EPS * rad[i]:
+            continue
         hit = 0
         for sweep in range(3):
             clean = True

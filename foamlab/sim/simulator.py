@@ -61,6 +61,7 @@ class Simulator:
         self._next_id = int(self._ids.max()) + 1 if len(self._ids) else 0
         self._lock = threading.Lock()
         self._buffers: dict = {}
+        self._obj_bound = 0.0  # the last evaluation's max lam^o_i / D_i (forces.object_forces)
         self._v_last = np.zeros((0, 3))  # the last velocity solve: the next one's start
         # internal order -> the caller's: bubble k of the arrays is number _rank[k] in the
         # caller's order (the initial state's, newborns appended); None while they agree
@@ -187,6 +188,7 @@ class Simulator:
         self.accuracy = acc
         self._control = StepControl(acc.integrator, acc.dt, acc.tol, acc.max_move, acc.cfl)
         self._surf = compile_surfaces(scene.simulated_objects(), f.k_r, f.k_a)
+        self._clear_of = None  # the surfaces may have changed: every clearance record is void
         self._gravity = np.array(f.gravity, float)
         self._box = PeriodicBox.of(scene)
         skin = acc.skin * self._length
@@ -281,14 +283,14 @@ class Simulator:
             return None
         _F, D, n_nb, n_obj = self._last_eval
         if "viscosity" in self._effects:
-            lam_obj = self._buffers["lam_obj"]
-            # a cluster's rate is at most its stiffest touching member's lam^o_i / D_i: the pass
-            # over the contacts is needed only where that could shorten the step
-            bound = float(np.max(lam_obj / D))
+            # a cluster's rate is at most its stiffest touching member's lam^o_i / D_i (from
+            # object_forces): the pass over the contacts is needed only where that could shorten
+            # the step
+            bound = self._obj_bound
             m = 0.0
             if bound > 0.0 and 2.0 / bound < self.stable_dt:
                 _n, c_start, c_index = self._last_contacts
-                m = forces.rigid_stiffest(c_start, n_nb, c_index, lam_obj, D)
+                m = forces.rigid_stiffest(c_start, n_nb, c_index, self._buffers["lam_obj"], D)
             if m > 0.0 and 2.0 / m < self.stable_dt:
                 self.stable_dt = 2.0 / m
                 self.stats["stable_dt"] = self.stable_dt
@@ -296,7 +298,8 @@ class Simulator:
             return None
         s = self._surf
         return _subcycle.lone_rates(self._pos, self._rad, self._buffers["lam"], D, n_nb, n_obj, s.kind,
-                                    s.at(self.t), self.accuracy.max_move)
+                                    s.at(self.t), float(self.accuracy.max_move), self._clearance(),
+                                    float(self.t), s.speed)
 
     def subcycle(self, t: float, y: np.ndarray, h: float, rows: np.ndarray, k: np.ndarray) -> int:
         """Write into ``k[rows]`` the mean velocities over ``(t, t + h)`` of the lone bubbles
@@ -326,6 +329,16 @@ class Simulator:
             self._inv_r = 1.0 / self._rad
             self._inv_r_of = self._rad
         return self._inv_r
+
+    def _clearance(self) -> np.ndarray:
+        """The bubbles' clearance records against the surfaces (forces.clearance_bound), kept
+        between evaluations and started empty (``-inf``: look) whenever the radii array is
+        replaced (events and reordering replace it, and with it the bubbles' order)."""
+        if getattr(self, "_clear_of", None) is not self._rad:
+            self._clear = np.zeros((len(self._rad), 5))
+            self._clear[:, 4] = -np.inf
+            self._clear_of = self._rad
+        return self._clear
 
     def _box_array(self, t: float) -> np.ndarray:
         """The periodic box as the kernels read it at time ``t`` (foamlab/geometry/periodic.py)."""
@@ -381,8 +394,10 @@ class Simulator:
         t0 = time.perf_counter()
         s = self._surf
         n_obj = np.empty(n, np.int32)
-        forces.object_forces(y, self._rad, n_nb, s.kind, s.at(t), s.coef, s.velocity,
-                             F, D, n_obj, lam, self._buffer("lam_obj", (n,)))
+        self._obj_bound = float(forces.object_forces(y, self._rad, n_nb, s.kind, s.at(t), s.coef,
+                                                     s.velocity, F, D, n_obj, lam,
+                                                     self._buffer("lam_obj", (n,)), self._clearance(),
+                                                     float(t), s.speed))
         self._phase("objects", t0)
         return n_obj
 
@@ -425,7 +440,8 @@ class Simulator:
         """Commit a step: centres that crossed an object surface are put back on it (docs/model.md),
         then new positions, their mean velocity over the step, then events."""
         if self._surf.count:
-            kept = forces.keep_free(y, self._surf.kind, self._surf.at(t))
+            kept = forces.keep_free(y, self._surf.kind, self._surf.at(t), self._rad, self._clearance(),
+                                    float(t), self._surf.speed)
             if kept:
                 self.stats["kept_inside"] += int(kept)
                 self.version += 1  # the last stage was evaluated before the correction

@@ -33,7 +33,7 @@ import numpy as np
 
 from ..geometry.surfaces import surface_distance
 from ._jit import kernel
-from .forces import surface_terms
+from .forces import clearance_bound, surface_terms
 
 MAX_SUBSTEPS = 100_000  # per bubble and step: a guard, far above what a stable substep needs
 
@@ -43,7 +43,7 @@ def lone_velocity(x, y, z, r, tau, kind, geom, coef, svel, gx, gy, gz, k_air):
     """``(v_x, v_y, v_z, mu)`` of a bubble with no bubble neighbours at ``p`` and time ``tau`` after
     the geometry ``geom`` (surfaces moving with ``svel``): the module docstring's ``v_i`` (the
     terms of foamlab/sim/forces.py ``surface_terms``) and its stiffness over its drag."""
-    touching, fx, fy, fz, ko, wx, wy, wz, lam = surface_terms(x, y, z, r, 0, tau, kind, geom, coef, svel)
+    touching, fx, fy, fz, ko, wx, wy, wz, lam, _s = surface_terms(x, y, z, r, 0, tau, kind, geom, coef, svel)
     if touching == 0:
         return gx / k_air, gy / k_air, gz / k_air, 0.0
     inv = 1.0 / (k_air + ko / touching)
@@ -91,30 +91,33 @@ def subcycle(rows, pos, rad, h, kind, geom, coef, svel, gravity, k_air, cfl, max
 
 
 @nb.njit(cache=True)
-def _near(rows, pos, rad, kind, geom, margin):
-    """For each bubble ``rows[m]``: whether a surface is within ``(1 + margin) r`` of its centre."""
-    out = np.zeros(len(rows), np.bool_)
-    for m in range(len(rows)):
-        i = rows[m]
-        for k in range(len(kind)):
-            s, _nx, _ny, _nz = surface_distance(kind, geom, k, pos[i, 0], pos[i, 1], pos[i, 2])
-            if s < (1.0 + margin) * rad[i]:
-                out[m] = True
-                break
-    return out
-
-
-def lone_rates(pos, rad, lam, D, n_nb, n_obj, kind, geom, margin):
+def lone_rates(pos, rad, lam, D, n_nb, n_obj, kind, geom, margin, clear, t, speed):
     """``(rows, mu)``: the bubbles with no bubble neighbours that touch a surface or are within
     ``margin r`` of touching one (no step moves a bubble further: ``max_move``), and their
     ``lam_i / D_i``; ``inf`` for one not yet touching, which may meet the surface within the step
     and so is always subcycled (an explicit stage would see the contact only at its end, deep and
-    stiff). Copies: the evaluation's buffers are reused."""
-    rows = np.flatnonzero(n_nb == 0)
-    if not len(rows):
-        return rows, np.zeros(0)
-    rows = rows[_near(rows, pos, rad, kind, geom, float(margin))]
-    touching = n_obj[rows] > 0
-    mu = np.full(len(rows), np.inf)
-    mu[touching] = lam[rows[touching]] / D[rows[touching]]
-    return rows, mu
+    stiff). New arrays: the evaluation's buffers are reused. One serial pass (most bubbles have
+    neighbours and are passed over at once; a lone one that its clearance record, ``clear`` at
+    ``t``, proves far from every surface too: foamlab/sim/forces.py ``clearance_bound``)."""
+    n = len(rad)
+    rows = np.empty(n, np.int64)
+    mu = np.empty(n)
+    m = 0
+    for i in range(n):
+        if n_nb[i] != 0:
+            continue
+        if n_obj[i] > 0:
+            rows[m] = i
+            mu[m] = lam[i] / D[i]
+            m += 1
+            continue
+        if clearance_bound(clear, i, pos[i, 0], pos[i, 1], pos[i, 2], t, speed) >= margin * rad[i]:
+            continue
+        for k in range(len(kind)):
+            s, _nx, _ny, _nz = surface_distance(kind, geom, k, pos[i, 0], pos[i, 1], pos[i, 2])
+            if s < (1.0 + margin) * rad[i]:
+                rows[m] = i
+                mu[m] = np.inf
+                m += 1
+                break
+    return rows[:m].copy(), mu[:m].copy()
