@@ -460,15 +460,24 @@ def rigid_stiffest(c_start, n_nb, c_index, lam_obj, D):
 
 
 @kernel
-def stiffest(lam, D, n_nb, k_v, n_obj, skip_lone):
+def stiffest(lam, D, n_nb, k_v, n_obj, skip_lone, v, rad):
     """``max_i lam_i / (D_i + k_v [|NB_i| > 0])``, the stiffness over the drag each bubble feels
     (air, friction, and viscosity when it has neighbours): the stable explicit step is ``2 /``
     this. With ``skip_lone``, over the bubbles that have neighbours or touch no surface only (the
-    others take substeps of their own: foamlab/sim/subcycle.py)."""
+    others take substeps of their own: foamlab/sim/subcycle.py). In the same pass, for the
+    integrator's move limit, ``max_i |v_i| / r_i`` of the velocities ``v`` (``inf`` when any is
+    not finite). Returns both."""
     m = 0.0
+    q = 0.0
+    bad = 0
     for i in nb.prange(len(lam)):
+        w = (v[i, 0] * v[i, 0] + v[i, 1] * v[i, 1] + v[i, 2] * v[i, 2]) / (rad[i] * rad[i])
+        if not np.isfinite(w):
+            bad += 1
+        else:
+            q = max(q, w)
         if skip_lone and n_nb[i] == 0 and n_obj[i] > 0:
             continue
         drag = D[i] + (k_v if n_nb[i] > 0 else 0.0)
         m = max(m, lam[i] / drag)
-    return m
+    return m, (np.sqrt(q) if bad == 0 else np.inf)

@@ -184,7 +184,8 @@ def advance(system, duration: float, ctl: StepControl, stats: dict):
     ``stable_dt`` and returns ``(rows, mu)`` of bubbles that may step on their own, or None) and
     ``subcycle(t, y, h, rows, k)`` (their mean velocities over the step into ``k[rows]``): a bubble
     of those whose ``mu h`` exceeds the stable ``2 cfl`` is subcycled, and ``stable_dt`` leaves
-    them out (foamlab/sim/subcycle.py)."""
+    them out (foamlab/sim/subcycle.py). Optionally ``max_rate``: ``max_i |v_i| / r_i`` of the
+    last ``rhs`` (``inf`` when a value is not finite), which saves a pass over the velocities."""
     tab = TABLEAUS[ctl.integrator]
     adaptive = ctl.integrator in ADAPTIVE
     t_end = system.t + duration
@@ -200,7 +201,8 @@ def advance(system, duration: float, ctl: StepControl, stats: dict):
             k1 = system.rhs(t, y)
             k1_version = system.version
             lone = step_limits() if step_limits is not None else None
-            vr = _ratio(k1, r)  # max |v_i| / r_i
+            vr = getattr(system, "max_rate", None)  # max |v_i| / r_i, where rhs worked it out
+            vr = _ratio(k1, r) if vr is None else float(vr)
             if vr == np.inf:
                 raise SimulationError(
                     f"non-finite velocities at t = {t:.6g} s from a finite state; parameters "

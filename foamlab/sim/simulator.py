@@ -267,7 +267,8 @@ class Simulator:
         self._last_eval = (F, D, contacts[0], n_obj)
         self._last_contacts = contacts
         k_v = self._scene.foam.k_v if "viscosity" in self._effects else 0.0
-        lmax = forces.stiffest(lam, D, contacts[0], k_v, n_obj, self.subcycling) if n else 0.0
+        lmax, self.max_rate = forces.stiffest(lam, D, contacts[0], k_v, n_obj, self.subcycling, v,
+                                              self._rad) if n else (0.0, 0.0)
         self.stable_dt = 2.0 / lmax if lmax > 0 else math.inf
         self.stats["stable_dt"] = self.stable_dt
         return v
@@ -410,16 +411,19 @@ class Simulator:
         n = len(D)
         k_v = self._scene.foam.k_v
         if "viscosity" in self._effects and n > 1:
-            v = self._vel_guess(n)
             acc = self.accuracy
-            if acc.solver == "jacobi":
+            if acc.solver == "cg":  # from the last solution into a new array, in the first pass
+                v = np.empty((n, 3))
+                start = self._v_last if len(self._v_last) == n else np.zeros((n, 3))
+                it, res = velocity.cg(b, D, n_nb, c_start, c_index, k_v, v, acc.solver_tol,
+                                      acc.cg_max_iter, start=start)
+            elif acc.solver == "jacobi":
+                v = self._vel_guess(n)
                 it, res = velocity.jacobi(b, D, n_nb, c_start, c_index, k_v, v, acc.jacobi_sweeps)
-            elif acc.solver == "chebyshev":
+            else:
+                v = self._vel_guess(n)
                 it, res = velocity.chebyshev(b, D, n_nb, c_start, c_index, k_v, v, acc.solver_tol,
                                              acc.cg_max_iter)
-            else:
-                it, res = velocity.cg(b, D, n_nb, c_start, c_index, k_v, v, acc.solver_tol,
-                                      acc.cg_max_iter)
             self.stats["solver_iterations"] = it
             self.stats["solver_iterations_total"] += it
             self.stats["residual"] = res

@@ -104,7 +104,7 @@ def jacobi(b, D, n_nb, c_start, c_index, k_v, v, sweeps):
     return sweeps, residual(b, D, n_nb, c_start, c_index, k_v, v)
 
 
-def _cg_impl(b, D, n_nb, c_start, c_index, k_v, x, tol, max_iter):
+def _cg_impl(b, D, n_nb, c_start, c_index, k_v, x0, x, tol, max_iter):
     """Jacobi-preconditioned CG on the three columns at once (each with its own alpha, beta).
 
     Two parallel loops an iteration. The product is taken of the preconditioned residual ``z``
@@ -113,7 +113,8 @@ def _cg_impl(b, D, n_nb, c_start, c_index, k_v, x, tol, max_iter):
     pass), so the pass gathers three numbers a contact (``z`` of each neighbour) instead of the
     six that forming ``A (z + beta p)`` directly needs: 0.72 x the time an iteration at N =
     10,000 (docs/performance.md). Then ``x``, ``r`` and ``z = M^-1 r`` are updated together with
-    the dot products."""
+    the dot products. The solve starts from ``x0`` and works in ``x``, which the first pass fills
+    (the same array for a solve in place)."""
     n = len(D)
     inv_diag = np.empty(n)
     diag_a = np.empty(n)
@@ -126,7 +127,8 @@ def _cg_impl(b, D, n_nb, c_start, c_index, k_v, x, tol, max_iter):
     rr = np.zeros(3)
     b0, b1, b2, z0s, z1s, z2s, r0s, r1s, r2s = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
     for i in nb.prange(n):
-        diag, h0, h1, h2, e0, e1, e2 = _row_residual(b, D, n_nb, c_start, c_index, k_v, x, i)
+        diag, h0, h1, h2, e0, e1, e2 = _row_residual(b, D, n_nb, c_start, c_index, k_v, x0, i)
+        x[i, 0], x[i, 1], x[i, 2] = x0[i, 0], x0[i, 1], x0[i, 2]
         w = 1.0 / diag
         inv_diag[i] = w
         diag_a[i] = diag
@@ -202,9 +204,10 @@ def _cg_impl(b, D, n_nb, c_start, c_index, k_v, x, tol, max_iter):
 _cg = kernel(_cg_impl)
 
 
-def cg(b, D, n_nb, c_start, c_index, k_v, v, tol, max_iter):
-    """Preconditioned CG from the velocities in ``v`` (updated in place); (iterations, residual)."""
-    it, res = _cg(b, D, n_nb, c_start, c_index, k_v, v, tol, max_iter)
+def cg(b, D, n_nb, c_start, c_index, k_v, v, tol, max_iter, start=None):
+    """Preconditioned CG from the velocities in ``v`` (updated in place), or from ``start`` into
+    ``v`` when it is given (no copy of the start needed); (iterations, residual)."""
+    it, res = _cg(b, D, n_nb, c_start, c_index, k_v, v if start is None else start, v, tol, max_iter)
     return int(it), float(res)
 
 
