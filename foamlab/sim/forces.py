@@ -96,13 +96,20 @@ def _contact(pos, rad, ids, i, j, k_r, box):
 BRANCHLESS_MIN = 1000
 
 
+# A bubble's record for the contact pass, written by find_contacts: x, y, z, r, 1/r, 1/|NB| (and two
+# spare numbers: 64 bytes, one cache line). contact_forces gathers one record a contact instead of
+# four arrays' entries (0.81 x the pass's time at N = 10,000, docs/performance.md).
+PACK = 8
+
+
 @kernel
-def find_contacts(pos, rad, nl_start, nl_index, n_nb, inv_n, c_index, box, branchless=True):
+def find_contacts(pos, rad, inv_r, nl_start, nl_index, n_nb, inv_n, c_index, box, branchless, P):
     """The contacts ``NB_i`` (listed pairs with ``d < r_i + r_j``, §4.1): ``n_nb[i] = |NB_i|``
     (and ``inv_n[i] = 1 / |NB_i|``, 0 without contacts), their indices stored in place in the
-    list's slots ``nl_start[i] .. nl_start[i] + n_nb[i]`` of ``c_index``. Only the squared
-    distance is needed here; :func:`contact_forces` then works on the contacts alone (fewer than
-    half the listed pairs). ``branchless``, ``box``: see :func:`_contact`."""
+    list's slots ``nl_start[i] .. nl_start[i] + n_nb[i]`` of ``c_index``, and each bubble's record
+    ``P[i]`` (PACK). Only the squared distance is needed here; :func:`contact_forces` then works on
+    the contacts alone (fewer than half the listed pairs). ``branchless``, ``box``: see
+    :func:`_contact`."""
     for i in nb.prange(len(rad)):
         xi, yi, zi, ri = pos[i, 0], pos[i, 1], pos[i, 2], rad[i]
         c = nl_start[i]
@@ -119,26 +126,39 @@ def find_contacts(pos, rad, nl_start, nl_index, n_nb, inv_n, c_index, box, branc
                 c += 1
         m = c - nl_start[i]
         n_nb[i] = m
-        inv_n[i] = 1.0 / m if m > 0 else 0.0
+        w = 1.0 / m if m > 0 else 0.0
+        inv_n[i] = w
+        P[i, 0], P[i, 1], P[i, 2], P[i, 3], P[i, 4], P[i, 5] = xi, yi, zi, ri, inv_r[i], w
 
 
 @kernel
-def contact_forces(pos, rad, inv_r, ids, c_start, n_nb, inv_n, c_index, k_r, k_a, gravity, F,
-                   lam, box):
+def contact_forces(P, ids, c_start, n_nb, c_index, k_r, k_a, gravity, F, lam, box):
     """``F_i = F_g + sum_{j in NB_i} (F^r_ij + F^a_ij)`` over the contacts of
     :func:`find_contacts` (:func:`repulsion`, and :func:`attraction` when ``k_a > 0``: it needs
     every neighbour's ``|NB_j|``, hence the separate pass before), and the stiffness bound
-    ``lam_i``. ``inv_r``, ``inv_n``: per-bubble ``1 / r`` and ``1 / |NB|``."""
-    for i in nb.prange(len(rad)):
+    ``lam_i``, from the bubbles' records ``P`` (PACK; the same arithmetic as :func:`_contact`)."""
+    for i in nb.prange(len(P)):
         fx, fy, fz = gravity[0], gravity[1], gravity[2]
         l = 0.0
+        xi, yi, zi, ri, iri, ini = P[i, 0], P[i, 1], P[i, 2], P[i, 3], P[i, 4], P[i, 5]
         for k in range(c_start[i], c_start[i] + n_nb[i]):
             j = c_index[k]
-            m, d, ux, uy, uz, f, s = _contact(pos, rad, ids, i, j, k_r, box)
+            rj = P[j, 3]
+            R = ri + rj
+            dx, dy, dz, _ = min_image(xi - P[j, 0], yi - P[j, 1], zi - P[j, 2], box)
+            d = np.sqrt(dx * dx + dy * dy + dz * dz)
+            inv_R = 1.0 / R
+            f = repulsion(k_r, d, inv_R)
+            s = 2.0 * k_r * inv_R
+            if d <= 1e-12 * R:
+                ux, uy, uz = coincident_direction(ids[i], ids[j])
+            else:
+                inv = 1.0 / d
+                ux, uy, uz = dx * inv, dy * inv, dz * inv
             if k_a != 0.0:
-                inv_r_min = max(inv_r[i], inv_r[j])
-                f -= attraction(k_a, inv_n[i], inv_n[j], d, max(rad[i], rad[j]), inv_r_min)
-                s += k_a * (inv_n[i] + inv_n[j]) * inv_r_min
+                inv_r_min = max(iri, P[j, 4])
+                f -= attraction(k_a, ini, P[j, 5], d, max(ri, rj), inv_r_min)
+                s += k_a * (ini + P[j, 5]) * inv_r_min
             fx += f * ux
             fy += f * uy
             fz += f * uz

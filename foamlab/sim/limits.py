@@ -36,17 +36,19 @@ def step_bytes(n: int, listed: int, contacts: int, evaluations: float, iteration
     an evaluation, ``rebuilds`` neighbour builds a step."""
     e = float(evaluations)
     out = {}
-    # find_contacts: pos, rad, list starts, list -> contact indices (every slot written), n_nb, 1/n
-    out["contacts"] = e * (n * (V3 + F8 + I8) + listed * I4 + listed * I4 + n * (I4 + F8))
-    # contact_forces: pos, rad, 1/r, ids, starts, n_nb, 1/n, contacts -> F, lam
-    out["forces"] = e * (n * (V3 + 3 * F8 + I8 + I8 + I4) + contacts * I4 + n * (V3 + F8))
-    # object_forces: pos, rad, n_nb, F (read and written), D, n_obj, lam
-    out["objects"] = e * n * ((V3 + F8 + I4 + V3) + (V3 + F8 + I4 + F8)) if objects else 0.0
-    # CG: the start pass (b, D, n_nb, starts, contacts, x -> 1/diag, r, z, p), then per iteration
-    # the product pass (n_nb, starts, D, contacts, z, p -> q, Ap) and the update pass
-    # (x, p, r, Ap, 1/diag -> x, r, z)
-    start = n * (V3 + F8 + I4 + I8 + V3) + contacts * I4 + n * (F8 + 3 * V3)
-    product = n * (I4 + I8 + F8 + 2 * V3) + contacts * I4 + n * 2 * V3
+    # find_contacts: pos, rad, 1/r, list starts, list -> contact indices (every slot written),
+    # n_nb, 1/n, the bubble's record (six numbers)
+    out["contacts"] = e * (n * (V3 + 2 * F8 + I8) + listed * I4 + listed * I4 + n * (I4 + F8 + 6 * F8))
+    # contact_forces: records, starts, n_nb, contacts -> F, lam
+    out["forces"] = e * (n * (6 * F8 + I8 + I4) + contacts * I4 + n * (V3 + F8))
+    # object_forces: pos, rad, the clearance record (five numbers), n_nb -> n_obj, lam^o; the
+    # bubbles by the surfaces also read and write F, D, lam (not counted: a lower bound)
+    out["objects"] = e * n * (V3 + F8 + 5 * F8 + I4 + I4 + F8) if objects else 0.0
+    # CG: the start pass (b, D, n_nb, starts, contacts, x0 -> x, 1/diag, diag, r, z, p, Ap), then per
+    # iteration the product pass (n_nb, starts, diag, contacts, z, p, Ap -> p, Ap) and the update
+    # pass (x, p, r, Ap, 1/diag -> x, r, z)
+    start = n * (V3 + F8 + I4 + I8 + V3) + contacts * I4 + n * (2 * F8 + 5 * V3)
+    product = n * (I4 + I8 + F8 + 3 * V3) + contacts * I4 + n * 2 * V3
     update = n * (4 * V3 + F8) + n * 3 * V3
     out["solver"] = e * (start + float(iterations) * (product + update))
     # the integrator: per evaluation about y + h v read, y written
@@ -58,10 +60,10 @@ def step_bytes(n: int, listed: int, contacts: int, evaluations: float, iteration
 
 def working_set_bytes(n: int, listed: int) -> int:
     """The distinct bytes a step touches: the per-bubble arrays of :func:`step_bytes` (positions,
-    radii, 1/r, ids, list starts, counts, 1/n, forces, drag, stiffness, the six CG vectors and the
-    inverse diagonal, the velocities kept for the next solve) and the Verlet list with the contact
-    indices in its slots."""
-    per_bubble = 3 * V3 + 3 * F8 + I8 + I8 + I4 + F8 + F8 + F8 + 6 * V3 + F8
+    radii, 1/r, ids, list starts, counts, 1/n, forces, drag, stiffness, the records (eight
+    numbers) and clearance records (five), the six CG vectors, the diagonal and its inverse, the
+    velocities kept for the next solve) and the Verlet list with the contact indices in its slots."""
+    per_bubble = 3 * V3 + 3 * F8 + I8 + I8 + I4 + F8 + F8 + F8 + 13 * F8 + 6 * V3 + 2 * F8
     return int(n * per_bubble + 2 * listed * I4)
 
 

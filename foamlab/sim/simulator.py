@@ -378,11 +378,11 @@ class Simulator:
             return n_nb, np.zeros(n + 1, np.int64), np.zeros(0, np.int32)
         c_index = np.empty(len(nl.index), np.int32)
         inv_n = self._buffer("inv_n", (n,))
-        forces.find_contacts(y, rad, nl.start, nl.index, n_nb, inv_n, c_index, box,
-                             n >= forces.BRANCHLESS_MIN)
+        P = self._buffer("P", (n, forces.PACK))
+        forces.find_contacts(y, rad, self._inv_radii(), nl.start, nl.index, n_nb, inv_n, c_index, box,
+                             n >= forces.BRANCHLESS_MIN, P)
         k_a = f.k_a if "attraction" in self._effects else 0.0
-        forces.contact_forces(y, rad, self._inv_radii(), self._ids, nl.start, n_nb, inv_n,
-                              c_index, f.k_r, k_a, g, F, lam, box)
+        forces.contact_forces(P, self._ids, nl.start, n_nb, c_index, f.k_r, k_a, g, F, lam, box)
         self._phase("forces", t0)
         return n_nb, nl.start, c_index
 

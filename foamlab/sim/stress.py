@@ -49,7 +49,8 @@ def elastic_stress(sim) -> dict:
     n_nb = np.zeros(n, np.int32)
     inv_n = np.empty(n)
     c_index = np.empty(len(nl.index), np.int32)
-    forces.find_contacts(pos, rad, nl.start, nl.index, n_nb, inv_n, c_index, barr, False)
+    forces.find_contacts(pos, rad, 1.0 / rad, nl.start, nl.index, n_nb, inv_n, c_index, barr, False,
+                         np.empty((n, forces.PACK)))
     k_a = f.k_a if "attraction" in sim._effects else 0.0
     W = forces.pair_virial(pos, rad, 1.0 / rad, sim._ids, nl.start, n_nb, inv_n, c_index,
                            f.k_r, k_a, barr)

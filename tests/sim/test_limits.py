@@ -16,11 +16,12 @@ def test_triad_computes_the_triad():
 
 def test_one_bubble_one_evaluation_counted_by_hand():
     """One bubble, no list, no contacts, Euler, no CG iteration, no objects, no build: the contact
-    pass (pos 24, rad 8, start 8; n_nb 4, 1/n 8 = 52), the force pass (pos, rad, 1/r, ids, start,
-    n_nb = 60; F, lam = 32: 92 + 1/n 8 = 100), CG's start pass (b 24, D 8, n_nb 4, start 8, x 24;
-    1/diag 8, r, z, p 72 = 148) and the update (y, v in, y out: 72)."""
+    pass (pos 24, rad 8, 1/r 8, start 8; n_nb 4, 1/n 8, the record's six numbers 48 = 108), the
+    force pass (the record 48, start 8, n_nb 4; F, lam 32 = 92), CG's start pass (b 24, D 8, n_nb
+    4, start 8, x0 24; 1/diag and diag 16, x, r, z, p, Ap 120 = 204) and the update (y, v in, y
+    out: 72)."""
     m = limits.step_bytes(n=1, listed=0, contacts=0, evaluations=1, iterations=0, rebuilds=0, objects=False)
-    assert m["contacts"] == 52 and m["forces"] == 100 and m["solver"] == 148 and m["integrator"] == 72
+    assert m["contacts"] == 108 and m["forces"] == 92 and m["solver"] == 204 and m["integrator"] == 72
     assert m["objects"] == 0 and m["neighbours"] == 0
     two = limits.step_bytes(n=1, listed=0, contacts=0, evaluations=2, iterations=0, rebuilds=0, objects=False)
     assert sum(two.values()) == 2 * sum(m.values())
