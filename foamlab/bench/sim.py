@@ -140,6 +140,28 @@ def time_simulator(scene: Scene, repeats: int, steps: int, warmup_s: float = 0.0
             "n": len(sim.state.radii), "sim": sim}
 
 
+def simulator_repeats(scene: Scene, steps: int, warmup_s: float = 0.05):
+    """A fresh ``Simulator`` advanced by ``warmup_s``, and a function that times one more repeat
+    of ``steps`` of its level's own steps (as :func:`time_simulator`) and returns its ms a step:
+    for timing foamlab in turn with a baseline, repeat by repeat."""
+    from .. import Simulator
+    from ..sim.integrators import ADAPTIVE
+
+    sim = Simulator(scene, seed=0)
+    acc = sim.accuracy
+    unit = DT if acc.integrator in ADAPTIVE else acc.dt
+    if warmup_s > 0:
+        sim.advance(warmup_s)
+
+    def once() -> float:
+        a = sim.stats["steps"]
+        t0 = time.perf_counter()
+        sim.advance(steps * unit)
+        return (time.perf_counter() - t0) * 1e3 / max(sim.stats["steps"] - a, 1)
+
+    return sim, once
+
+
 def time_reference(scene: Scene, state, repeats: int, warm: bool = True):
     """``repeats`` explicit-Euler steps of the numpy reference (``foamlab.sim.reference.EulerCG``,
     CG to rtol 1e-6) from ``state``; ``warm``: each solve starts from the last step's velocities
@@ -285,8 +307,12 @@ def section_steps(rep: Report, sizes, repeats):
 
 def section_reference(rep: Report, sizes, repeats, sim_results):
     """2: the numpy reference on the same foam (warm-started CG, and cold for comparison), and
-    reference / foamlab against the warm start."""
+    reference / foamlab against the warm start. The warm reference's steps and foamlab's repeats
+    (each level and the matched method) are timed in turn, repeat by repeat, and each ratio is the
+    median of the repeats' ratios: a machine whose load changes during the run then changes
+    both sides of a ratio alike."""
     from .. import Simulator
+    from ..sim import reference
 
     rows = []
     ratios = {}
@@ -294,25 +320,41 @@ def section_reference(rep: Report, sizes, repeats, sim_results):
         scene = foam_scene(n, "balanced")
         sim = Simulator(scene, seed=0)
         sim.advance(0.05)  # the same relaxed foam foamlab is timed on
-        reps = max(1, min(repeats, 3) if n >= 30_000 else repeats)
-        ref = time_reference(scene, sim.state, reps, warm=True)
-        cold = time_reference(scene, sim.state, reps, warm=False)
-        matched = time_simulator(foam_scene(n, MATCHED), repeats, _steps_for(n))
-        sp = ref["split"]
-        row = [n, ref["ms_step"], cold["ms_step"], f"{sp.get('contacts', 0):.1f} / {sp.get('forces', 0):.1f} / "
-               f"{sp.get('solve', 0):.1f}", ref["iterations"] / 3, cold["iterations"] / 3, matched["ms_step"],
-               ref["ms_step"] / matched["ms_step"]]
-        ratios[(n, "matched")] = ref["ms_step"] / matched["ms_step"]
-        for level in LEVELS:
-            r = ref["ms_step"] / sim_results[(n, level)]["ms_step"]
-            ratios[(n, level)] = r
-            row.append(r)
+        reps = max(3, repeats) if n < 30_000 else max(1, min(repeats, 3))
+        cold = time_reference(scene, sim.state, max(1, min(reps, 3)), warm=False)
+        runs = {level: simulator_repeats(foam_scene(n, level), _steps_for(n))[1] for level in LEVELS}
+        runs["matched"] = simulator_repeats(foam_scene(n, MATCHED), _steps_for(n))[1]
+        p, t = sim.state.positions.copy(), sim.state.time
+        stepper = reference.EulerCG(scene, sim.state.radii, sim.state.ids, warm=True)
+        stepper.velocities(p, t)  # the first timed step starts warm, as any step of a loop does
+        ref_ms, timings, iters = [], {}, []
+        ms = {k: [] for k in runs}
+        for _ in range(reps):
+            t0 = time.perf_counter()
+            p = stepper.step(p, t, DT, timings=timings)
+            ref_ms.append((time.perf_counter() - t0) * 1e3)
+            t += DT
+            iters.append(stepper.iterations)
+            for k, once in runs.items():
+                ms[k].append(once())
+        ref_med = statistics.median(ref_ms)
+        for k in runs:
+            ratios[(n, k)] = statistics.median(r / f for r, f in zip(ref_ms, ms[k]))
+        split = {k: v * 1e3 / reps for k, v in timings.items()}
+        row = [n, ref_med, cold["ms_step"], f"{split.get('contacts', 0):.1f} / {split.get('forces', 0):.1f} / "
+               f"{split.get('solve', 0):.1f}", statistics.mean(iters) / 3, cold["iterations"] / 3,
+               statistics.median(ms["matched"]), ratios[(n, "matched")]]
+        row += [statistics.median(ms[level]) for level in LEVELS]
+        row += [ratios[(n, level)] for level in LEVELS]
         rows.append(row)
     notes = ["reference = foamlab.sim.reference.EulerCG (cKDTree + scipy.sparse Jacobi-preconditioned "
              "CG to 1e-6, explicit Euler, dt 0.01), warm: each CG solve starts from the last step's "
              "velocities (the baseline); cold: from zero (shown for comparison only). matched = foamlab "
-             "with the same method (euler, CG 1e-6, dt 0.01). Ratios are warm reference ms / foamlab ms "
-             "(larger: foamlab faster); a balanced step (Heun) evaluates the velocities twice."]
+             "with the same method (euler, CG 1e-6, dt 0.01). The warm reference's steps and "
+             "foamlab's repeats are timed in turn (a reference step, then one repeat of each "
+             "foamlab run; section 1's repeats), ratio = the median over the repeats of warm "
+             "reference ms / foamlab ms (larger: foamlab faster); a balanced step (Heun) evaluates "
+             "the velocities twice."]
     if EFFECTS_N in sizes:
         notes.append(f"Targets at N = {EFFECTS_N:,}: a draft step >= 25x, equal accuracy >= 20x (section 2b): "
                      + ", ".join(
@@ -320,8 +362,8 @@ def section_reference(rep: Report, sizes, repeats, sim_results):
             + f"; draft {_verdict(ratios[(EFFECTS_N, 'draft')], 25, False)}.")
     rep.table("2. Numpy reference vs foamlab",
               ["N", "reference ms/step (warm)", "cold ms/step", "warm contacts / forces / solve ms",
-               "CG its/component warm", "cold", "matched ms/step", "ref/matched", "ref/draft", "ref/balanced",
-               "ref/accurate"],
+               "CG its/component warm", "cold", "matched ms/step", "ref/matched"]
+              + [f"{level} ms/step" for level in LEVELS] + [f"ref/{level}" for level in LEVELS],
               rows, notes)
     return ratios
 
@@ -373,9 +415,9 @@ def section_equal_accuracy(rep: Report, n: int, repeats: int, start: str = "rela
     fine_bound = rms_error(coarser, fine)
     steps = int(round(EQUAL_T / DT))
 
-    def reference_run(warm):
+    def reference_run(warm, reps):
         walls = []
-        for _ in range(max(1, min(repeats, 3))):
+        for _ in range(reps):
             p = st0.positions.copy()
             stepper = reference.EulerCG(scene, st0.radii, st0.ids, warm=warm)
             t0 = time.perf_counter()
@@ -384,8 +426,19 @@ def section_equal_accuracy(rep: Report, n: int, repeats: int, start: str = "rela
             walls.append(time.perf_counter() - t0)
         return FoamState(p, st0.radii, ids=st0.ids, time=st0.time + EQUAL_T), statistics.median(walls)
 
-    ref_state, ref_wall = reference_run(True)
-    cold_state, cold_wall = reference_run(False)
+    # in turn, repeat by repeat: a warm reference run, then one run of each foamlab setting; each
+    # ratio is the median of the repeats' (the load of the machine then weighs on both sides)
+    reps = max(3, repeats)
+    ref_walls, walls, results = [], {label: [] for label, _ in EQUAL_RUNS}, {}
+    for _ in range(reps):
+        ref_state, w = reference_run(True, 1)
+        ref_walls.append(w)
+        for label, acc in EQUAL_RUNS:
+            out, w, st = foamlab_run(acc, 1)
+            walls[label].append(w)
+            results[label] = (out, st)
+    ref_wall = statistics.median(ref_walls)
+    cold_state, cold_wall = reference_run(False, max(1, min(repeats, 3)))
     ref_err = rms_error(ref_state, fine)
     cold_err = rms_error(cold_state, fine)
     rows = [["numpy reference, warm CG (the baseline)", "euler, dt 0.01, CG 1e-6", ref_wall * 1e3,
@@ -395,14 +448,16 @@ def section_equal_accuracy(rep: Report, n: int, repeats: int, start: str = "rela
              "yes" if cold_err <= ref_err else "no", steps]]
     best, errors, same_step = None, {}, math.nan
     for label, acc in EQUAL_RUNS:
-        out, wall, st = foamlab_run(acc, repeats)
+        out, st = results[label]
+        wall = statistics.median(walls[label])
+        ratio = statistics.median(r / w for r, w in zip(ref_walls, walls[label]))
         err = rms_error(out, fine)
         ok = err <= ref_err
         a = _accuracy_label(acc)
         rows.append([f"foamlab {label}", a, wall * 1e3, wall * 1e3 * DT / EQUAL_T, err, err / ref_err,
-                     ref_wall / wall, "yes" if ok else "no", st["steps"]])
-        if ok and (best is None or wall < best[1]):
-            best = (label, wall)
+                     ratio, "yes" if ok else "no", st["steps"]])
+        if ok and (best is None or ratio > best[1]):
+            best = (label, ratio)
         errors[label] = err
         if acc is MATCHED:  # the same method as the reference: the same trajectory
             same_step = rms_error(out, ref_state)
@@ -411,17 +466,18 @@ def section_equal_accuracy(rep: Report, n: int, repeats: int, start: str = "rela
     notes = [f"N = {n:,}, {what}, advanced {EQUAL_T} s by each run; "
              f"error = RMS position error / mean radius against a fine solution (heun, dt "
              f"{FINE['dt']}, CG 1e-10), which differs by {fine_bound:.1e} from the same at twice "
-             f"the step. Walls: medians of {repeats} runs (the reference: "
-             f"{max(1, min(repeats, 3))}); ms per 0.01 s = the cost of one reference step's "
-             "worth of simulated time. 'as accurate' = error <= the warm reference's; ratios against "
-             "the warm reference's wall."]
+             f"the step. Walls: medians of {reps} runs, timed in turn (a warm reference run, then "
+             f"one run of each foamlab setting; the cold reference: {max(1, min(repeats, 3))} runs "
+             "after them); ms per 0.01 s = the cost of one reference step's worth of simulated "
+             "time. 'as accurate' = error <= the warm reference's; 'reference wall / wall' = the "
+             "median over the repeats of the warm reference's wall over the run's."]
     levels = [r for r in rows[2:5] if r[7] == "yes"]
     if best is not None:
         notes.append(
             f"At the reference's accuracy or better over the same simulated time: fastest "
-            f"foamlab run '{best[0]}' {ref_wall / best[1]:.1f}x the warm reference; of the levels, "
+            f"foamlab run '{best[0]}' {best[1]:.1f}x the warm reference; of the levels, "
             + (", ".join(f"{r[0].split()[-1]} {r[6]:.1f}x" for r in levels) or "none")
-            + f" (target >= 20x: {_verdict(ref_wall / best[1], 20, False)}).")
+            + f" (target >= 20x: {_verdict(best[1], 20, False)}).")
     rep.table(f"2b. Equal accuracy at N = {n:,} from the {start} foam: the same simulated time, error "
               "against a fine solution", ["run", "settings", "wall ms", "ms per 0.01 s simulated",
                                           "rms err (r)", "err / reference's", "reference wall / wall",
