@@ -20,6 +20,7 @@ and their error norm is not relative to each bubble's radius.
 
 from __future__ import annotations
 
+import inspect
 import math
 from dataclasses import dataclass
 
@@ -73,21 +74,30 @@ class StepControl:
 
 
 @kernel
-def _combine(out, y, hc, ks, count):
-    """``out = y + sum_j hc[j] ks[j]`` over the first ``count`` stages (``hc = h * coef``), on the
-    arrays flattened (one loop a stage: 0.6 x the time of a loop over bubbles and axes)."""
+def _combine(out, y, h, c, ks, vout):
+    """``out = y + h sum_j c[j] ks[j]`` over the stages ``ks`` (a tuple of the stage velocities,
+    flattened: one loop over the numbers, 0.6 x the time of a loop over bubbles and axes), and,
+    unless ``vout`` is empty, ``vout = sum_j c[j] ks[j]`` (the step's mean velocity, when ``c``
+    are its weights ``b``)."""
     yf, of = y.reshape(-1), out.reshape(-1)
-    kf = ks.reshape(ks.shape[0], -1)
-    if count == 1:  # explicit Euler and every first stage: one fused multiply-add, vectorised
-        c0 = hc[0]
+    m = len(ks)
+    want_v = len(vout) > 0
+    if m == 1:  # explicit Euler and every first stage: one fused multiply-add, vectorised
+        hc0 = h * c[0]
+        k0 = ks[0]
         for i in nb.prange(len(yf)):
-            of[i] = yf[i] + c0 * kf[0, i]
+            of[i] = yf[i] + hc0 * k0[i]
         return
     for i in nb.prange(len(yf)):
-        v = yf[i]
-        for j in range(count):
-            v += hc[j] * kf[j, i]
-        of[i] = v
+        v = 0.0
+        for j in range(m):
+            v += c[j] * ks[j][i]
+        of[i] = yf[i] + h * v
+        if want_v:
+            vout[i] = v
+
+
+_NO_V = np.zeros(0)
 
 
 @kernel
@@ -124,30 +134,33 @@ def step_velocity(y_new, y, h):
 
 
 def rk_step(f, t, y, h, k1, tab: Tableau, rows=None):
-    """One step of tableau ``tab``: (y_new, error estimate or None, last stage or None). ``rows``:
-    bubbles whose velocity in every stage is the one ``k1`` gives them (subcycled ones)."""
+    """One step of tableau ``tab``: (y_new, error estimate or None, last stage or None, the step's
+    mean velocity ``sum_j b_j k_j``). ``rows``: bubbles whose velocity in every stage is the one
+    ``k1`` gives them (subcycled ones). The stages are the arrays ``f`` returns, not copies."""
     s = len(tab.c)
-    if s == 1:  # explicit Euler: the one stage as a view, nothing to store
+    flat = [k1.reshape(-1)]
+    if s == 1:  # explicit Euler: the one stage is the mean velocity, nothing to store
         y_new = np.empty_like(y)
-        _combine(y_new, y, h * np.asarray(tab.b, float), k1[None], 1)
-        return y_new, None, None
-    ks = np.empty((s,) + y.shape)
-    ks[0] = k1
+        _combine(y_new, y, h, np.asarray(tab.b, float), tuple(flat), _NO_V)
+        return y_new, None, None, k1
     ys = np.empty_like(y)
+    stages = [k1]
     for st in range(1, s):
-        coef = np.zeros(s)
-        coef[:st] = tab.a[st]
-        _combine(ys, y, h * coef, ks, st)
-        ks[st] = f(t + tab.c[st] * h, ys)
+        _combine(ys, y, h, np.asarray(tab.a[st], float), tuple(flat), _NO_V)
+        k = f(t + tab.c[st] * h, ys)
         if rows is not None:
-            ks[st][rows] = k1[rows]
+            k = k.copy()  # the system may keep what it returned (a solver's next start)
+            k[rows] = k1[rows]
+        stages.append(k)
+        flat.append(k.reshape(-1))
     y_new = np.empty_like(y)
-    _combine(y_new, y, h * np.asarray(tab.b, float), ks, s)
+    v_mean = np.empty_like(y)
+    _combine(y_new, y, h, np.asarray(tab.b, float), tuple(flat), v_mean.reshape(-1))
     err = None
     if tab.b_err is not None:
         err = np.empty_like(y)
-        _combine(err, np.zeros_like(y), h * np.asarray(tab.b_err, float), ks, s)
-    return y_new, err, (ks[-1].copy() if tab.fsal else None)
+        _combine(err, np.zeros_like(y), h, np.asarray(tab.b_err, float), tuple(flat), _NO_V)
+    return y_new, err, (stages[-1] if tab.fsal else None), v_mean
 
 
 @kernel
@@ -174,6 +187,14 @@ def _moved(y_new, y, r):
     return float(m) if finite else np.inf
 
 
+def _takes_mean(accept) -> bool:
+    """Whether ``accept`` takes the step's mean velocity as a fourth argument."""
+    try:
+        return len(inspect.signature(accept).parameters) >= 4
+    except (TypeError, ValueError):
+        return False
+
+
 def advance(system, duration: float, ctl: StepControl, stats: dict):
     """Advance ``system`` by exactly ``duration`` seconds.
 
@@ -185,7 +206,9 @@ def advance(system, duration: float, ctl: StepControl, stats: dict):
     ``subcycle(t, y, h, rows, k)`` (their mean velocities over the step into ``k[rows]``): a bubble
     of those whose ``mu h`` exceeds the stable ``2 cfl`` is subcycled, and ``stable_dt`` leaves
     them out (foamlab/sim/subcycle.py). Optionally ``max_rate``: ``max_i |v_i| / r_i`` of the
-    last ``rhs`` (``inf`` when a value is not finite), which saves a pass over the velocities."""
+    last ``rhs`` (``inf`` when a value is not finite), which saves a pass over the velocities.
+    An ``accept`` that takes a fourth argument is given the step's mean velocity
+    (``sum_j b_j k_j``, which ``(y_new - y) / h`` equals but for rounding)."""
     tab = TABLEAUS[ctl.integrator]
     adaptive = ctl.integrator in ADAPTIVE
     t_end = system.t + duration
@@ -193,6 +216,7 @@ def advance(system, duration: float, ctl: StepControl, stats: dict):
     h_next = getattr(system, "h_next", None) or ctl.dt
     k1, k1_version, vr = None, None, None
     step_limits = getattr(system, "step_limits", None) if not adaptive and ctl.cfl > 0 else None
+    takes_mean = _takes_mean(system.accept)
     lone = None
     rejects = 0
     while t_end - system.t > eps:
@@ -233,7 +257,7 @@ def advance(system, duration: float, ctl: StepControl, stats: dict):
                 break
             h = 0.9 * ctl.max_move / vh  # 0.9: later stages may move a little further
             stats["capped_steps"] += 1
-        y_new, err, k_last = rk_step(system.rhs, t, y, h, kh, tab, rows)
+        y_new, err, k_last, v_mean = rk_step(system.rhs, t, y, h, kh, tab, rows)
         reason = None
         # one stage: the move is h |k1| (k1 was checked finite); else measure it
         moved = h * vh if len(tab.c) == 1 else _moved(y_new, y, r)
@@ -266,7 +290,10 @@ def advance(system, duration: float, ctl: StepControl, stats: dict):
             h_next = ctl.dt
         stats["steps"] += 1
         version = system.version
-        system.accept(t + h, y_new, h)
+        if takes_mean:
+            system.accept(t + h, y_new, h, v_mean)
+        else:
+            system.accept(t + h, y_new, h)
         if k_last is not None and system.version == version:
             k1, vr = k_last, None  # FSAL: the last stage is the next step's first
         else:

@@ -440,16 +440,18 @@ class Simulator:
         v = self._v_last
         return v.copy() if len(v) == n else np.zeros((n, 3))
 
-    def accept(self, t: float, y: np.ndarray, h: float) -> None:
+    def accept(self, t: float, y: np.ndarray, h: float, v: np.ndarray | None = None) -> None:
         """Commit a step: centres that crossed an object surface are put back on it (docs/model.md),
-        then new positions, their mean velocity over the step, then events."""
+        then new positions, their mean velocity over the step (``v`` from the integrator, unless a
+        centre was put back), then events."""
+        kept = 0
         if self._surf.count:
             kept = forces.keep_free(y, self._surf.kind, self._surf.at(t), self._rad, self._clearance(),
                                     float(t), self._surf.speed)
             if kept:
                 self.stats["kept_inside"] += int(kept)
                 self.version += 1  # the last stage was evaluated before the correction
-        self._vel = step_velocity(y, self._pos, h)
+        self._vel = v if v is not None and not kept else step_velocity(y, self._pos, h)
         self._pos = y
         self.t = t
         if "rupture" in self._effects or "sources" in self._effects:

@@ -51,7 +51,7 @@ class Monitor:
         self.problems: list[str] = []
         inner = sim.accept
 
-        def accept(t, y, h):
+        def accept(t, y, h, v=None):
             before, r = sim.y, sim.radii
             self.accepted += 1
             if not np.all(np.isfinite(y)):
@@ -65,7 +65,7 @@ class Monitor:
             if not np.all(np.isfinite(h)) or h <= 0:
                 self.problems.append(f"step length {h} at t = {t}")
             ids_before = sim.state.ids
-            inner(t, y, h)
+            inner(t, y, h, v)
             if self.h is not None and len(sim.radii):  # after the step: no centre outside a face
                 old = np.isin(sim.state.ids, ids_before)  # (a source may place new ones anywhere)
                 p = sim.state.positions[old]

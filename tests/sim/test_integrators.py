@@ -49,7 +49,7 @@ def test_tableau_order_on_a_linear_system(name):
     for n in (20, 40):
         y, h = y0.copy(), 1.0 / n
         for _ in range(n):
-            y, err, _ = rk_step(f, 0.0, y, h, f(0.0, y), tab)
+            y, err, _, _ = rk_step(f, 0.0, y, h, f(0.0, y), tab)
         errs.append(np.abs(y[0] - exact).max())
     assert np.log2(errs[0] / errs[1]) == pytest.approx(tab.order, abs=0.3)
 
