@@ -131,38 +131,47 @@ def find_contacts(pos, rad, inv_r, nl_start, nl_index, n_nb, inv_n, c_index, box
         P[i, 0], P[i, 1], P[i, 2], P[i, 3], P[i, 4], P[i, 5] = xi, yi, zi, ri, inv_r[i], w
 
 
+@nb.njit(cache=True, inline="always")
+def _contact_sum(P, ids, c_start, n_nb, c_index, i, k_r, k_a, box, gravity):
+    """``F_g + sum_{j in NB_i} (F^r_ij + F^a_ij)`` and the stiffness bound ``lam_i`` of bubble i
+    over its contacts, from the bubbles' records ``P`` (PACK; the same arithmetic as
+    :func:`_contact`)."""
+    fx, fy, fz = gravity[0], gravity[1], gravity[2]
+    l = 0.0
+    xi, yi, zi, ri, iri, ini = P[i, 0], P[i, 1], P[i, 2], P[i, 3], P[i, 4], P[i, 5]
+    for k in range(c_start[i], c_start[i] + n_nb[i]):
+        j = c_index[k]
+        rj = P[j, 3]
+        R = ri + rj
+        dx, dy, dz, _ = min_image(xi - P[j, 0], yi - P[j, 1], zi - P[j, 2], box)
+        d = np.sqrt(dx * dx + dy * dy + dz * dz)
+        inv_R = 1.0 / R
+        f = repulsion(k_r, d, inv_R)
+        s = 2.0 * k_r * inv_R
+        if d <= 1e-12 * R:
+            ux, uy, uz = coincident_direction(ids[i], ids[j])
+        else:
+            inv = 1.0 / d
+            ux, uy, uz = dx * inv, dy * inv, dz * inv
+        if k_a != 0.0:
+            inv_r_min = max(iri, P[j, 4])
+            f -= attraction(k_a, ini, P[j, 5], d, max(ri, rj), inv_r_min)
+            s += k_a * (ini + P[j, 5]) * inv_r_min
+        fx += f * ux
+        fy += f * uy
+        fz += f * uz
+        l += s
+    return fx, fy, fz, l
+
+
 @kernel
 def contact_forces(P, ids, c_start, n_nb, c_index, k_r, k_a, gravity, F, lam, box):
     """``F_i = F_g + sum_{j in NB_i} (F^r_ij + F^a_ij)`` over the contacts of
     :func:`find_contacts` (:func:`repulsion`, and :func:`attraction` when ``k_a > 0``: it needs
     every neighbour's ``|NB_j|``, hence the separate pass before), and the stiffness bound
-    ``lam_i``, from the bubbles' records ``P`` (PACK; the same arithmetic as :func:`_contact`)."""
+    ``lam_i`` (:func:`_contact_sum`)."""
     for i in nb.prange(len(P)):
-        fx, fy, fz = gravity[0], gravity[1], gravity[2]
-        l = 0.0
-        xi, yi, zi, ri, iri, ini = P[i, 0], P[i, 1], P[i, 2], P[i, 3], P[i, 4], P[i, 5]
-        for k in range(c_start[i], c_start[i] + n_nb[i]):
-            j = c_index[k]
-            rj = P[j, 3]
-            R = ri + rj
-            dx, dy, dz, _ = min_image(xi - P[j, 0], yi - P[j, 1], zi - P[j, 2], box)
-            d = np.sqrt(dx * dx + dy * dy + dz * dz)
-            inv_R = 1.0 / R
-            f = repulsion(k_r, d, inv_R)
-            s = 2.0 * k_r * inv_R
-            if d <= 1e-12 * R:
-                ux, uy, uz = coincident_direction(ids[i], ids[j])
-            else:
-                inv = 1.0 / d
-                ux, uy, uz = dx * inv, dy * inv, dz * inv
-            if k_a != 0.0:
-                inv_r_min = max(iri, P[j, 4])
-                f -= attraction(k_a, ini, P[j, 5], d, max(ri, rj), inv_r_min)
-                s += k_a * (ini + P[j, 5]) * inv_r_min
-            fx += f * ux
-            fy += f * uy
-            fz += f * uz
-            l += s
+        fx, fy, fz, l = _contact_sum(P, ids, c_start, n_nb, c_index, i, k_r, k_a, box, gravity)
         F[i, 0] = fx
         F[i, 1] = fy
         F[i, 2] = fz
@@ -283,6 +292,19 @@ def _record(clear, i, x, y, z, t, c):
     clear[i, 0], clear[i, 1], clear[i, 2], clear[i, 3], clear[i, 4] = x, y, z, t, c
 
 
+@nb.njit(cache=True, inline="always")
+def _surface_row(x, y, z, r, n_nb_i, i, kind, geom, coef, svel, clear, t, speed):
+    """:func:`surface_terms` of bubble i at p (time ``t`` of ``geom``), unless its clearance
+    record proves it clear of every surface (then no surface touches it); the record is refreshed
+    wherever the surfaces are evaluated."""
+    if clearance_bound(clear, i, x, y, z, t, speed) > CLEAR_EPS * r:
+        return 0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    touching, fx, fy, fz, ko, gx, gy, gz, l, s_min = surface_terms(x, y, z, r, n_nb_i, 0.0, kind, geom,
+                                                                   coef, svel)
+    _record(clear, i, x, y, z, t, s_min - r)
+    return touching, fx, fy, fz, ko, gx, gy, gz, l
+
+
 @kernel
 def object_forces(pos, rad, n_nb, kind, geom, coef, svel, F, D, n_obj, lam, lam_obj, clear, t, speed):
     """Adds the object repulsion and attraction of every touching surface (s < r), and the
@@ -294,14 +316,9 @@ def object_forces(pos, rad, n_nb, kind, geom, coef, svel, F, D, n_obj, lam, lam_
     the bound on any cluster's rigid rate that decides whether :func:`rigid_stiffest` is needed."""
     m = 0.0
     for i in nb.prange(len(rad)):
-        x, y, z, r = pos[i, 0], pos[i, 1], pos[i, 2], rad[i]
-        if clearance_bound(clear, i, x, y, z, t, speed) > CLEAR_EPS * r:
-            n_obj[i] = 0
-            lam_obj[i] = 0.0
-            continue
-        touching, fx, fy, fz, ko, gx, gy, gz, l, s_min = surface_terms(x, y, z, r, n_nb[i], 0.0, kind,
-                                                                       geom, coef, svel)
-        _record(clear, i, x, y, z, t, s_min - r)
+        touching, fx, fy, fz, ko, gx, gy, gz, l = _surface_row(pos[i, 0], pos[i, 1], pos[i, 2], rad[i],
+                                                               n_nb[i], i, kind, geom, coef, svel,
+                                                               clear, t, speed)
         n_obj[i] = touching
         lam_obj[i] = l
         if touching == 0:
