@@ -120,7 +120,7 @@ def _cg_impl(b, D, n_nb, c_start, c_index, k_v, x0, x, tol, max_iter):
     diag_a = np.empty(n)
     r = np.empty((n, 3))
     z = np.empty((n, 3))
-    p = np.empty((n, 3))  # zeroed in the first pass, as is Ap
+    p = np.empty((n, 3))  # first written by the first product pass, as is Ap
     Ap = np.empty((n, 3))
     bb = np.zeros(3)
     rz = np.zeros(3)
@@ -134,8 +134,6 @@ def _cg_impl(b, D, n_nb, c_start, c_index, k_v, x0, x, tol, max_iter):
         diag_a[i] = diag
         r[i, 0], r[i, 1], r[i, 2] = e0, e1, e2
         z[i, 0], z[i, 1], z[i, 2] = e0 * w, e1 * w, e2 * w
-        p[i, 0], p[i, 1], p[i, 2] = 0.0, 0.0, 0.0
-        Ap[i, 0], Ap[i, 1], Ap[i, 2] = 0.0, 0.0, 0.0
         b0 += h0 * h0
         b1 += h1 * h1
         b2 += h2 * h2
@@ -155,16 +153,22 @@ def _cg_impl(b, D, n_nb, c_start, c_index, k_v, x0, x, tol, max_iter):
         if rr[0] <= tol2 * bb[0] and rr[1] <= tol2 * bb[1] and rr[2] <= tol2 * bb[2]:
             break
         d0, d1, d2 = 0.0, 0.0, 0.0
+        first = it == 0  # p = z and A p = A z: the old p and A p are not read
         for i in nb.prange(n):  # p = z + beta p and A p = A z + beta A p
             diag = diag_a[i]
             sx, sy, sz = _neighbour_sum(z, n_nb, c_start, c_index, i)
-            q0 = z[i, 0] + be0 * p[i, 0]
-            q1 = z[i, 1] + be1 * p[i, 1]
-            q2 = z[i, 2] + be2 * p[i, 2]
+            q0, q1, q2 = z[i, 0], z[i, 1], z[i, 2]
+            a0 = diag * z[i, 0] - k_v * sx
+            a1 = diag * z[i, 1] - k_v * sy
+            a2 = diag * z[i, 2] - k_v * sz
+            if not first:
+                q0 += be0 * p[i, 0]
+                q1 += be1 * p[i, 1]
+                q2 += be2 * p[i, 2]
+                a0 += be0 * Ap[i, 0]
+                a1 += be1 * Ap[i, 1]
+                a2 += be2 * Ap[i, 2]
             p[i, 0], p[i, 1], p[i, 2] = q0, q1, q2
-            a0 = diag * z[i, 0] - k_v * sx + be0 * Ap[i, 0]
-            a1 = diag * z[i, 1] - k_v * sy + be1 * Ap[i, 1]
-            a2 = diag * z[i, 2] - k_v * sz + be2 * Ap[i, 2]
             Ap[i, 0], Ap[i, 1], Ap[i, 2] = a0, a1, a2
             d0 += q0 * a0
             d1 += q1 * a1
