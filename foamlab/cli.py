@@ -74,11 +74,13 @@ def simulate(argv: list[str]) -> int:
 
 def bench(argv: list[str]) -> int:
     p = Parser(prog="foamlab bench", description="Benchmarks that print tables.", add_help=False)
-    p.add_argument("what", choices=["sim", "render", "app", "accuracy", "soak", "look", "geometry", "path",
-                                    "animate", "rheology", "dry"])
+    p.add_argument("what", choices=["sim", "versus", "render", "app", "accuracy", "soak", "look", "geometry",
+                                    "path", "animate", "rheology", "dry"])
     a, rest = p.parse_known_args(argv)
     if a.what == "sim":
         from .bench import sim as mod
+    elif a.what == "versus":
+        from .bench import versus as mod
     elif a.what == "render":
         from .render import bench as mod
     elif a.what == "app":
@@ -124,7 +126,7 @@ def main(argv: list[str] | None = None) -> int:
               "  simulate PRESET --seconds S [--accuracy LEVEL] [--out FILE.npz]\n"
               "  render PRESET [--state FILE.npz --frame K | --seconds S] --out IMAGE.png [--reference]\n"
               "  animate PRESET --seconds S --out FILE.mp4 [--fps F] [--workers N | --scheduler ADDR] [--gif]\n"
-              "  bench {sim,render,app,accuracy,soak,look,geometry,path,animate,rheology,dry} [--quick]")
+              "  bench {sim,versus,render,app,accuracy,soak,look,geometry,path,animate,rheology,dry} [--quick]")
         return 0 if argv else 2
     cmd = COMMANDS.get(argv[0])
     try:

@@ -1,0 +1,161 @@
+"""``python -m foamlab bench versus REV``: this checkout's simulator against a git revision's, in one
+process, stepping in turn.
+
+On a shared, noisy machine the same step can take 1.3 ms one minute and 2.1 ms the next (2-thread
+code suffers more from a busy neighbour than a serial baseline), so two runs of ``bench sim`` minutes
+apart cannot show a 10 % change. Here the revision's ``foamlab`` package is copied out of git
+(``git archive``) as a package of another name (``foamlab_rev``: the package imports itself
+relatively), both are imported into this process, and a simulator of each steps the same scene in
+turn: a turn is ``steps`` of the level's own steps of one, then of the other (the order alternating
+between turns). The ratio is the median over the turns of this checkout's ms a step over the
+revision's, so a change in the machine's load within the run weighs on both sides alike.
+
+Scenes: ``bench sim``'s foam (``foam_scene``: a box of packing fraction 0.7, every effect on) at
+each size and level, and with ``--glass`` section 10's foam in a 24-sided glass (26 surfaces).
+Both simulators start from the same state; the table also gives how far apart their bubbles are at
+the end (0 when the two revisions compute the same numbers).
+"""
+
+from __future__ import annotations
+
+import importlib
+import os
+import shutil
+import statistics
+import subprocess
+import sys
+import tarfile
+import tempfile
+import time
+
+import numpy as np
+
+from ..cliutil import Parser, UsageError
+from . import REPO
+from .sim import LEVELS, Report, foam_scene, glass_scene
+
+PACKAGE = "foamlab_rev"
+
+
+def checkout_package(rev: str, folder: str, repo: str = REPO) -> str:
+    """Copy revision ``rev``'s ``foamlab`` package into ``folder/foamlab_rev``; returns the full
+    commit. Raises UsageError naming ``REV`` when git cannot resolve it."""
+    try:
+        full = subprocess.run(["git", "-C", repo, "rev-parse", "--verify", f"{rev}^{{commit}}"],
+                              capture_output=True, text=True, check=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        raise UsageError(f"REV: not a commit of the git checkout at {repo}: {rev!r}") from None
+    tar_path = os.path.join(folder, "rev.tar")
+    with open(tar_path, "wb") as f:
+        subprocess.run(["git", "-C", repo, "archive", "--format=tar", full, "foamlab"], stdout=f,
+                       check=True)
+    with tarfile.open(tar_path) as t:
+        t.extractall(folder, filter="data")
+    os.remove(tar_path)
+    os.rename(os.path.join(folder, "foamlab"), os.path.join(folder, PACKAGE))
+    return full
+
+
+def _import_rev(folder: str):
+    """The revision's Simulator and Scene classes, imported from ``folder``."""
+    if folder not in sys.path:
+        sys.path.insert(0, folder)
+    sim = importlib.import_module(f"{PACKAGE}.sim.simulator")
+    scene = importlib.import_module(f"{PACKAGE}.scene")
+    return sim.Simulator, scene.Scene
+
+
+def _pair(scene, rev_scene_cls, rev_sim_cls, warmup_s):
+    """This checkout's simulator and the revision's on the same scene and state, warmed up."""
+    from .. import Simulator
+
+    here = Simulator(scene, seed=0)
+    there = rev_sim_cls(rev_scene_cls.from_dict(scene.to_dict()), seed=0)
+    here.advance(warmup_s)
+    there.advance(warmup_s)
+    return here, there
+
+
+def _turns(here, there, steps: int, turns: int):
+    """ms a step of each, turn by turn (the order alternating)."""
+    unit = here.accuracy.dt if here.accuracy.integrator in ("euler", "heun") else 0.01
+    ms = {"here": [], "there": []}
+    for k in range(turns):
+        order = (("here", here), ("there", there)) if k % 2 == 0 else (("there", there), ("here", here))
+        for name, sim in order:
+            s0 = sim.stats["steps"]
+            t0 = time.perf_counter()
+            sim.advance(steps * unit)
+            ms[name].append((time.perf_counter() - t0) * 1e3 / max(sim.stats["steps"] - s0, 1))
+    return ms["here"], ms["there"]
+
+
+def compare(rev: str, sizes=(10_000,), levels=LEVELS, turns: int = 21, glass: bool = False,
+            rep: Report | None = None) -> list[dict]:
+    """Time this checkout against ``rev`` (module docstring); returns one dict a scene (``what``,
+    ``n``, ``level``, ``rev_ms``, ``ms``, ``ratio``, ``apart`` = the largest distance between the
+    two runs' bubbles at the end, over the mean radius)."""
+    folder = tempfile.mkdtemp(prefix="foamlab-versus-")
+    try:
+        full = checkout_package(rev, folder)
+        rev_sim, rev_scene = _import_rev(folder)
+        cases = [("foam", n, level, foam_scene(n, level)) for n in sizes for level in levels]
+        if glass:
+            cases += [("glass", n, "balanced", glass_scene(n)) for n in sizes]
+        rows = []
+        for what, n, level, scene in cases:
+            here, there = _pair(scene, rev_scene, rev_sim, 0.05)
+            steps = max(3, min(20, int(200_000 / n)))
+            a, b = _turns(here, there, steps, turns)
+            ratio = statistics.median(x / y for x, y in zip(a, b))
+            p, q = here.state, there.state
+            apart = float(np.max(np.linalg.norm(p.positions - q.positions, axis=1)) / np.mean(p.radii)) \
+                if len(p.radii) == len(q.radii) else float("nan")
+            rows.append({"what": what, "n": n, "level": level, "rev_ms": statistics.median(b),
+                         "ms": statistics.median(a), "ratio": ratio, "apart": apart})
+        if rep is not None:
+            rep.table(f"This checkout against {rev} ({full[:10]}), stepping in turn",
+                      ["scene", "N", "level", f"{rev} ms/step", "this checkout ms/step",
+                       "ratio (median of turns)", "bubbles apart at the end (r)"],
+                      [[r["what"], r["n"], r["level"], r["rev_ms"], r["ms"], r["ratio"], r["apart"]]
+                       for r in rows],
+                      [f"{turns} turns; a turn is max(3, min(20, 200,000 / N)) of the level's own "
+                       "steps of each simulator, the order alternating; ratio < 1: this checkout "
+                       "is faster. Both start from the same state after 0.05 s."])
+        return rows
+    finally:
+        for name in [m for m in sys.modules if m == PACKAGE or m.startswith(PACKAGE + ".")]:
+            del sys.modules[name]
+        if folder in sys.path:
+            sys.path.remove(folder)
+        shutil.rmtree(folder, ignore_errors=True)
+
+
+def run(argv: list[str]) -> int:
+    ap = Parser(prog="foamlab bench versus", description="This checkout's simulator against a git "
+                "revision's, in one process (see module doc).")
+    ap.add_argument("rev", metavar="REV", help="a git revision of this checkout, e.g. HEAD~3")
+    ap.add_argument("--sizes", default="10000", help="comma-separated bubble counts (default 10000)")
+    ap.add_argument("--levels", default=",".join(LEVELS), help="comma-separated accuracy levels")
+    ap.add_argument("--turns", type=int, default=21, help="turns of each (default 21)")
+    ap.add_argument("--glass", action="store_true", help="also section 10's foam in a glass")
+    ap.add_argument("--markdown", metavar="FILE", help="also write the table to FILE (atomically)")
+    a = ap.parse_args(argv)
+    try:
+        sizes = tuple(int(s) for s in a.sizes.split(",") if s.strip())
+    except ValueError:
+        raise UsageError(f"--sizes: expected comma-separated integers, got {a.sizes!r}") from None
+    if not sizes or any(s < 2 or s > 5_000_000 for s in sizes):
+        raise UsageError(f"--sizes: each size must be between 2 and 5,000,000, got {a.sizes!r}")
+    levels = tuple(s.strip() for s in a.levels.split(",") if s.strip())
+    if not levels or any(lv not in LEVELS for lv in levels):
+        raise UsageError(f"--levels: each must be one of {', '.join(LEVELS)}, got {a.levels!r}")
+    if a.turns < 1:
+        raise UsageError(f"--turns: must be at least 1, got {a.turns}")
+    rep = Report(a.markdown)
+    rep.text(f"# foamlab bench versus {a.rev} ({time.strftime('%Y-%m-%d %H:%M')})\n")
+    rep.text(f"load average at start {os.getloadavg()[0]:.2f}\n")
+    compare(a.rev, sizes, levels, a.turns, a.glass, rep)
+    rep.text(f"load average at the end {os.getloadavg()[0]:.2f}\n")
+    rep.save()
+    return 0
