@@ -13,7 +13,7 @@ from foamlab.cliutil import UsageError
 def _git_ok() -> bool:
     if shutil.which("git") is None:
         return False
-    r = subprocess.run(["git", "-C", REPO, "rev-parse", "--verify", "HEAD"], capture_output=True)
+    r = subprocess.run(["git", "-C", REPO, "rev-parse", "--verify", "HEAD"], capture_output=True, check=False)
     return r.returncode == 0
 
 
@@ -30,7 +30,8 @@ def test_head_against_this_checkout_steps_both_and_compares_them():
     (r,) = rows
     assert r["what"] == "foam" and r["n"] == 60 and r["level"] == "draft"
     assert np.isfinite(r["ratio"]) and r["ratio"] > 0 and r["ms"] > 0 and r["rev_ms"] > 0
-    clean = subprocess.run(["git", "-C", REPO, "diff", "--quiet", "HEAD", "--", "foamlab"]).returncode == 0
+    clean = subprocess.run(["git", "-C", REPO, "diff", "--quiet", "HEAD", "--", "foamlab"],
+                           check=False).returncode == 0
     if clean:  # the same code on both sides: the same numbers, bubble for bubble
         assert r["apart"] == 0.0
     assert not [m for m in __import__("sys").modules if m.startswith(versus.PACKAGE)]  # unloaded

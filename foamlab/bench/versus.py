@@ -119,9 +119,9 @@ def compare(rev: str, sizes=(10_000,), levels=LEVELS, turns: int = 21, glass: bo
                        "ratio (median of turns)", "bubbles apart at the end (r)"],
                       [[r["what"], r["n"], r["level"], r["rev_ms"], r["ms"], r["ratio"], r["apart"]]
                        for r in rows],
-                      [f"{turns} turns; a turn is max(3, min(20, 200,000 / N)) of the level's own "
-                       "steps of each simulator, the order alternating; ratio < 1: this checkout "
-                       "is faster. Both start from the same state after 0.05 s."])
+                      [(f"{turns} turns; a turn is max(3, min(20, 200,000 / N)) of the level's own "
+                        "steps of each simulator, the order alternating; ratio < 1: this checkout "
+                        "is faster. Both start from the same state after 0.05 s.")])
         return rows
     finally:
         for name in [m for m in sys.modules if m == PACKAGE or m.startswith(PACKAGE + ".")]:
