@@ -11,9 +11,11 @@ between turns). The ratio is the median over the turns of this checkout's ms a s
 revision's, so a change in the machine's load within the run weighs on both sides alike.
 
 Scenes: ``bench sim``'s foam (``foam_scene``: a box of packing fraction 0.7, every effect on) at
-each size and level, and with ``--glass`` section 10's foam in a 24-sided glass (26 surfaces).
-Both simulators start from the same state; the table also gives how far apart their bubbles are at
-the end (0 when the two revisions compute the same numbers).
+each size and level, and with ``--glass`` section 10's foam in a 24-sided glass (26 surfaces), each
+side's built by its own ``foamlab.bench.sim`` (a revision reads the scene files of its time only).
+Both start from the packing the scene gives; the table also gives how far apart their bubbles are
+at the end (0 when the two revisions compute the same numbers on the same scene; where a revision
+defined the bench's foam differently, the distance says so).
 """
 
 from __future__ import annotations
@@ -57,20 +59,33 @@ def checkout_package(rev: str, folder: str, repo: str = REPO) -> str:
 
 
 def _import_rev(folder: str):
-    """The revision's Simulator and Scene classes, imported from ``folder``."""
+    """The revision's Simulator class and its bench module, imported from ``folder``."""
     if folder not in sys.path:
         sys.path.insert(0, folder)
     sim = importlib.import_module(f"{PACKAGE}.sim.simulator")
-    scene = importlib.import_module(f"{PACKAGE}.scene")
-    return sim.Simulator, scene.Scene
+    bench = importlib.import_module(f"{PACKAGE}.bench.sim")
+    return sim.Simulator, bench
 
 
-def _pair(scene, rev_scene_cls, rev_sim_cls, warmup_s):
-    """This checkout's simulator and the revision's on the same scene and state, warmed up."""
+def _rev_scene(rev, rev_bench, what, n, level):
+    """The scene as the revision's own bench builds it (an older revision may not read this
+    checkout's scene files); UsageError naming REV where it cannot."""
+    try:
+        if what == "glass":
+            return rev_bench.glass_scene(n)
+        return rev_bench.foam_scene(n, level)
+    except Exception as e:  # noqa: BLE001 - any failure of the other code is the revision's
+        raise UsageError(f"REV: {rev}'s bench cannot build the {what} scene ({type(e).__name__}: "
+                         f"{e})") from None
+
+
+def _pair(scene, rev_scene, rev_sim_cls, warmup_s):
+    """This checkout's simulator and the revision's on their scenes, from the same state, warmed
+    up."""
     from .. import Simulator
 
     here = Simulator(scene, seed=0)
-    there = rev_sim_cls(rev_scene_cls.from_dict(scene.to_dict()), seed=0)
+    there = rev_sim_cls(rev_scene, seed=0)
     here.advance(warmup_s)
     there.advance(warmup_s)
     return here, there
@@ -98,13 +113,13 @@ def compare(rev: str, sizes=(10_000,), levels=LEVELS, turns: int = 21, glass: bo
     folder = tempfile.mkdtemp(prefix="foamlab-versus-")
     try:
         full = checkout_package(rev, folder)
-        rev_sim, rev_scene = _import_rev(folder)
+        rev_sim, rev_bench = _import_rev(folder)
         cases = [("foam", n, level, foam_scene(n, level)) for n in sizes for level in levels]
         if glass:
             cases += [("glass", n, "balanced", glass_scene(n)) for n in sizes]
         rows = []
         for what, n, level, scene in cases:
-            here, there = _pair(scene, rev_scene, rev_sim, 0.05)
+            here, there = _pair(scene, _rev_scene(rev, rev_bench, what, n, level), rev_sim, 0.05)
             steps = max(3, min(20, int(200_000 / n)))
             a, b = _turns(here, there, steps, turns)
             ratio = statistics.median(x / y for x, y in zip(a, b))
@@ -121,7 +136,8 @@ def compare(rev: str, sizes=(10_000,), levels=LEVELS, turns: int = 21, glass: bo
                        for r in rows],
                       [(f"{turns} turns; a turn is max(3, min(20, 200,000 / N)) of the level's own "
                         "steps of each simulator, the order alternating; ratio < 1: this checkout "
-                        "is faster. Both start from the same state after 0.05 s.")])
+                        "is faster. Each starts from its scene's packing and steps 0.05 s before the "
+                        "turns.")])
         return rows
     finally:
         for name in [m for m in sys.modules if m == PACKAGE or m.startswith(PACKAGE + ".")]:
