@@ -96,70 +96,70 @@ def _steps_for(n: int) -> int:
     return max(3, min(50, int(200_000 / max(n, 1))))
 
 
-def time_simulator(scene: Scene, repeats: int, steps: int, warmup_s: float = 0.05, state=None,
-                   unit: float | None = None):
-    """Advance a fresh ``Simulator`` by ``warmup_s`` (compiles, relaxes the packing), then
-    ``repeats`` times by ``steps * unit`` seconds; ``unit`` None: the accuracy's own fixed step
-    (``dt`` of euler and heun), or ``DT`` for the adaptive integrators, so that a repeat holds
-    about ``steps`` steps at every level. Returns a dict: ``ms_step`` (median over repeats of
-    wall / accepted steps), ``steps`` and ``rejected`` (per repeat, mean), ``rebuilds`` (per step),
-    ``phases`` (ms a step, from ``stats["phase_seconds"]``), ``effects``, ``n`` and the simulator."""
-    from .. import Simulator
+def repeat_unit(sim) -> float:
+    """The simulated time of one of ``sim``'s steps as the timing counts them: the accuracy's own
+    fixed step (``dt`` of euler and heun), or ``DT`` for the adaptive integrators."""
     from ..sim.integrators import ADAPTIVE
 
+    acc = sim.accuracy
+    return DT if acc.integrator in ADAPTIVE else acc.dt
+
+
+def timed_advance(sim, seconds: float) -> tuple[float, int, int]:
+    """Advance ``sim`` by ``seconds``: (wall s, accepted steps, rejected steps) of that advance."""
+    st = sim.stats
+    a, rj = st["steps"], st["rejected_steps"]
+    t0 = time.perf_counter()
+    sim.advance(seconds)
+    return time.perf_counter() - t0, st["steps"] - a, st["rejected_steps"] - rj
+
+
+def simulator_repeats(scene: Scene, steps: int, warmup_s: float = 0.05, state=None,
+                      unit: float | None = None):
+    """A fresh ``Simulator`` advanced by ``warmup_s`` (compiles, relaxes the packing), and a
+    function that advances it by one repeat, ``steps * unit`` seconds (``unit`` None:
+    :func:`repeat_unit`, so that a repeat holds about ``steps`` steps at every level), and returns
+    :func:`timed_advance`'s (wall s, steps, rejected): for timing foamlab alone or in turn with a
+    baseline, repeat by repeat."""
+    from .. import Simulator
+
     sim = Simulator(scene, seed=0, state=state)
-    if unit is None:
-        acc = sim.accuracy
-        unit = DT if acc.integrator in ADAPTIVE else acc.dt
+    seconds = steps * (repeat_unit(sim) if unit is None else unit)
     if warmup_s > 0:
         sim.advance(warmup_s)
-    per_step, steps_taken, rejected = [], [], []
+    return sim, lambda: timed_advance(sim, seconds)
+
+
+def _ms_step(repeat) -> float:
+    """ms a step of one repeat (:func:`timed_advance`'s tuple)."""
+    wall, k, _ = repeat
+    return wall * 1e3 / max(k, 1)
+
+
+def time_simulator(scene: Scene, repeats: int, steps: int, warmup_s: float = 0.05, state=None,
+                   unit: float | None = None):
+    """``repeats`` repeats of :func:`simulator_repeats`. Returns a dict: ``ms_step`` (median over
+    repeats of wall / accepted steps), ``steps`` and ``rejected`` (per repeat, mean), ``rebuilds``
+    (per step), ``phases`` (ms a step, from ``stats["phase_seconds"]``), ``effects``, ``n`` and the
+    simulator."""
+    sim, once = simulator_repeats(scene, steps, warmup_s, state, unit)
     st = sim.stats
-    s0, r0, b0 = st["steps"], st["rejected_steps"], st["neighbour_rebuilds"]
+    s0, b0 = st["steps"], st["neighbour_rebuilds"]
     ph0 = dict(st["phase_seconds"])
-    wall_total = 0.0
-    for _ in range(repeats):
-        a, rj = st["steps"], st["rejected_steps"]
-        t0 = time.perf_counter()
-        sim.advance(steps * unit)
-        wall = time.perf_counter() - t0
-        wall_total += wall
-        k = st["steps"] - a
-        steps_taken.append(k)
-        rejected.append(st["rejected_steps"] - rj)
-        per_step.append(wall / max(k, 1))
+    done = [once() for _ in range(repeats)]
+    wall_total = sum(w for w, _, _ in done)
     total_steps = max(st["steps"] - s0, 1)
     phases = {p: (st["phase_seconds"][p] - ph0.get(p, 0.0)) * 1e3 / total_steps
               for p in st["phase_seconds"]}
     phases["other"] = wall_total * 1e3 / total_steps - sum(phases.values())
-    return {"ms_step": statistics.median(per_step) * 1e3, "ms_step_min": min(per_step) * 1e3,
+    per_step = [_ms_step(r) for r in done]
+    return {"ms_step": statistics.median(per_step), "ms_step_min": min(per_step),
             "ms_step_mean": wall_total * 1e3 / total_steps,
-            "steps": statistics.mean(steps_taken), "rejected": statistics.mean(rejected),
+            "steps": statistics.mean(k for _, k, _ in done),
+            "rejected": statistics.mean(rj for _, _, rj in done),
             "rebuilds": (st["neighbour_rebuilds"] - b0) / total_steps,
             "phases": phases, "effects": list(st.get("effects", [])),
             "n": len(sim.state.radii), "sim": sim}
-
-
-def simulator_repeats(scene: Scene, steps: int, warmup_s: float = 0.05):
-    """A fresh ``Simulator`` advanced by ``warmup_s``, and a function that times one more repeat
-    of ``steps`` of its level's own steps (as :func:`time_simulator`) and returns its ms a step:
-    for timing foamlab in turn with a baseline, repeat by repeat."""
-    from .. import Simulator
-    from ..sim.integrators import ADAPTIVE
-
-    sim = Simulator(scene, seed=0)
-    acc = sim.accuracy
-    unit = DT if acc.integrator in ADAPTIVE else acc.dt
-    if warmup_s > 0:
-        sim.advance(warmup_s)
-
-    def once() -> float:
-        a = sim.stats["steps"]
-        t0 = time.perf_counter()
-        sim.advance(steps * unit)
-        return (time.perf_counter() - t0) * 1e3 / max(sim.stats["steps"] - a, 1)
-
-    return sim, once
 
 
 def time_reference(scene: Scene, state, repeats: int, warm: bool = True):
@@ -305,7 +305,7 @@ def section_steps(rep: Report, sizes, repeats):
     return results
 
 
-def section_reference(rep: Report, sizes, repeats, sim_results):
+def section_reference(rep: Report, sizes, repeats):
     """2: the numpy reference on the same foam (warm-started CG, and cold for comparison), and
     reference / foamlab against the warm start. The warm reference's steps and foamlab's repeats
     (each level and the matched method) are timed in turn, repeat by repeat, and each ratio is the
@@ -336,7 +336,7 @@ def section_reference(rep: Report, sizes, repeats, sim_results):
             t += DT
             iters.append(stepper.iterations)
             for k, once in runs.items():
-                ms[k].append(once())
+                ms[k].append(_ms_step(once()))
         ref_med = statistics.median(ref_ms)
         for k in runs:
             ratios[(n, k)] = statistics.median(r / f for r, f in zip(ref_ms, ms[k]))
@@ -978,6 +978,17 @@ def section_order(rep: Report, sizes, repeats):
 
 # --------------------------------------------------------------------------------------- CLI
 
+def parse_sizes(text: str, prog: str = "") -> tuple:
+    """``--sizes``: comma-separated bubble counts, each 2 to 5,000,000 (UsageError naming it)."""
+    try:
+        sizes = tuple(int(s) for s in text.split(",") if s.strip())
+    except ValueError:
+        raise UsageError(f"--sizes: expected comma-separated integers, got {text!r}", prog) from None
+    if not sizes or any(s < 2 or s > 5_000_000 for s in sizes):
+        raise UsageError(f"--sizes: each size must be between 2 and 5,000,000, got {text!r}", prog)
+    return sizes
+
+
 def _parse(argv):
     ap = Parser(prog="foamlab bench sim", description="Time the simulation (see module doc).")
     ap.add_argument("--quick", action="store_true", help="N = 1,000 and 10,000 only, 3 repeats")
@@ -989,12 +1000,7 @@ def _parse(argv):
     ap.add_argument("--skip", default="", help="comma-separated sections to skip (1-11)")
     a = ap.parse_args(argv)
     if a.sizes is not None:
-        try:
-            sizes = tuple(int(s) for s in a.sizes.split(",") if s.strip())
-        except ValueError:
-            raise UsageError(f"--sizes: expected comma-separated integers, got {a.sizes!r}") from None
-        if not sizes or any(s < 2 or s > 5_000_000 for s in sizes):
-            raise UsageError(f"--sizes: each size must be between 2 and 5,000,000, got {a.sizes!r}")
+        sizes = parse_sizes(a.sizes)
     else:
         sizes = QUICK_SIZES if a.quick else FULL_SIZES
     a.sizes = tuple(sorted(set(sizes)))
@@ -1044,7 +1050,7 @@ def run(argv: list[str]) -> int:
         foamlab.Simulator(foam_scene(200, MATCHED)).advance(0.02)
         results = section_steps(rep, a.sizes, a.repeats) if 1 not in a.skip else {}
         if 2 not in a.skip:
-            section_reference(rep, a.sizes, a.repeats, results)
+            section_reference(rep, a.sizes, a.repeats)
             if EFFECTS_N in a.sizes:
                 section_equal_accuracy(rep, EFFECTS_N, a.repeats, "relaxed")
                 section_equal_accuracy(rep, EFFECTS_N, a.repeats, "fresh")

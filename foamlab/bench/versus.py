@@ -34,7 +34,15 @@ import numpy as np
 
 from ..cliutil import Parser, UsageError
 from . import REPO
-from .sim import LEVELS, Report, foam_scene, glass_scene
+from .sim import (
+    LEVELS,
+    Report,
+    foam_scene,
+    glass_scene,
+    parse_sizes,
+    repeat_unit,
+    timed_advance,
+)
 
 PACKAGE = "foamlab_rev"
 
@@ -93,15 +101,13 @@ def _pair(scene, rev_scene, rev_sim_cls, warmup_s):
 
 def _turns(here, there, steps: int, turns: int):
     """ms a step of each, turn by turn (the order alternating)."""
-    unit = here.accuracy.dt if here.accuracy.integrator in ("euler", "heun") else 0.01
+    seconds = steps * repeat_unit(here)
     ms = {"here": [], "there": []}
     for k in range(turns):
         order = (("here", here), ("there", there)) if k % 2 == 0 else (("there", there), ("here", here))
         for name, sim in order:
-            s0 = sim.stats["steps"]
-            t0 = time.perf_counter()
-            sim.advance(steps * unit)
-            ms[name].append((time.perf_counter() - t0) * 1e3 / max(sim.stats["steps"] - s0, 1))
+            wall, done, _ = timed_advance(sim, seconds)
+            ms[name].append(wall * 1e3 / max(done, 1))
     return ms["here"], ms["there"]
 
 
@@ -157,17 +163,12 @@ def run(argv: list[str]) -> int:
     ap.add_argument("--glass", action="store_true", help="also section 10's foam in a glass")
     ap.add_argument("--markdown", metavar="FILE", help="also write the table to FILE (atomically)")
     a = ap.parse_args(argv)
-    try:
-        sizes = tuple(int(s) for s in a.sizes.split(",") if s.strip())
-    except ValueError:
-        raise UsageError(f"--sizes: expected comma-separated integers, got {a.sizes!r}") from None
-    if not sizes or any(s < 2 or s > 5_000_000 for s in sizes):
-        raise UsageError(f"--sizes: each size must be between 2 and 5,000,000, got {a.sizes!r}")
+    sizes = parse_sizes(a.sizes, ap.prog)
     levels = tuple(s.strip() for s in a.levels.split(",") if s.strip())
     if not levels or any(lv not in LEVELS for lv in levels):
-        raise UsageError(f"--levels: each must be one of {', '.join(LEVELS)}, got {a.levels!r}")
+        raise UsageError(f"--levels: each must be one of {', '.join(LEVELS)}, got {a.levels!r}", ap.prog)
     if a.turns < 1:
-        raise UsageError(f"--turns: must be at least 1, got {a.turns}")
+        raise UsageError(f"--turns: must be at least 1, got {a.turns}", ap.prog)
     rep = Report(a.markdown)
     rep.text(f"# foamlab bench versus {a.rev} ({time.strftime('%Y-%m-%d %H:%M')})\n")
     rep.text(f"load average at start {os.getloadavg()[0]:.2f}\n")
