@@ -199,7 +199,7 @@ def advance(system, duration: float, ctl: StepControl, stats: dict):
     """Advance ``system`` by exactly ``duration`` seconds.
 
     ``system`` provides ``t``, ``y`` (positions), ``radii``, ``rhs(t, y) -> v``, ``stable_dt``
-    (from the last ``rhs``), ``accept(t, y, h, v)`` (commits a step, runs events) and ``version``
+    (from the last ``rhs``), ``accept(t, y, h)`` (commits a step, runs events) and ``version``
     (changes when events or parameters change the unknowns; a cached stage is then dropped).
     Optionally, for fixed steps, ``step_limits()`` (right after a first stage; it may tighten
     ``stable_dt`` and returns ``(rows, mu)`` of bubbles that may step on their own, or None) and
