@@ -9,7 +9,7 @@ RGB floats (H, W, 3), already multiplied by ``2^exposure``, with width, height, 
 What the Mitsuba scene holds
 ----------------------------
 - The foam: the exact film geometry, ``foamlab.geometry.foam_films(state, scene,
-  periodic_view).mesh(kinds=("outer", "film", "border"), border_width=plateau_width)``
+  periodic_view).mesh(kinds=("outer", "film", "border"), border_width=d)``
   (``resolution`` as that method's default unless ``mesh_resolution`` is given; a periodic scene's
   tile or block as the renderer draws it, its cut faces films), a triangle mesh passed to Mitsuba in memory (``mi.Mesh`` filled through
   ``mi.traverse``) with its vertex normals (the spheres', the film planes', the tubes' radial ones).
@@ -18,6 +18,17 @@ What the Mitsuba scene holds
   same indices. Mitsuba's ``dielectric`` reads inside and outside from the normals; the geometry's
   tubes face outward, and border faces wound inward throughout (negative enclosed volume) would be
   turned.
+- The tubes' diameter ``d``: as much Plateau border as §5 finds (:func:`matched_border_width`).
+  §5 makes a border where a ray crosses a gap between spheres shorter than ``w`` (rule 1) or leaves
+  a triple overlap (rule 2), so its borders are as thick as the gaps and overlaps of the packing, up
+  to ``w``; tubes of diameter ``w`` along every triple line, rim and contact line hold far more. On
+  768 camera rays of the shipped presets (400x315, the frames of ``bench look``) tubes of diameter
+  ``w`` are entered 4.5 (slide), 4.8 (slide-3000), 4.6 (glass) and 3.6 (dry) times as often as §5
+  finds borders on the same rays (wet: 0.83 times); the matched diameters are 0.23 w, 0.23 w,
+  0.22 w, 0.40 w and w (wet). ``d`` is the diameter at which the rays enter
+  tubes as often as §5 finds borders (at most ``w``): the reference then draws the same amount of
+  Plateau border, and the comparison is one of light transport and shading, not of how much liquid
+  each renderer puts in the foam. ``border_width=`` a number overrides.
 - The objects, placed by :func:`foamlab.render.objects.pack_objects` (the renderer's own placement,
   ``velocity * state.time`` included). ``opaque``: ``twosided`` ``diffuse`` with ``surface_color()``
   (foamlab turns an opaque object's normal to face the ray, so both sides are lit); ``glass``: a thin
@@ -148,6 +159,7 @@ BORDER_KINDS = ("border",)
 PLANE_SIZE = 1e3  # half-size of a drawn plane, in units of the scene's size
 ENV_ROWS = 1025
 ENV_COLS = 64
+LAST_INFO = None  # the ReferenceInfo of this process's last reference render (bench look reports it)
 
 
 class ReferenceUnavailable(RuntimeError):
@@ -169,6 +181,8 @@ class ReferenceInfo:
     scene_seconds: float  # the Mitsuba scene: shapes, envmap, acceleration structure
     render_seconds: float  # mi.render
     integrator: str = "path"  # "volpath" when a liquid is drawn
+    border_width: float = math.nan  # the tubes' diameter
+    border_match: dict | None = None  # matched_border_width's counts, when it chose the diameter
 
     @property
     def seconds(self) -> float:
@@ -179,7 +193,8 @@ class ReferenceInfo:
                 "variant": self.variant, "integrator": self.integrator, "max_depth": self.max_depth,
                 "rr_depth": self.rr_depth, "seed": self.seed, "foam_triangles": self.triangles,
                 "mesh_seconds": self.mesh_seconds, "scene_seconds": self.scene_seconds,
-                "render_seconds": self.render_seconds}
+                "render_seconds": self.render_seconds, "border_width": self.border_width,
+                "border_match": self.border_match}
 
 
 # ------------------------------------------------------------------------- Mitsuba and variants
@@ -302,18 +317,129 @@ def choose_variant(variant: str | None = None) -> str:
 
 # ---------------------------------------------------------------------------------- the foam
 
-def foam_mesh(scene, state, params, resolution=None):
-    """The foam's film mesh (a ``trimesh.Trimesh`` with ``face_attributes["kind"]``), or None when
-    the state has no bubbles."""
+def foam_films(scene, state, params):
+    """The foam's film network (``foamlab.geometry.foam_films``), a periodic scene's as the
+    renderer draws it; None when the state has no bubbles."""
     if state.count == 0:
         return None
     from . import geometry
 
-    kw = {"kinds": ("outer", "film", "border"), "border_width": float(params.plateau_width)}
+    view = getattr(params, "periodic_view", None)  # a periodic scene: the renderer's tile
+    return geometry.foam_films(state, scene, periodic_view=view)
+
+
+def foam_mesh(scene, state, params, resolution=None, border_width=None, films=None):
+    """The foam's film mesh (a ``trimesh.Trimesh`` with ``face_attributes["kind"]``), or None when
+    the state has no bubbles; its tubes of diameter ``border_width`` (default: the render
+    section's ``plateau_width``)."""
+    films = foam_films(scene, state, params) if films is None else films
+    if films is None:
+        return None
+    width = float(params.plateau_width if border_width is None else border_width)
+    kw = {"kinds": ("outer", "film", "border"), "border_width": width}
     if resolution is not None:
         kw["resolution"] = resolution
-    view = getattr(params, "periodic_view", None)  # a periodic scene: the renderer's tile
-    return geometry.foam_films(state, scene, periodic_view=view).mesh(**kw)
+    return films.mesh(**kw)
+
+
+# --------------------------------------------------------------- how thick the reference's borders are
+
+BORDER_GRID = (32, 24)  # the camera rays matched_border_width counts along: one a cell, jittered
+
+
+def camera_rays(params, grid=BORDER_GRID, seed: int = 0):
+    """Origins and unit directions (N, 3) of camera rays through a jittered ``grid`` of the image's
+    cells (the resolved camera of ``params``)."""
+    from .render.camera import camera_array, camera_ray
+
+    gx, gy = grid
+    cam = camera_array(params.camera, params.width, params.height)
+    rng = np.random.default_rng(seed)
+    d = np.empty((gx * gy, 3))
+    k = 0
+    for j in range(gy):
+        for i in range(gx):
+            u, v = rng.random(2)
+            d[k] = camera_ray(cam, (i + u) * params.width / gx, (j + v) * params.height / gy,
+                              params.width, params.height)
+            k += 1
+    o = np.broadcast_to(np.asarray(params.camera["position"], float), d.shape).copy()
+    return o, d
+
+
+def tube_entries(mi, mesh, origins, directions, stops) -> float:
+    """How many times the rays enter the mesh's Plateau border tubes (faces of kind ``border``,
+    closed), before ``stops`` (an opaque object there): half the rays' intersections with them,
+    Mitsuba's, in the variant set."""
+    from .geometry import MESH_KINDS
+
+    kinds = np.asarray(mesh.face_attributes["kind"]).reshape(-1)
+    faces = np.asarray(mesh.faces)[kinds == MESH_KINDS.index("border")]
+    if not len(faces) or not len(origins):
+        return 0.0
+    used, inv = np.unique(faces.reshape(-1), return_inverse=True)
+    shape = _mi_mesh(mi, "borders", np.asarray(mesh.vertices)[used], inv.reshape(-1, 3),
+                     mi.load_dict({"type": "diffuse"}))
+    sc = mi.load_dict({"type": "scene", "b": shape})
+    o = np.array(origins, dtype=np.float64)
+    d = np.asarray(directions, dtype=np.float64)
+    left = np.array(stops, dtype=np.float64)
+    live = np.arange(len(o))
+    hits = 0
+    scalar = mi.variant().startswith("scalar")
+    while len(live):
+        if scalar:
+            found = [sc.ray_intersect(mi.Ray3f(mi.Point3f(*o[k]), mi.Vector3f(*d[k]))) for k in live]
+            t = np.array([float(h.t) if bool(h.is_valid()) else np.inf for h in found])
+        else:
+            si = sc.ray_intersect(mi.Ray3f(mi.Point3f(*[mi.Float(a) for a in o[live].T]),
+                                           mi.Vector3f(*[mi.Float(a) for a in d[live].T])))
+            ok = np.array(si.is_valid(), dtype=bool).reshape(-1)
+            t = np.where(ok, np.array(si.t, dtype=np.float64).reshape(-1), np.inf)
+        ok = t < left[live]
+        hits += int(np.count_nonzero(ok))
+        step = np.where(ok, t + 1e-6 * np.maximum(1.0, t), 0.0)
+        o[live] += d[live] * step[:, None]
+        left[live] -= step
+        live = live[ok]
+    return hits / 2.0
+
+
+def matched_border_width(scene, state, params, mi, films=None, grid=BORDER_GRID) -> dict:
+    """The diameter of the reference's Plateau border tubes: the one at which the camera rays of
+    ``grid`` (:func:`camera_rays`) enter tubes as often as §5's rules 1 and 2 find Plateau borders on
+    the same rays (``foamlab.render.renderer.plateau_border_counts``; each ray up to the opaque object
+    that ends it), at most ``plateau_width`` (§5's largest border width), since §5 sizes a border by
+    the gap the ray crosses (rule 1: up to ``w``) or by the three spheres' overlap (rule 2), where a
+    tube of diameter ``w`` along every triple line, rim and contact line holds several times more
+    liquid on the shipped presets (docs/look.md). Entries are counted at ``w`` and again at the
+    proportional diameter; the result is that second diameter times the ratio left (entries grow
+    nearly in proportion to the diameter). Returns ``{"width", "borders", "entries_at_w",
+    "entries_at_first", "rays"}`` (``width`` 0 where §5 finds no border on the rays; ``w`` where the
+    tubes at ``w`` are met no more often than §5's borders)."""
+    from .render.renderer import plateau_border_counts
+
+    w = float(params.plateau_width)
+    films = foam_films(scene, state, params) if films is None else films
+    out = {"width": w, "borders": 0, "entries_at_w": None, "entries_at_first": None, "rays": 0}
+    if films is None or w <= 0:
+        return out
+    o, d = camera_rays(params, grid)
+    counts, stops = plateau_border_counts(scene, state, params, o, d)
+    target = int(counts.sum())
+    out.update(borders=target, rays=len(o))
+    if target == 0:
+        out["width"] = 0.0
+        return out
+    at_w = tube_entries(mi, films.mesh(kinds=("border",), border_width=w), o, d, stops)
+    out["entries_at_w"] = at_w
+    if at_w <= target:
+        return out
+    first = w * target / at_w
+    at_first = tube_entries(mi, films.mesh(kinds=("border",), border_width=first), o, d, stops)
+    out["entries_at_first"] = at_first
+    out["width"] = min(w, first * target / at_first) if at_first > 0 else first
+    return out
 
 
 def signed_volume(vertices: np.ndarray, faces: np.ndarray) -> float:
@@ -623,20 +749,35 @@ def _check_depth(max_depth):
     return int(max_depth)
 
 
+def _check_border_width(border_width):
+    if isinstance(border_width, str) and border_width == "matched":
+        return border_width
+    if (isinstance(border_width, bool) or not isinstance(border_width, (int, float, np.integer, np.floating))
+            or not (math.isfinite(border_width) and border_width >= 0)):
+        raise PresetError("border_width", f'must be "matched" or a number >= 0, got {border_width!r}')
+    return float(border_width)
+
+
 def render_reference_resolved(scene, state, params, *, max_depth=None, variant=None,
-                              mesh_resolution=None) -> tuple[np.ndarray, ReferenceInfo]:
+                              mesh_resolution=None, border_width="matched") -> tuple[np.ndarray, ReferenceInfo]:
     """:func:`render_reference` for already resolved ``params`` (a :class:`RenderParams`); returns
     the image and how it was made."""
     from .render.renderer import check_state
 
     check_state(state)
     depth = _check_depth(max_depth)
+    bw = _check_border_width(border_width)
     mi = import_mitsuba()
     var = choose_variant(variant)
     t0 = time.perf_counter()
-    foam = foam_mesh(scene, state, params, mesh_resolution)
-    t1 = time.perf_counter()
     mi.set_variant(var)
+    films = foam_films(scene, state, params)
+    match = None
+    if bw == "matched":
+        match = matched_border_width(scene, state, params, mi, films)
+        bw = match["width"]
+    foam = foam_mesh(scene, state, params, mesh_resolution, border_width=bw, films=films)
+    t1 = time.perf_counter()
     sc = mi.load_dict(scene_dict(mi, scene, state, params, max_depth=depth, foam=foam))
     t2 = time.perf_counter()
     img = np.array(mi.render(sc, seed=_seed32(params.seed), spp=params.samples), dtype=np.float64)
@@ -647,22 +788,26 @@ def render_reference_resolved(scene, state, params, *, max_depth=None, variant=N
     img = apply_exposure(img, params.exposure)
     info = ReferenceInfo(var, depth, depth, int(params.seed), str(mi.__version__),
                          0 if foam is None else len(foam.faces), t1 - t0, t2 - t1, t3 - t2,
-                         "volpath" if has_media(scene) else "path")
+                         "volpath" if has_media(scene) else "path", float(bw), match)
+    global LAST_INFO
+    LAST_INFO = info
     return img, info
 
 
 def render_reference(scene, state, *, width=None, height=None, samples=None, camera=None,
                      params: dict | None = None, max_depth=None, variant=None,
-                     mesh_resolution=None) -> np.ndarray:
+                     mesh_resolution=None, border_width="matched") -> np.ndarray:
     """Render ``state`` of ``scene`` with Mitsuba 3's path tracer: linear RGB floats (H, W, 3),
     already multiplied by ``2^exposure``, the arguments as in :func:`foamlab.render.render`.
     ``max_depth`` (default 128) caps the path length; ``variant`` forces a Mitsuba variant
     (default: ``llvm_ad_rgb`` when it works here, else ``scalar_rgb``); ``mesh_resolution`` is passed
-    to the film mesh when given. Raises :class:`ReferenceUnavailable` without Mitsuba."""
+    to the film mesh when given; ``border_width``: the Plateau border tubes' diameter,
+    ``"matched"`` (default, :func:`matched_border_width`) or a number (``plateau_width`` gives
+    tubes as wide as §5's widest border). Raises :class:`ReferenceUnavailable` without Mitsuba."""
     from .render.params import resolve
 
     import_mitsuba()
     p = resolve(scene, state, width=width, height=height, samples=samples, camera=camera,
                 overrides=params)
     return render_reference_resolved(scene, state, p, max_depth=max_depth, variant=variant,
-                                     mesh_resolution=mesh_resolution)[0]
+                                     mesh_resolution=mesh_resolution, border_width=border_width)[0]

@@ -316,7 +316,8 @@ def cached_reference(cache, reference, scene, state, width, height, samples, max
                      budget_s):
     """The reference image with its median wall time and number of runs, from ``cache`` (a folder,
     or None for no cache) when it holds one for the same key, else rendered (timed as
-    :func:`timed`) and stored there (atomically). Returns (image, seconds, runs, date rendered)."""
+    :func:`timed`) and stored there (atomically). Returns (image, seconds, runs, date rendered,
+    how thick its Plateau borders were: :func:`_last_border`)."""
     from ..state import atomic_write_bytes
 
     key = reference_key(reference, scene, state, width, height, samples, max_depth, seed) if cache else ""
@@ -326,21 +327,39 @@ def cached_reference(cache, reference, scene, state, width, height, samples, max
             with np.load(path) as z:
                 img = np.array(z["image"], dtype=np.float64)
                 if img.shape == (height, width, 3):
-                    return img, float(z["wall_s"]), int(z["runs"]), str(z["date"])
+                    import json
+
+                    border = json.loads(str(z["border"])) if "border" in z.files else None
+                    return img, float(z["wall_s"]), int(z["runs"]), str(z["date"]), border
         except (OSError, ValueError, KeyError):
             pass  # unreadable: render again
     img, t, n = timed(lambda: call_reference(reference, scene, state, width, height, samples, max_depth,
                                              seed=seed), repeats, budget_s)
     date = datetime.datetime.now().strftime("%Y-%m-%d %H:%M")
+    border = _last_border(reference)
     if path:
         import io
+        import json
 
         os.makedirs(cache, exist_ok=True)
         buf = io.BytesIO()
-        np.savez_compressed(buf, image=img.astype(np.float32), wall_s=t, runs=n, date=date)
+        np.savez_compressed(buf, image=img.astype(np.float32), wall_s=t, runs=n, date=date,
+                            border=json.dumps(border))
         atomic_write_bytes(path, buf.getvalue())
         img = img.astype(np.float32).astype(np.float64)  # as a later run reads it back
-    return img, t, n, date
+    return img, t, n, date, border
+
+
+def _last_border(reference):
+    """How thick the reference drew the Plateau borders in its last render (foamlab.reference's
+    ``LAST_INFO``): ``{"width", "borders", "entries_at_w", ...}``, or None for another reference."""
+    mod = sys.modules.get(getattr(reference, "__module__", ""), None)
+    info = getattr(mod, "LAST_INFO", None)
+    if info is None or not hasattr(info, "border_width"):
+        return None
+    out = {"width": float(info.border_width)}
+    out.update(info.border_match or {})
+    return out
 
 
 def compare(ref_srgb, test_srgb) -> dict:
@@ -383,7 +402,7 @@ def measure_preset(name, scene, state, cfg, reference) -> dict:
     scene, p = framed(scene, state, w, h)
     paper, t_paper, n_paper = timed(lambda: render(scene, state, width=w, height=h, samples=cfg["samples"]),
                                     cfg["repeats"], cfg["budget_s"])
-    ref, t_ref, n_ref, ref_date = cached_reference(cfg.get("ref_cache"), reference, scene, state, w, h,
+    ref, t_ref, n_ref, ref_date, border = cached_reference(cfg.get("ref_cache"), reference, scene, state, w, h,
                                                    cfg["ref_samples"], cfg["max_depth"], 0, cfg["repeats"],
                                                    cfg["budget_s"])
     budget = min(t_paper, t_ref / 10.0)
@@ -405,7 +424,8 @@ def measure_preset(name, scene, state, cfg, reference) -> dict:
            "tonemap": p.tonemap, "camera": p.camera, "exposure": stops, "samples": cfg["samples"],
            "ref_samples": cfg["ref_samples"], "path_samples": spp, "budget_s": budget,
            "paper_s": t_paper, "paper_runs": n_paper, "path_s": t_path, "path_runs": n_path,
-           "ref_s": t_ref, "ref_runs": n_ref, "ref_date": ref_date, "scene": scene, "ref_srgb": ref_s,
+           "ref_s": t_ref, "ref_runs": n_ref, "ref_date": ref_date, "border": border, "scene": scene,
+           "plateau_width": float(p.plateau_width), "ref_srgb": ref_s,
            "paper_srgb": to_srgb(paper * gain, p.tonemap), "path_srgb": to_srgb(path * gain, p.tonemap)}
     for mode in ("paper", "path"):
         row.update({f"{mode}_{k}": v for k, v in compare(ref_s, row[f"{mode}_srgb"]).items()})
@@ -428,7 +448,7 @@ def spp_sweep(row, state, cfg, reference) -> list[dict]:
             r = compare(row["ref_srgb"], to_srgb(img * gain, kind))
             out.append({"preset": row["preset"], "what": f"foamlab {mode}", "samples": spp, "wall_s": t,
                         "runs": n, **r})
-    other, t, _n, _date = cached_reference(cfg.get("ref_cache"), reference, scene, state, w, h,
+    other, t, _n, _date, _border = cached_reference(cfg.get("ref_cache"), reference, scene, state, w, h,
                                            cfg["ref_samples"], cfg["max_depth"], 1, 1, 0.0)
     other_s = to_srgb(other * gain, kind)
     r = compare(row["ref_srgb"], other_s)
@@ -539,7 +559,8 @@ FLIP grows with the share of the picture the foam covers; the 95th percentile is
 
 The renderers answer different questions: the reference path-traces the exact film geometry
 (`foamlab.reference`: films as thin dielectric sheets, Plateau borders as water tubes, shadows and
-interreflections up to the maximum path depth); foamlab's paper mode composites the films, separating
+interreflections up to the maximum path depth; the tubes as thick as makes camera rays enter them as
+often as §5's rules find Plateau borders on the same rays, at most `w`, see each preset's note); foamlab's paper mode composites the films, separating
 films and Plateau borders a ray meets with the §5 rules and no global light transport; its path mode
 follows light along the same §5 reconstruction (reflection by the films, scattering by the borders,
 shadows, interreflection). A large FLIP is a difference in look, not necessarily an error of either;
@@ -570,7 +591,7 @@ def write_markdown(path, cfg, info, rows, sweep, img_names) -> None:
                      f"{cam['fov']:g}; tone map {r['tonemap']}, exposure {r['exposure']:.2f} stops; "
                      f"FLIP p95 paper {r['paper_flip_p95']:.3f}, path {r['path_flip_p95']:.3f}; path "
                      f"mode's budget {r['budget_s']:.2f} s; timed runs: paper {r['paper_runs']}, path "
-                     f"{r['path_runs']}, reference {r['ref_runs']}.\n")
+                     f"{r['path_runs']}, reference {r['ref_runs']}." + border_note(r) + "\n")
     if sweep:
         parts.append("## foamlab's samples per pixel against the reference\n")
         parts.append(f"Each foamlab render against the same reference ({cfg['ref_samples']} samples per "
@@ -579,6 +600,21 @@ def write_markdown(path, cfg, info, rows, sweep, img_names) -> None:
                      "noise floor, the least any picture could score against it.\n")
         parts.append(sweep_table(sweep))
     atomic_write_bytes(path, "\n".join(parts).encode())
+
+
+def border_note(row) -> str:
+    """The reference's Plateau border tubes of a row, in words (empty for a stand-in reference)."""
+    b = row.get("border")
+    if not b:
+        return ""
+    w = row["plateau_width"]
+    text = f" The reference's Plateau borders: tubes of diameter {b['width']:.3g} ({b['width'] / w:.2f} w)"
+    if b.get("entries_at_w") is not None:
+        text += (f"; on {b['rays']} camera rays §5 finds {b['borders']} borders, tubes of diameter "
+                 f"w = {w:.3g} would be entered {b['entries_at_w']:g} times")
+        if b.get("entries_at_first") is not None:
+            text += f", at {b['borders'] / b['entries_at_w'] * w:.3g} {b['entries_at_first']:g} times"
+    return text + "."
 
 
 def _vec(v) -> str:

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numba import njit, prange
@@ -27,8 +27,8 @@ from .lights import environment_tuple, pack_lights
 from .objects import pack_objects
 from .params import RenderParams, kernel_params, resolve
 from .sampling import hash_uniform, pixel_ray  # noqa: F401  (hash_uniform re-exported)
-from .shading import (KIND_NAMES, P_FILM_TMAX, make_record, make_record_nb, make_work, make_work_nb,
-                      walk_ray)
+from .shading import (KIND_NAMES, P_FILM_TMAX, RULE_OPAQUE, make_record, make_record_nb, make_work,
+                      make_work_nb, walk_ray)
 
 
 class RenderCancelled(Exception):
@@ -305,3 +305,29 @@ def shading_points(scene, state, origin, direction, *, params: dict | None = Non
                                 int(rec_rule[i]), rec_dir[i].copy() if kind == "plateau_border" else None,
                                 sph, rec_rgb[i, :3].copy(), float(rec_rgb[i, 3])))
     return out
+
+
+def plateau_border_counts(scene, state, params: RenderParams, origins, directions,
+                          max_points: int = 4096) -> tuple[np.ndarray, np.ndarray]:
+    """For each ray ``origins[k] + t directions[k]`` (unit directions, (N, 3) each) with the
+    resolved ``params``: how many Plateau borders §5's rules 1 and 2 find along it (the whole
+    walk, as :func:`shading_points` sees it, not stopped by transmittance), and where an opaque
+    object ends it (``inf`` where none does). ``foamlab.reference`` gives its tubes the diameter
+    at which rays meet them as often."""
+    frame = prepare(scene, state, replace(params, min_transmittance=0.0))
+    work = make_work()
+    rec = make_record(int(max_points))
+    o = np.asarray(origins, dtype=np.float64).reshape(-1, 3)
+    d = np.asarray(directions, dtype=np.float64).reshape(-1, 3)
+    counts = np.zeros(len(o), np.int64)
+    stops = np.full(len(o), np.inf)
+    args = frame.kernel_args()
+    for k in range(len(o)):
+        n = walk_ray(o[k, 0], o[k, 1], o[k, 2], d[k, 0], d[k, 1], d[k, 2], 0.0, np.inf, *args, work, rec,
+                     True, None)
+        kinds, rules, ts = rec[1][:n], rec[2][:n], rec[0][:n]
+        counts[k] = int(np.count_nonzero(kinds == KIND_NAMES.index("plateau_border")))
+        opaque = np.nonzero((kinds == KIND_NAMES.index("object")) & (rules == RULE_OPAQUE))[0]
+        if len(opaque):
+            stops[k] = float(ts[opaque[0]])
+    return counts, stops

@@ -303,13 +303,19 @@ def test_same_seed_same_image(mi, monkeypatch):
 
 
 def test_a_few_bubbles(mi):
-    """The real film mesh of three bubbles: the reference draws them where foamlab does."""
+    """The real film mesh of three bubbles: the reference draws them where foamlab does (with tubes
+    of diameter w, which fill the rims as the shader's rim borders do; the default, matched tubes
+    are thin here: §5 finds a border on 2 of the 768 rays)."""
     st = FoamState(np.array([[0.0, 0.0, 0.0], [1.2, 0.0, 0.0], [0.6, 1.0, 0.2]]), np.array([0.8, 0.7, 0.75]))
     sc = scene(environment={"kind": "sky", "intensity": 2.0})
     kw = {"width": 48, "height": 36, "samples": 8}
-    img, info = reference.render_reference_resolved(sc, st, resolve(sc, st, **kw))
+    pr = resolve(sc, st, **kw)
+    _img, matched = reference.render_reference_resolved(sc, st, pr)
+    assert matched.border_match is not None and 0 < matched.border_width < pr.plateau_width
+    img, info = reference.render_reference_resolved(sc, st, pr, border_width=pr.plateau_width)
     assert img.shape == (36, 48, 3) and np.all(np.isfinite(img)) and img.min() >= 0
     assert info.triangles > 1000 and info.max_depth == reference.DEFAULT_MAX_DEPTH
+    assert info.border_width == pr.plateau_width and info.border_match is None
     p = resolve(sc, st, **kw).camera
     bg = reference.render_reference(sc, NO_FOAM, camera=p, **kw)
     fl = render(sc, st, **kw) - render(sc, NO_FOAM, camera=p, **kw)
@@ -403,3 +409,68 @@ def test_without_mitsuba_a_clear_error(monkeypatch, tmp_path, capsys):
     err = [line for line in capsys.readouterr().err.splitlines() if line.strip()]
     assert rc == 2 and len(err) == 1 and reference.EXTRA in err[0], err
     assert "Traceback" not in err[0] and not (tmp_path / "x.png").exists()
+
+
+# ------------------------------------------------------------------ how thick the borders are
+
+def cluster():
+    """27 overlapping bubbles on a jittered grid: gaps, rims and triple lines."""
+    rng = np.random.default_rng(3)
+    g = np.stack(np.meshgrid(*[np.arange(3)] * 3, indexing="ij"), -1).reshape(-1, 3) * 1.3
+    return FoamState(g + rng.normal(0, 0.05, g.shape), 0.8 + rng.uniform(-0.05, 0.05, len(g)))
+
+
+def test_tube_entries_of_a_cylinder(mi):
+    """Rays across a closed tube enter it once; rays past it never; a ray stopped inside it has
+    crossed half of it (one of its two surfaces)."""
+    import trimesh
+
+    mi.set_variant(reference.choose_variant())
+    tube = trimesh.creation.cylinder(radius=0.5, height=10.0, sections=32)  # along z
+    tube.face_attributes["kind"] = np.full(len(tube.faces), 2)  # MESH_KINDS: outer, film, border
+    o = np.array([[-5.0, 0.0, 0.0], [-5.0, 0.2, 1.0], [-5.0, 2.0, 0.0], [-5.0, 0.0, 3.0]])
+    d = np.tile([1.0, 0.0, 0.0], (4, 1))
+    assert reference.tube_entries(mi, tube, o, d, np.full(4, np.inf)) == 3.0
+    assert reference.tube_entries(mi, tube, o[:1], d[:1], np.array([5.0])) == 0.5  # stops at x = 0
+    assert reference.tube_entries(mi, tube, o[:1], d[:1], np.array([4.0])) == 0.0  # before the tube
+
+
+def test_plateau_border_counts_are_shading_points(mi):
+    """The batch count is the number of plateau_border points shading_points gives on each ray."""
+    from foamlab.render import shading_points
+    from foamlab.render.renderer import plateau_border_counts
+
+    st = cluster()
+    sc = scene()
+    p = resolve(sc, st, width=32, height=24)
+    o, d = reference.camera_rays(p, grid=(12, 9))
+    counts, stops = plateau_border_counts(sc, st, p, o, d)
+    slow = [sum(q.kind == "plateau_border" for q in shading_points(sc, st, o[k], d[k])) for k in range(len(o))]
+    assert counts.tolist() == slow and sum(slow) > 5
+    assert np.all(np.isinf(stops))  # nothing opaque in the scene
+
+
+def test_matched_borders_are_met_as_often_as_paper_borders(mi):
+    """The matched diameter: the camera rays enter the reference's tubes about as often as §5's
+    rules find Plateau borders on them, with tubes thinner than w (which §5 caps borders at)."""
+    mi.set_variant(reference.choose_variant())
+    st = cluster()
+    sc = scene()
+    p = resolve(sc, st, width=64, height=48)
+    m = reference.matched_border_width(sc, st, p, mi)
+    assert m["borders"] > 30 and m["entries_at_w"] > m["borders"]
+    assert 0 < m["width"] < p.plateau_width
+    films = reference.foam_films(sc, st, p)
+    o, d = reference.camera_rays(p)
+    from foamlab.render.renderer import plateau_border_counts
+
+    _c, stops = plateau_border_counts(sc, st, p, o, d)
+    got = reference.tube_entries(mi, films.mesh(kinds=("border",), border_width=m["width"]), o, d, stops)
+    assert abs(got - m["borders"]) <= 0.1 * m["borders"] + 2
+
+
+def test_border_width_is_checked(mi):
+    st = cluster()
+    for bad in (-1.0, "wide", float("nan"), True):
+        with pytest.raises(PresetError, match="border_width"):
+            reference.render_reference(scene(), st, width=4, height=4, samples=1, border_width=bad)
