@@ -1,6 +1,7 @@
 """``python -m foamlab render PRESET [--state FILE.npz --frame K | --seconds S] --out IMAGE.png
 [--width W --height H --samples S --seed N] [--mode paper|path] [--exposure STOPS|auto] [--exr]
-[--reference [--max-depth N] [--variant V]]``: render one frame to a PNG with its metadata.
+[--reference [--max-depth N] [--variant V] [--border-width matched|D]]``: render one frame to a PNG
+with its metadata.
 
 ``--exposure`` overrides the preset's ``render.exposure`` (a number of stops from -20 to 20, or
 ``auto``: chosen from the image, foamlab/render/image.py ``auto_exposure``); the stops used are in the
@@ -10,7 +11,9 @@ so a compositor gets the radiance and the PNG is ``tonemap(exr * 2^exposure)``.
 
 ``--reference`` writes Mitsuba 3's path-traced reference (foamlab/reference.py) instead of the §5
 render, with the same parameters, tone mapping and metadata, plus a ``reference`` entry (variant,
-maximum depth); it needs the ``reference`` extra, and without it prints one line naming the extra.
+maximum depth, the Plateau border tubes' diameter: ``--border-width``, default ``matched``, see
+``foamlab.reference.matched_border_width``); it needs the ``reference`` extra, and without it prints
+one line naming the extra.
 
 The state is frame ``K`` (default 0) of a frames file written by ``foamlab simulate``, or the
 preset's foam after ``S`` simulated seconds, or (neither given) the preset's initial foam. Bad
@@ -56,6 +59,9 @@ def _parser() -> Parser:
     p.add_argument("--variant", metavar="V",
                    help="with --reference: the Mitsuba variant (default llvm_ad_rgb if it works, "
                         "else scalar_rgb)")
+    p.add_argument("--border-width", metavar="matched|D",
+                   help="with --reference: the Plateau border tubes' diameter, 'matched' (default: as "
+                        "much border as the §5 rules find on camera rays) or a number >= 0")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     return p
 
@@ -104,11 +110,13 @@ def run(argv: list[str]) -> int:
         if args.seed is not None and args.seed < 0:
             raise UsageError(f"--seed: must be an integer >= 0, got {args.seed}")
         if not args.reference:
-            for flag, v in (("--max-depth", args.max_depth), ("--variant", args.variant)):
+            for flag, v in (("--max-depth", args.max_depth), ("--variant", args.variant),
+                            ("--border-width", args.border_width)):
                 if v is not None:
                     raise UsageError(f"{flag} needs --reference")
         elif args.max_depth is not None and args.max_depth < 1:
             raise UsageError(f"--max-depth: must be a positive integer, got {args.max_depth}")
+        args.border_width = _border_width_arg(args.border_width)
         exposure = _exposure_arg(args.exposure)
         check_writable_file(args.out, "--out")
         if not args.out.lower().endswith(".png"):
@@ -209,6 +217,19 @@ def _write(args, img, meta, params) -> float:
     return stops
 
 
+def _border_width_arg(text):
+    """``--border-width``: None or ``matched`` -> "matched", else a number >= 0."""
+    if text is None or text == "matched":
+        return "matched"
+    try:
+        v = float(text)
+    except ValueError:
+        v = math.nan
+    if not (math.isfinite(v) and v >= 0):
+        raise UsageError(f"--border-width: must be 'matched' or a number >= 0, got {text}")
+    return v
+
+
 def _reference(args, scene, state, params) -> int:
     """The ``--reference`` path: Mitsuba's image, written like the §5 render."""
     from .. import reference
@@ -216,7 +237,7 @@ def _reference(args, scene, state, params) -> int:
     try:
         linear = dataclasses.replace(params, exposure=0.0)  # _write applies the exposure
         img, info = reference.render_reference_resolved(scene, state, linear, max_depth=args.max_depth,
-                                                        variant=args.variant)
+                                                        variant=args.variant, border_width=args.border_width)
     except reference.ReferenceUnavailable as e:
         print(f"{PROG}: error: {e}", file=sys.stderr)
         return 2
@@ -224,7 +245,8 @@ def _reference(args, scene, state, params) -> int:
             "bubbles": int(state.count), "seconds": info.seconds, "reference": info.to_dict()}
     stops = _write(args, img, meta, params)
     if not args.quiet:
-        print(f"{args.out}: Mitsuba reference ({info.variant}, max depth {info.max_depth}), "
+        print(f"{args.out}: Mitsuba reference ({info.variant}, max depth {info.max_depth}, border tubes "
+              f"{info.border_width:.3g} wide), "
               f"{params.width}x{params.height}, {params.samples} spp, {state.count} bubbles, "
               f"exposure {_stops(stops, params)}, "
               f"{info.seconds:.2f} s (mesh {info.mesh_seconds:.2f}, scene {info.scene_seconds:.2f}, "

@@ -378,12 +378,14 @@ def test_cli_reference_writes_a_png(mi, tmp_path):
     out = tmp_path / "ref.png"
     r = subprocess.run([sys.executable, "-m", "foamlab", "render", str(_preset(tmp_path)), "--reference",
                         "--out", str(out), "--width", "16", "--height", "12", "--samples", "2",
-                        "--max-depth", "8"], capture_output=True, text=True, cwd=ROOT, timeout=300, check=False)
+                        "--max-depth", "8", "--border-width", "0.05"], capture_output=True, text=True,
+                       cwd=ROOT, timeout=300, check=False)
     assert r.returncode == 0, r.stderr
     meta = read_png_metadata(out)
     assert meta["reference"]["renderer"] == "mitsuba"
     assert meta["reference"]["variant"] in ("scalar_rgb", "llvm_ad_rgb")
     assert meta["reference"]["max_depth"] == 8
+    assert meta["reference"]["border_width"] == 0.05 and meta["reference"]["border_match"] is None
     assert meta["render"]["width"] == 16 and "Mitsuba reference" in r.stderr
 
 
@@ -396,6 +398,11 @@ def test_cli_reference_flags_need_reference(tmp_path):
     assert r.returncode == 2 and "--max-depth needs --reference" in r.stderr
     assert command.run([str(_preset(tmp_path)), "--out", str(tmp_path / "x.png"), "--reference",
                         "--max-depth", "0"]) == 2
+    assert command.run([str(_preset(tmp_path)), "--out", str(tmp_path / "x.png"),
+                        "--border-width", "0.1"]) == 2  # needs --reference
+    for bad in ("-1", "wide", "nan"):
+        assert command.run([str(_preset(tmp_path)), "--out", str(tmp_path / "x.png"), "--reference",
+                            "--border-width", bad]) == 2
 
 
 def test_without_mitsuba_a_clear_error(monkeypatch, tmp_path, capsys):
