@@ -266,3 +266,38 @@ def test_reference_cache_options_are_checked(tmp_path, capsys):
     assert "--ref-cache" in capsys.readouterr().err
     assert cli.main(["bench", "look", "--ref-cache", str(tmp_path), "--no-ref-cache"]) == 2
     assert "choose one" in capsys.readouterr().err
+
+
+# ------------------------------------------------------------------------ path mode's budget
+
+def _costed(per_sample, setup=0.0):
+    runs = []
+
+    def run(spp):
+        runs.append(spp)
+        return f"img{spp}", setup + per_sample * spp, 1
+    return run, runs
+
+
+@pytest.mark.parametrize("first, per_sample, want", [
+    (3, 0.5, 4),    # 1.5 s of 2.1: more fit, and the run with 4 (2.0 s) is kept
+    (5, 0.5, 4),    # ran over (2.5 s): down to 4
+    (9, 0.5, 4),    # far over: to what the time gives, 4
+    (4, 0.5, 4),    # 2.0 s: fits, within 85 %
+    (2, 1.9, 1),    # one sample is 1.9 s: 1 (2 ran over)
+    (1, 3.0, 1),    # even one sample is over: one sample, reported as it is
+])
+def test_path_budget_keeps_the_most_samples_that_fit(first, per_sample, want):
+    run, runs = _costed(per_sample)
+    spp, img, t, _n = look.fit_budget(run, first, run(first), 2.1)
+    assert spp == want and img == f"img{want}" and t == per_sample * want
+    assert t <= 2.1 or want == 1
+    assert len(runs) <= 4
+
+
+def test_path_budget_does_not_keep_a_larger_run_over_the_budget():
+    """A noisy machine: the estimate from the first run says 5 fit, but the run with 5 took longer
+    than the budget; the first run, which fit, stays."""
+    times = {3: 1.5, 5: 2.7}
+    spp, img, t, _n = look.fit_budget(lambda s: (f"img{s}", times[s], 1), 3, ("img3", 1.5, 1), 2.6)
+    assert (spp, img, t) == (3, "img3", 1.5)

@@ -379,8 +379,8 @@ def warm_up(scene, state, reference, max_depth) -> None:
 def path_samples(scene, state, w, h, budget_s: float) -> int:
     """The samples per pixel of a path-mode render that fit in ``budget_s``: from two timed renders
     (1 and 8 samples) the set-up ``a`` and the cost per sample ``b``, then ``(budget - a) / b``
-    (at least 1, at most 4096); :func:`measure_preset` corrects it once by the timed render's own
-    wall time."""
+    (at least 1, at most 4096); :func:`measure_preset` then fits it to the timed runs
+    (:func:`fit_budget`)."""
     from ..render import render
 
     t = []
@@ -391,6 +391,25 @@ def path_samples(scene, state, w, h, budget_s: float) -> int:
     b = max((t[1] - t[0]) / 7.0, 1e-9)
     a = max(t[0] - b, 0.0)
     return int(min(4096, max(1, math.floor((budget_s - a) / b))))
+
+
+def fit_budget(run, spp: int, first, budget: float):
+    """The most samples per pixel whose timed run (``run(spp) -> (image, seconds, runs)``, first
+    done at ``spp``: ``first``) fits in ``budget``: when the run used less than 85 % of it, once
+    more with the samples its time gives (kept only if that run fits too); when it ran over, fewer
+    samples (what its time gives, and at least one fewer) until a run fits or one sample is left.
+    Returns (spp, image, seconds, runs)."""
+    img, t, n = first
+    if t < 0.85 * budget:
+        more = int(min(4096, math.floor(spp * budget / max(t, 1e-9))))
+        if more > spp:
+            again = run(more)
+            if again[1] <= budget:
+                spp, (img, t, n) = more, again
+    while t > budget and spp > 1:
+        spp = max(1, min(spp - 1, math.floor(spp * budget / t)))
+        img, t, n = run(spp)
+    return spp, img, t, n
 
 
 def measure_preset(name, scene, state, cfg, reference) -> dict:
@@ -413,10 +432,8 @@ def measure_preset(name, scene, state, cfg, reference) -> dict:
                      cfg["repeats"], cfg["budget_s"])
 
     path, t_path, n_path = run_path(spp)
-    if not cfg.get("path_samples") and not 0.85 * budget <= t_path <= budget:
-        # the estimate was off (a noisy machine): once more with the samples the measured time gives
-        spp = int(min(4096, max(1, math.floor(spp * budget / t_path))))
-        path, t_path, n_path = run_path(spp)
+    if not cfg.get("path_samples"):
+        spp, path, t_path, n_path = fit_budget(run_path, spp, (path, t_path, n_path), budget)
     stops = resolve_exposure(ref, p.exposure)
     gain = 2.0 ** stops
     ref_s = to_srgb(ref * gain, p.tonemap)
