@@ -427,12 +427,14 @@ def cluster():
     return FoamState(g + rng.normal(0, 0.05, g.shape), 0.8 + rng.uniform(-0.05, 0.05, len(g)))
 
 
-def test_tube_entries_of_a_cylinder(mi):
+@pytest.mark.parametrize("variant", ["chosen", "scalar_rgb"])
+def test_tube_entries_of_a_cylinder(mi, variant):
     """Rays across a closed tube enter it once; rays past it never; a ray stopped inside it has
-    crossed half of it (one of its two surfaces)."""
+    crossed half of it (one of its two surfaces). Both of tube_entries' paths: arrays of rays (the
+    LLVM variant, where it works) and one ray at a time (scalar)."""
     import trimesh
 
-    mi.set_variant(reference.choose_variant())
+    mi.set_variant(reference.choose_variant() if variant == "chosen" else variant)
     tube = trimesh.creation.cylinder(radius=0.5, height=10.0, sections=32)  # along z
     tube.face_attributes["kind"] = np.full(len(tube.faces), 2)  # MESH_KINDS: outer, film, border
     o = np.array([[-5.0, 0.0, 0.0], [-5.0, 0.2, 1.0], [-5.0, 2.0, 0.0], [-5.0, 0.0, 3.0]])
