@@ -166,6 +166,10 @@ def test_quick_bench_with_a_stand_in_reference_writes_the_table_and_images(tmp_p
         for flip_mean, s in ((float(cells[8]), float(cells[9])), (float(cells[12]), float(cells[13]))):
             assert 0 < flip_mean <= 1 and -1 <= s < 1
         assert int(cells[10]) >= 1  # path mode's samples
+        # paired with paper runs, the chosen path run fits paper mode's time (or has one sample)
+        cost = float(md.split(f"### {name}\n")[1].split("paired paper runs' time")[0].rsplit("took ", 1)[1]
+                     .split(" of")[0])
+        assert cost <= 1.0 or int(cells[10]) == 1
         assert f"| {name} | " in out  # the printed table
         from PIL import Image
 

@@ -394,11 +394,11 @@ def path_samples(scene, state, w, h, budget_s: float) -> int:
 
 
 def fit_budget(run, spp: int, first, budget: float):
-    """The most samples per pixel whose timed run (``run(spp) -> (image, seconds, runs)``, first
-    done at ``spp``: ``first``) fits in ``budget``: when the run used less than 85 % of it, once
-    more with the samples its time gives (kept only if that run fits too); when it ran over, fewer
-    samples (what its time gives, and at least one fewer) until a run fits or one sample is left.
-    Returns (spp, image, seconds, runs)."""
+    """The most samples per pixel whose timed run (``run(spp) -> (image, cost, extra)``, first done
+    at ``spp``: ``first``; the cost grows in proportion to the samples, seconds or a ratio) fits in
+    ``budget``: when the run used less than 85 % of it, once more with the samples its cost gives
+    (kept only if that run fits too); when it ran over, fewer samples (what its cost gives, and at
+    least one fewer) until a run fits or one sample is left. Returns (spp, image, cost, extra)."""
     img, t, n = first
     if t < 0.85 * budget:
         more = int(min(4096, math.floor(spp * budget / max(t, 1e-9))))
@@ -428,18 +428,35 @@ def measure_preset(name, scene, state, cfg, reference) -> dict:
     spp = cfg.get("path_samples") or path_samples(scene, state, w, h, budget)
 
     def run_path(spp):
-        return timed(lambda: render(scene, state, width=w, height=h, samples=spp, params={"mode": "path"}),
-                     cfg["repeats"], cfg["budget_s"])
+        """Path mode at ``spp`` timed in turn with paper mode, repeat by repeat (the machine's load
+        then weighs on both): (image, the median over the repeats of the path run's time over its
+        budget, min(that repeat's paper run, a tenth of the reference), (median path s, runs))."""
+        walls, costs = [], []
+        t_start = time.perf_counter()
+        img = None
+        for _ in range(max(1, cfg["repeats"])):
+            t0 = time.perf_counter()
+            render(scene, state, width=w, height=h, samples=cfg["samples"])
+            t1 = time.perf_counter()
+            img = render(scene, state, width=w, height=h, samples=spp, params={"mode": "path"})
+            t2 = time.perf_counter()
+            walls.append(t2 - t1)
+            costs.append((t2 - t1) / min(t1 - t0, t_ref / 10.0))
+            if t2 - t_start > cfg["budget_s"]:
+                break
+        return img, statistics.median(costs), (statistics.median(walls), len(walls))
 
-    path, t_path, n_path = run_path(spp)
-    if not cfg.get("path_samples"):
-        spp, path, t_path, n_path = fit_budget(run_path, spp, (path, t_path, n_path), budget)
+    first = run_path(spp)
+    if cfg.get("path_samples"):
+        path, cost, (t_path, n_path) = first
+    else:
+        spp, path, cost, (t_path, n_path) = fit_budget(run_path, spp, first, 1.0)
     stops = resolve_exposure(ref, p.exposure)
     gain = 2.0 ** stops
     ref_s = to_srgb(ref * gain, p.tonemap)
     row = {"preset": name, "seconds": FRAMES.get(name, 0.0), "bubbles": len(state.radii),
            "tonemap": p.tonemap, "camera": p.camera, "exposure": stops, "samples": cfg["samples"],
-           "ref_samples": cfg["ref_samples"], "path_samples": spp, "budget_s": budget,
+           "ref_samples": cfg["ref_samples"], "path_samples": spp, "budget_s": budget, "path_cost": cost,
            "paper_s": t_paper, "paper_runs": n_paper, "path_s": t_path, "path_runs": n_path,
            "ref_s": t_ref, "ref_runs": n_ref, "ref_date": ref_date, "border": border, "scene": scene,
            "plateau_width": float(p.plateau_width), "ref_srgb": ref_s,
@@ -548,8 +565,9 @@ def header(cfg, info) -> str:
             f"- size {cfg['width']}x{cfg['height']}"
             + (f" ({SIZE_NOTE})" if (cfg['width'], cfg['height']) == (400, 315) else "")
             + f"; foamlab paper mode {cfg['samples']} samples per pixel, path mode as many as fit in "
-            f"the stricter of paper mode's wall time and a tenth of the reference's, reference "
-            f"{cfg['ref_samples']}\n"
+            f"the stricter of paper mode's wall time and a tenth of the reference's (each path run timed "
+            f"in turn with a paper run, repeat by repeat: the median of the pairs' ratios at most 1), "
+            f"reference {cfg['ref_samples']}\n"
             "- exposure: every renderer at 0 stops, then one exposure for all three pictures (the "
             "preset's, or where it is auto the reference's automatic exposure)\n"
             f"- frames (simulated seconds, `Simulator(scene, seed=0)`): {frames}\n"
@@ -608,7 +626,9 @@ def write_markdown(path, cfg, info, rows, sweep, img_names) -> None:
                      f"{cam['fov']:g}; tone map {r['tonemap']}, exposure {r['exposure']:.2f} stops; "
                      f"FLIP p95 paper {r['paper_flip_p95']:.3f}, path {r['path_flip_p95']:.3f}; path "
                      f"mode's budget {r['budget_s']:.2f} s; timed runs: paper {r['paper_runs']}, path "
-                     f"{r['path_runs']}, reference {r['ref_runs']}." + border_note(r) + "\n")
+                     f"{r['path_runs']}, reference {r['ref_runs']}; path mode's runs took "
+                     f"{r['path_cost']:.2f} of their paired paper runs' time (median)."
+                     + border_note(r) + "\n")
     if sweep:
         parts.append("## foamlab's samples per pixel against the reference\n")
         parts.append(f"Each foamlab render against the same reference ({cfg['ref_samples']} samples per "
