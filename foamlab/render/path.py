@@ -65,7 +65,7 @@ from numba import njit, prange
 
 from .image import luminance
 from .lights import ENV_MAP, environment_lookup, light_travel
-from .sampling import cosine_hemisphere, hash_uniform, orthonormal, pixel_ray
+from .sampling import cosine_hemisphere, hash_uniform, orthonormal, pixel_ray, scattered
 from .objects import M_IOR, M_SIGMA
 from .shading import (BACKGROUND, FILM, MODE_EVENT, MODE_SHADOW, OBJECT, P_COS_POWER, P_EPS, P_GLASS_IOR,
                       P_MAX_DEPTH, P_PC_R, P_PHASE_NORM, P_RR_DEPTH, PLATEAU_BORDER, RULE_BODY, RULE_GLASS,
@@ -424,7 +424,8 @@ def render_rows_path(row0, nrows, x0, width, height, sa, sb, s0, s1, seed, cam, 
     """Rows ``row0 .. row0 + nrows``, columns ``x0 .. x0 + out.shape[1]`` of a path-mode image:
     samples ``s0 .. s1`` added in order to the sums in ``out`` (as renderer.render_rows)."""
     ox, oy, oz = cam[0], cam[1], cam[2]
-    for k in prange(nrows):
+    for kk in prange(nrows):
+        k = scattered(kk, nrows)  # out's row; rows of unequal cost spread over the threads
         y = row0 + k
         work = make_work_nb()
         rec = make_record_nb(1)

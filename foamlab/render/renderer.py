@@ -26,7 +26,7 @@ from .interference import film_thicknesses, shader_table
 from .lights import environment_tuple, pack_lights
 from .objects import pack_objects
 from .params import RenderParams, kernel_params, resolve
-from .sampling import hash_uniform, pixel_ray  # noqa: F401  (hash_uniform re-exported)
+from .sampling import hash_uniform, pixel_ray, scattered  # noqa: F401  (hash_uniform re-exported)
 from .shading import (KIND_NAMES, P_FILM_TMAX, RULE_OPAQUE, make_record, make_record_nb, make_work,
                       make_work_nb, walk_ray)
 
@@ -126,7 +126,8 @@ def render_rows(row0, nrows, x0, width, height, sa, sb, s0, s1, seed, cam, geo, 
     ``out`` (the caller divides by ``sa sb`` at the end: in batches or at once, the same sums in the
     same order, so a progressive render ends on the one-shot image bit for bit); rows in parallel."""
     ox, oy, oz = cam[0], cam[1], cam[2]
-    for k in prange(nrows):
+    for kk in prange(nrows):
+        k = scattered(kk, nrows)  # out's row; rows of unequal cost spread over the threads
         y = row0 + k
         work = make_work_nb()
         rec = make_record_nb(1)

@@ -65,3 +65,14 @@ def pixel_ray(cam, seed, pix, s, sa, sb, x, y, width, height):
     u = (s % sa + hash_uniform(seed, pix, 2 * s)) / sa
     v = (s // sa + hash_uniform(seed, pix, 2 * s + 1)) / sb
     return camera_ray(cam, x + u, y + v, width, height)
+
+
+@njit(cache=True, _nrt=False)
+def scattered(k, n):
+    """The row a band's loop index ``k`` of ``n`` renders: ``k P mod n`` for a prime ``P`` that does
+    not divide ``n`` (a permutation of ``0 .. n - 1``). numba's ``prange`` hands each thread one
+    contiguous run of indices; a band's rows differ in cost (foam, sky, a glass), so contiguous runs
+    left one thread idle for a tenth of a path-mode frame (glass, 400x315, 2 threads: 1.11 s against
+    1.00-1.03 s with bands of 8-16 rows); scattered, each thread's run samples the whole band."""
+    p = 7919 if n % 7919 else 7907
+    return (k * p) % n

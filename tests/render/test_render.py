@@ -177,3 +177,28 @@ def test_progressive_render_grows_in_samples_and_ends_on_the_one_shot_image(slid
     seen.clear()
     np.testing.assert_array_equal(render(sc, st, preview=lambda im, k: seen.append(k), **kw), one)
     assert seen == quick + [1]
+
+
+@pytest.mark.parametrize("n", [1, 2, 3, 7, 8, 31, 64, 7919, 15838])
+def test_scattered_rows_are_a_permutation_of_the_band(n):
+    """Each of a band's rows is rendered once, whatever order the threads take them in."""
+    from foamlab.render.sampling import scattered
+
+    rows = [scattered(k, n) for k in range(n)]
+    assert sorted(rows) == list(range(n))
+    if n >= 8:
+        assert rows[1] - rows[0] != 1  # not the contiguous order
+
+
+def test_any_band_size_gives_the_same_image(slide):
+    """Pixels do not depend on the band (its rows scattered over the threads) or the mode's loop."""
+    from foamlab.render import renderer
+    from foamlab.render.params import resolve
+
+    scene, state = slide
+    for mode in ("paper", "path"):
+        p = resolve(scene, state, width=40, height=29, samples=2, overrides={"mode": mode, "denoise": False})
+        frame = renderer.prepare(scene, state, p)
+        images = [renderer.render_frame(frame, band=b) for b in (1, 5, 8, 29)]
+        for img in images[1:]:
+            assert np.array_equal(img, images[0]), mode
