@@ -72,7 +72,8 @@ def scattered(k, n):
     """The row a band's loop index ``k`` of ``n`` renders: ``k P mod n`` for a prime ``P`` that does
     not divide ``n`` (a permutation of ``0 .. n - 1``). numba's ``prange`` hands each thread one
     contiguous run of indices; a band's rows differ in cost (foam, sky, a glass), so contiguous runs
-    left one thread idle for a tenth of a path-mode frame (glass, 400x315, 2 threads: 1.11 s against
-    1.00-1.03 s with bands of 8-16 rows); scattered, each thread's run samples the whole band."""
+    can leave one thread idle; scattered, each thread's run samples the whole band (measured on 2
+    threads, alternating with the contiguous order in one process: 0.90-0.93 x paper mode's frame,
+    0.93-1.00 x path mode's; the same pixels)."""
     p = 7919 if n % 7919 else 7907
     return (k * p) % n
