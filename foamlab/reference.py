@@ -177,7 +177,7 @@ class ReferenceInfo:
     seed: int
     mitsuba_version: str
     triangles: int
-    mesh_seconds: float  # building the film mesh
+    mesh_seconds: float  # building the film mesh (and matching its tubes' diameter)
     scene_seconds: float  # the Mitsuba scene: shapes, envmap, acceleration structure
     render_seconds: float  # mi.render
     integrator: str = "path"  # "volpath" when a liquid is drawn
@@ -405,7 +405,8 @@ def tube_entries(mi, mesh, origins, directions, stops) -> float:
     return hits / 2.0
 
 
-def matched_border_width(scene, state, params, mi, films=None, grid=BORDER_GRID) -> dict:
+def matched_border_width(scene, state, params, mi, films=None, grid=BORDER_GRID,
+                         resolution=None) -> dict:
     """The diameter of the reference's Plateau border tubes: the one at which the camera rays of
     ``grid`` (:func:`camera_rays`) enter tubes as often as §5's rules 1 and 2 find Plateau borders on
     the same rays (``foamlab.render.renderer.plateau_border_counts``; each ray up to the opaque object
@@ -416,7 +417,8 @@ def matched_border_width(scene, state, params, mi, films=None, grid=BORDER_GRID)
     proportional diameter; the result is that second diameter times the ratio left (entries grow
     nearly in proportion to the diameter). Returns ``{"width", "borders", "entries_at_w",
     "entries_at_first", "rays"}`` (``width`` 0 where §5 finds no border on the rays; ``w`` where the
-    tubes at ``w`` are met no more often than §5's borders)."""
+    tubes at ``w`` are met no more often than §5's borders). ``resolution``: the mesh's, as the
+    rendered mesh's (default: the mesh's default)."""
     from .render.renderer import plateau_border_counts
 
     w = float(params.plateau_width)
@@ -431,12 +433,13 @@ def matched_border_width(scene, state, params, mi, films=None, grid=BORDER_GRID)
     if target == 0:
         out["width"] = 0.0
         return out
-    at_w = tube_entries(mi, films.mesh(kinds=("border",), border_width=w), o, d, stops)
+    kw = {} if resolution is None else {"resolution": resolution}
+    at_w = tube_entries(mi, films.mesh(kinds=("border",), border_width=w, **kw), o, d, stops)
     out["entries_at_w"] = at_w
     if at_w <= target:
         return out
     first = w * target / at_w
-    at_first = tube_entries(mi, films.mesh(kinds=("border",), border_width=first), o, d, stops)
+    at_first = tube_entries(mi, films.mesh(kinds=("border",), border_width=first, **kw), o, d, stops)
     out["entries_at_first"] = at_first
     out["width"] = min(w, first * target / at_first) if at_first > 0 else first
     return out
@@ -774,7 +777,7 @@ def render_reference_resolved(scene, state, params, *, max_depth=None, variant=N
     films = foam_films(scene, state, params)
     match = None
     if bw == "matched":
-        match = matched_border_width(scene, state, params, mi, films)
+        match = matched_border_width(scene, state, params, mi, films, resolution=mesh_resolution)
         bw = match["width"]
     foam = foam_mesh(scene, state, params, mesh_resolution, border_width=bw, films=films)
     t1 = time.perf_counter()

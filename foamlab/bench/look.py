@@ -32,6 +32,7 @@ from __future__ import annotations
 import datetime
 import importlib
 import inspect
+import json
 import math
 import os
 import platform
@@ -327,8 +328,6 @@ def cached_reference(cache, reference, scene, state, width, height, samples, max
             with np.load(path) as z:
                 img = np.array(z["image"], dtype=np.float64)
                 if img.shape == (height, width, 3):
-                    import json
-
                     border = json.loads(str(z["border"])) if "border" in z.files else None
                     return img, float(z["wall_s"]), int(z["runs"]), str(z["date"]), border
         except (OSError, ValueError, KeyError):
@@ -339,7 +338,6 @@ def cached_reference(cache, reference, scene, state, width, height, samples, max
     border = _last_border(reference)
     if path:
         import io
-        import json
 
         os.makedirs(cache, exist_ok=True)
         buf = io.BytesIO()

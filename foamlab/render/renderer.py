@@ -27,8 +27,8 @@ from .lights import environment_tuple, pack_lights
 from .objects import pack_objects
 from .params import RenderParams, kernel_params, resolve
 from .sampling import hash_uniform, pixel_ray, scattered  # noqa: F401  (hash_uniform re-exported)
-from .shading import (KIND_NAMES, P_FILM_TMAX, RULE_OPAQUE, make_record, make_record_nb, make_work,
-                      make_work_nb, walk_ray)
+from .shading import (KIND_NAMES, OBJECT, P_FILM_TMAX, PLATEAU_BORDER, RULE_OPAQUE, make_record,
+                      make_record_nb, make_work, make_work_nb, walk_ray)
 
 
 class RenderCancelled(Exception):
@@ -327,8 +327,8 @@ def plateau_border_counts(scene, state, params: RenderParams, origins, direction
         n = walk_ray(o[k, 0], o[k, 1], o[k, 2], d[k, 0], d[k, 1], d[k, 2], 0.0, np.inf, *args, work, rec,
                      True, None)
         kinds, rules, ts = rec[1][:n], rec[2][:n], rec[0][:n]
-        counts[k] = int(np.count_nonzero(kinds == KIND_NAMES.index("plateau_border")))
-        opaque = np.nonzero((kinds == KIND_NAMES.index("object")) & (rules == RULE_OPAQUE))[0]
+        counts[k] = int(np.count_nonzero(kinds == PLATEAU_BORDER))
+        opaque = np.nonzero((kinds == OBJECT) & (rules == RULE_OPAQUE))[0]
         if len(opaque):
             stops[k] = float(ts[opaque[0]])
     return counts, stops
