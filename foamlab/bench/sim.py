@@ -54,6 +54,8 @@ EFFECTS_N = 10_000
 DT = 0.01
 PACKING = 0.7
 RADIUS_MEAN, RADIUS_STD = 1.0, 0.12
+# section 8's "same step": LAMMPS's settings (explicit Euler, dt 0.01, skin 0.3, no stable-step cap)
+LAMMPS_SAME = {"level": "draft", "integrator": "euler", "dt": DT, "skin": 0.3 / RADIUS_MEAN, "cfl": 0.0}
 # "matched": foamlab taking the reference's own step (explicit Euler, CG to 1e-6, dt 0.01)
 MATCHED = {"level": "draft", "integrator": "euler", "dt": DT, "solver": "cg", "solver_tol": 1e-6,
            "cg_max_iter": 10_000}
@@ -85,6 +87,13 @@ def foam_scene(n: int, accuracy="balanced", *, k_a: float = 0.3, k_v: float = 1.
     objs = [{"kind": "box", "min": box[0], "max": box[1], "k_of": 1.0}] if objects else []
     return Scene.from_dict({"name": f"bench-{n}", "foam": foam, "objects": objs,
                             "accuracy": accuracy})
+
+
+def lammps_scene(n: int, accuracy=None) -> Scene:
+    """Section 8's foam: the bench foam with what LAMMPS's comparison runs (repulsion and air drag:
+    ``k_a = 0``, ``k_v = 0``, no objects, no gravity); ``accuracy`` None: :data:`LAMMPS_SAME`."""
+    return foam_scene(n, LAMMPS_SAME if accuracy is None else accuracy, k_a=0.0, k_v=0.0,
+                      objects=False, gravity=(0.0, 0.0, 0.0))
 
 
 # ------------------------------------------------------------------------------------- timing
@@ -851,8 +860,7 @@ def section_lammps(rep: Report, sizes, repeats, enabled: bool):
                    "it is not a foamlab dependency)."])
         return
     rows, build_rows = [], []
-    same = {"level": "draft", "integrator": "euler", "dt": DT, "skin": 0.3 / RADIUS_MEAN,
-            "cfl": 0.0}
+    same = LAMMPS_SAME
     for n in [s for s in sizes if s >= 10_000] or [max(sizes)]:
         steps = max(20, min(500, int(2_000_000 / n)))
 
@@ -867,7 +875,7 @@ def section_lammps(rep: Report, sizes, repeats, enabled: bool):
         def foamlab_window(acc):
             # LAMMPS's window: from the packing (after the first step, as LAMMPS's timed run
             # starts after its setup run), the same simulated time, a fresh simulator each time
-            scene = foam_scene(n, acc, k_a=0.0, k_v=0.0, objects=False, gravity=(0.0, 0.0, 0.0))
+            scene = lammps_scene(n, acc)
             res = time_simulator(scene, 1, steps, warmup_s=DT, unit=DT)
             return res["ms_step"], res["rebuilds"] * res["steps"], res["sim"]
 

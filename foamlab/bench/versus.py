@@ -11,7 +11,8 @@ between turns). The ratio is the median over the turns of this checkout's ms a s
 revision's, so a change in the machine's load within the run weighs on both sides alike.
 
 Scenes: ``bench sim``'s foam (``foam_scene``: a box of packing fraction 0.7, every effect on) at
-each size and level, and with ``--glass`` section 10's foam in a 24-sided glass (26 surfaces), each
+each size and level, with ``--glass`` section 10's foam in a 24-sided glass (26 surfaces) and with
+``--lammps`` section 8's foam at its "same step" (repulsion and drag at LAMMPS's settings), each
 side's built by its own ``foamlab.bench.sim`` (a revision reads the scene files of its time only).
 Both start from the packing the scene gives; the table also gives how far apart their bubbles are
 at the end (0 when the two revisions compute the same numbers on the same scene; where a revision
@@ -35,10 +36,12 @@ import numpy as np
 from ..cliutil import Parser, UsageError
 from . import REPO
 from .sim import (
+    LAMMPS_SAME,
     LEVELS,
     Report,
     foam_scene,
     glass_scene,
+    lammps_scene,
     parse_sizes,
     repeat_unit,
     timed_advance,
@@ -81,6 +84,11 @@ def _rev_scene(rev, rev_bench, what, n, level):
     try:
         if what == "glass":
             return rev_bench.glass_scene(n)
+        if what == "lammps":  # a revision before lammps_scene: the same scene from foam_scene
+            if hasattr(rev_bench, "lammps_scene"):
+                return rev_bench.lammps_scene(n)
+            return rev_bench.foam_scene(n, LAMMPS_SAME, k_a=0.0, k_v=0.0, objects=False,
+                                         gravity=(0.0, 0.0, 0.0))
         return rev_bench.foam_scene(n, level)
     except Exception as e:  # noqa: BLE001 - any failure of the other code is the revision's
         raise UsageError(f"REV: {rev}'s bench cannot build the {what} scene ({type(e).__name__}: "
@@ -112,7 +120,7 @@ def _turns(here, there, steps: int, turns: int):
 
 
 def compare(rev: str, sizes=(10_000,), levels=LEVELS, turns: int = 21, glass: bool = False,
-            rep: Report | None = None) -> list[dict]:
+            rep: Report | None = None, lammps: bool = False) -> list[dict]:
     """Time this checkout against ``rev`` (module docstring); returns one dict a scene (``what``,
     ``n``, ``level``, ``rev_ms``, ``ms``, ``ratio``, ``apart`` = the largest distance between the
     two runs' bubbles at the end, over the mean radius)."""
@@ -123,6 +131,8 @@ def compare(rev: str, sizes=(10_000,), levels=LEVELS, turns: int = 21, glass: bo
         cases = [("foam", n, level, foam_scene(n, level)) for n in sizes for level in levels]
         if glass:
             cases += [("glass", n, "balanced", glass_scene(n)) for n in sizes]
+        if lammps:
+            cases += [("lammps", n, "same step", lammps_scene(n)) for n in sizes]
         rows = []
         for what, n, level, scene in cases:
             here, there = _pair(scene, _rev_scene(rev, rev_bench, what, n, level), rev_sim, 0.05)
@@ -161,6 +171,8 @@ def run(argv: list[str]) -> int:
     ap.add_argument("--levels", default=",".join(LEVELS), help="comma-separated accuracy levels")
     ap.add_argument("--turns", type=int, default=21, help="turns of each (default 21)")
     ap.add_argument("--glass", action="store_true", help="also section 10's foam in a glass")
+    ap.add_argument("--lammps", action="store_true", help="also section 8's foam at its same step "
+                    "(repulsion and drag, LAMMPS's settings)")
     ap.add_argument("--markdown", metavar="FILE", help="also write the table to FILE (atomically)")
     a = ap.parse_args(argv)
     sizes = parse_sizes(a.sizes, ap.prog)
@@ -172,7 +184,7 @@ def run(argv: list[str]) -> int:
     rep = Report(a.markdown)
     rep.text(f"# foamlab bench versus {a.rev} ({time.strftime('%Y-%m-%d %H:%M')})\n")
     rep.text(f"load average at start {os.getloadavg()[0]:.2f}\n")
-    compare(a.rev, sizes, levels, a.turns, a.glass, rep)
+    compare(a.rev, sizes, levels, a.turns, a.glass, rep, a.lammps)
     rep.text(f"load average at the end {os.getloadavg()[0]:.2f}\n")
     rep.save()
     return 0

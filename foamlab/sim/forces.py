@@ -179,11 +179,15 @@ def contact_forces(P, ids, c_start, n_nb, c_index, k_r, k_a, gravity, F, lam, bo
 
 
 @kernel
-def repulsion_half(pos, rad, ids, nl_start, nl_index, k_r, chunks, Fb, lb, cb, box, branchless=True):
+def repulsion_half(pos, rad, ids, nl_start, nl_index, k_r, chunks, Fb, lb, cb, box, branchless=True,
+                   tally=True):
     """Repulsion over a half list (each pair once, Newton's third law: ``F^r_ji = -F^r_ij``), for
     pipelines that need no contact graph (no attraction, no viscosity). Runs of bubbles go to
     ``chunks`` threads, each adding into its own buffers ``Fb[c]``, ``lb[c]``, ``cb[c]``
-    (force, stiffness bound, contact count); :func:`reduce_chunks` sums them."""
+    (force, stiffness bound, contact count); :func:`reduce_chunks` sums them. With ``tally``
+    false only the forces are summed (``lb`` and ``cb`` are neither read nor written): the caller
+    needs no stable step and no contact counts, and the pass does four updates a pair fewer
+    (0.76 x its time at N = 10,000, docs/performance.md)."""
     n = len(rad)
     size = (n + chunks - 1) // chunks
     for c in nb.prange(chunks):
@@ -191,37 +195,54 @@ def repulsion_half(pos, rad, ids, nl_start, nl_index, k_r, chunks, Fb, lb, cb, b
             Fb[c, i, 0] = 0.0
             Fb[c, i, 1] = 0.0
             Fb[c, i, 2] = 0.0
-            lb[c, i] = 0.0
-            cb[c, i] = 0
+        if tally:
+            for i in range(n):
+                lb[c, i] = 0.0
+                cb[c, i] = 0
         for i in range(c * size, min(n, (c + 1) * size)):
-            for k in range(nl_start[i], nl_start[i + 1]):
-                j = nl_index[k]
-                m, d, ux, uy, uz, f, s = _contact(pos, rad, ids, i, j, k_r, box)
-                if not branchless and m == 0:
-                    continue
-                Fb[c, i, 0] += f * ux
-                Fb[c, i, 1] += f * uy
-                Fb[c, i, 2] += f * uz
-                Fb[c, j, 0] -= f * ux
-                Fb[c, j, 1] -= f * uy
-                Fb[c, j, 2] -= f * uz
-                lb[c, i] += s
-                lb[c, j] += s
-                cb[c, i] += m
-                cb[c, j] += m
+            if tally:
+                for k in range(nl_start[i], nl_start[i + 1]):
+                    j = nl_index[k]
+                    m, d, ux, uy, uz, f, s = _contact(pos, rad, ids, i, j, k_r, box)
+                    if not branchless and m == 0:
+                        continue
+                    Fb[c, i, 0] += f * ux
+                    Fb[c, i, 1] += f * uy
+                    Fb[c, i, 2] += f * uz
+                    Fb[c, j, 0] -= f * ux
+                    Fb[c, j, 1] -= f * uy
+                    Fb[c, j, 2] -= f * uz
+                    lb[c, i] += s
+                    lb[c, j] += s
+                    cb[c, i] += m
+                    cb[c, j] += m
+            else:
+                for k in range(nl_start[i], nl_start[i + 1]):
+                    j = nl_index[k]
+                    m, d, ux, uy, uz, f, s = _contact(pos, rad, ids, i, j, k_r, box)
+                    if not branchless and m == 0:
+                        continue
+                    Fb[c, i, 0] += f * ux
+                    Fb[c, i, 1] += f * uy
+                    Fb[c, i, 2] += f * uz
+                    Fb[c, j, 0] -= f * ux
+                    Fb[c, j, 1] -= f * uy
+                    Fb[c, j, 2] -= f * uz
 
 
 @kernel
-def reduce_chunks(F, lam, n_nb, gravity, Fb, lb, cb):
-    """``F_i = F_g + sum_c Fb[c, i]``, and likewise the stiffness bound and the contact count."""
+def reduce_chunks(F, lam, n_nb, gravity, Fb, lb, cb, tally=True):
+    """``F_i = F_g + sum_c Fb[c, i]``, and likewise the stiffness bound and the contact count
+    (0 without ``tally``: :func:`repulsion_half` did not sum them)."""
     for i in nb.prange(len(F)):
         fx, fy, fz, l, m = gravity[0], gravity[1], gravity[2], 0.0, 0
         for c in range(Fb.shape[0]):
             fx += Fb[c, i, 0]
             fy += Fb[c, i, 1]
             fz += Fb[c, i, 2]
-            l += lb[c, i]
-            m += cb[c, i]
+            if tally:
+                l += lb[c, i]
+                m += cb[c, i]
         F[i, 0] = fx
         F[i, 1] = fy
         F[i, 2] = fz

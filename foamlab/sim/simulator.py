@@ -63,6 +63,7 @@ class Simulator:
         self._buffers: dict = {}
         self._obj_bound = 0.0  # the last evaluation's max lam^o_i / D_i (forces.object_forces)
         self._v_last = np.zeros((0, 3))  # the last velocity solve: the next one's start
+        self._evaluating = False  # evaluate() is running (its rhs reports every count)
         # internal order -> the caller's: bubble k of the arrays is number _rank[k] in the
         # caller's order (the initial state's, newborns appended); None while they agree
         self._rank = None
@@ -137,6 +138,13 @@ class Simulator:
         """The §4.4 quantities at the current positions: ``velocities``, ``b`` (= F^ra + g + F_g),
         ``drag`` (kof + k_air), ``n_nb`` (|NB_i|), ``n_obj`` (|NO_i|) and the solver ``residual``."""
         self._apply_pending()
+        self._evaluating = True
+        try:
+            return self._evaluate()
+        finally:
+            self._evaluating = False
+
+    def _evaluate(self) -> dict:
         if self._box is None:
             v = self.rhs(self.t, self._pos)
         else:
@@ -252,8 +260,7 @@ class Simulator:
         attraction), objects (surface forces and friction), velocity (the §4.4 system)."""
         n = len(self._rad)
         F = self._buffer("F", (n, 3))   # becomes b_i = F^ra_i + g_i + F_g
-        lam = self._buffer("lam", (n,))  # stiffness bound per bubble (stable step)
-        lam[:] = 0.0
+        lam = self._buffer("lam", (n,))  # stiffness bound per bubble (stable step); the force pass writes it
         D = self._buffer("D", (n,))      # kof_i + k_air
         D[:] = self._scene.foam.k_air
         contacts = self._bubble_forces(t, y, F, lam)
@@ -356,9 +363,11 @@ class Simulator:
         rad, n = self._rad, len(self._rad)
         f = self._scene.foam
         g = self._gravity if "gravity" in self._effects else np.zeros(3)
-        n_nb = np.zeros(n, np.int32)
+        n_nb = np.empty(n, np.int32)  # a new array each evaluation (_last_eval keeps it); filled below
         if n < 2:
             F[:] = g
+            lam[:] = 0.0
+            n_nb[:] = 0
             return n_nb, np.zeros(n + 1, np.int64), np.zeros(0, np.int32)
         t0 = time.perf_counter()
         if self._nl.update(y, rad, t=t):
@@ -371,9 +380,10 @@ class Simulator:
             Fb = self._buffer("Fb", (chunks, n, 3))
             lb = self._buffer("lb", (chunks, n))
             cb = self._buffer("cb", (chunks, n), np.int32)
+            tally = self._tally()
             forces.repulsion_half(y, rad, self._ids, nl.start, nl.index, f.k_r, chunks, Fb, lb, cb,
-                                  box, n >= forces.BRANCHLESS_MIN)
-            forces.reduce_chunks(F, lam, n_nb, g, Fb, lb, cb)
+                                  box, n >= forces.BRANCHLESS_MIN, tally)
+            forces.reduce_chunks(F, lam, n_nb, g, Fb, lb, cb, tally)
             self._phase("forces", t0)
             return n_nb, np.zeros(n + 1, np.int64), np.zeros(0, np.int32)
         c_index = np.empty(len(nl.index), np.int32)
@@ -385,6 +395,14 @@ class Simulator:
         forces.contact_forces(P, self._ids, nl.start, n_nb, c_index, f.k_r, k_a, g, F, lam, box)
         self._phase("forces", t0)
         return n_nb, nl.start, c_index
+
+    def _tally(self) -> bool:
+        """Whether the half-list pass must also sum each bubble's stiffness bound ``lam_i`` and
+        contact count ``|NB_i|``: for a stable step (``cfl > 0``), for the surfaces (friction,
+        lone bubbles), under a periodic box, and for :meth:`evaluate`, which reports ``|NB_i|``.
+        Otherwise nothing reads them (``lam`` and ``|NB|`` stay 0, ``stable_dt`` infinite) and
+        the pass skips four of its ten updates a pair."""
+        return self._control.cfl > 0 or self._surf.count > 0 or self._box is not None or self._evaluating
 
     def _object_forces(self, t, y, n_nb, F, D, lam):
         """§4.2: object repulsion and attraction into ``F``, friction into ``F`` and ``D``.
