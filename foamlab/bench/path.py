@@ -45,9 +45,10 @@ FULL = dict(preset="slide-3000", seconds=2.0, width=800, height=630, window=(200
 QUICK = dict(preset="slide", seconds=0.0, width=160, height=126, window=(48, 36), spp=(1, 4, 16),
              ref_samples=64, repeats=1, target=0.05)
 NOTE = ("The converged image is itself a Monte Carlo estimate: FLIP against it includes its own noise, "
-        "so the error of the last rows flattens towards the floor above. Path mode's grain is the films' "
-        "glints of the studio's boxes (each film reflects a few per cent, so a glint is found by few "
-        "paths) and the paths that scatter many times inside the foam.\n")
+        "so the error of the last rows flattens towards the floor above. Path mode's grain comes mostly "
+        "from the paths that scatter many times inside the foam (paths cut after their first scattering, "
+        "glints included, have 8 % of a sample's variance on this scene: docs/render.md, \"Where path mode's "
+        "noise comes from\").\n")
 TARGET_S = 10.0  # the issue's budget for a converged-looking 800x630 frame on this machine
 
 

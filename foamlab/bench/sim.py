@@ -925,7 +925,7 @@ def section_lammps(rep: Report, sizes, repeats, enabled: bool):
                      "and need neighbour builds; the next table separates the two costs."])
     rep.table("8b. The step and the neighbour build, separately (2 threads each)",
               ["N", "LAMMPS step without builds ms", "foamlab same step without builds ms",
-               "step: foamlab / LAMMPS (target <= 1.5)", "LAMMPS one build ms",
+               "step: foamlab / LAMMPS (issue 14: <= 1)", "LAMMPS one build ms",
                "foamlab one build ms", "build: foamlab / LAMMPS",
                "the window at foamlab's build count: foamlab / LAMMPS"],
               build_rows, ["LAMMPS's build: from its ms/step with a build every step (neigh_modify "
