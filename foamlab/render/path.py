@@ -7,8 +7,9 @@ Path mode is that step. It walks the same shading points with the same rules (:f
 
 - **Films** (rules 3-5) and **glass panes**: the path reflects in the mirror direction with the
   film's probability ``R`` (§5.1's incoherent two-interface Fresnel reflectance, or, with
-  ``film_thickness``, the luminance ``p`` of the interference colour ``R_rgb`` and then the weight
-  ``R_rgb / p``, or ``(1 - R_rgb) / (1 - p)`` when it goes through) and otherwise goes straight
+  ``film_thickness``, the largest channel ``p`` of the interference colour ``R_rgb`` and then the
+  weight ``R_rgb / p``, or ``(1 - R_rgb) / (1 - p)`` when it goes through; either probability is
+  then guided by the environment, shading.py) and otherwise goes straight
   through (a film is thin: no refraction). The choice is made by one uniform number per walk: the
   path stops at the first point where the probability of having passed every point before,
   ``prod (1 - p_i)``, falls below it, which picks each point with its right probability.

@@ -465,14 +465,16 @@ def _path_point(kind, rule, t, dx, dy, dz, nx, ny, nz, qx, qy, qz, s0, s1, k_obj
     # decided by the walk's one uniform number u: the path stops at the first point where the
     # probability of having passed every point so far, prod (1 - p_i), falls below u. acc[3]
     # holds that product divided by u. The weights R / p and (1 - R) / (1 - p) keep it unbiased
-    # for any p; a film or pane takes p = (r + g) / 2 with r its reflectance's luminance and g the
-    # share of its reflection in what it shows, guessed from the environment in the mirror and the
-    # straight direction, ``g = r E(m) / (r E(m) + (1 - r) E(d))``: a film that mirrors a bright
-    # box is chosen to reflect more often (less noise), and the weights stay at most 2.
+    # for any p; a film or pane takes p = (r + g) / 2 with r its reflectance (of a coloured film,
+    # its largest channel: then no channel's R_c / p exceeds 2; the luminance let a saturated
+    # interference colour's weight grow to several times that, and dry's variance was 1.5-3 x,
+    # docs/render.md) and g the share of its reflection in what it shows, guessed from the
+    # environment in the mirror and the straight direction, ``g = r E(m) / (r E(m) + (1 - r)
+    # E(d))``: a film that mirrors a bright box is chosen to reflect more often (less noise).
     if rr == rg and rg == rb:
         p = min(max(rr, 0.0), 1.0)
     else:
-        p = min(max(_luma(rr, rg, rb), 0.0), 1.0)
+        p = min(max(max(rr, max(rg, rb)), 0.0), 1.0)
     if (kind == FILM or kind == SEPARATING_FILM or kind == OBJECT) and 0.0 < p < 1.0:
         env_kind, env_cols, env_up, env_tex, env_irr = env
         dn = dx * nx + dy * ny + dz * nz

@@ -286,3 +286,34 @@ def test_a_window_is_the_crop_of_the_full_image(mode):
     assert np.array_equal(part, full[5:12, 3:12])
     with pytest.raises(PresetError, match="window"):
         render_frame(fr, window=(15, 0, 9, 7))
+
+
+def test_a_coloured_film_takes_the_path_with_its_largest_channel():
+    """With interference colours a film reflects with probability p = its colour's largest channel
+    (in a uniform environment the guide adds nothing), so the path's weights R_c / p stay at most
+    1 here (2 under any guide). The colours' luminance, the rule before, let saturated colours
+    weigh more than twice that (checked below on the same colours), and such weights made dry's
+    variance 1.5-3 x (docs/render.md)."""
+    from foamlab.render.interference import lookup_rgb
+
+    sc = scene(film_thickness={"top_nm": 150, "bottom_nm": 900, "jitter": 0.3})
+    st = cluster()
+    fr = prepare(sc, st, resolve(sc, st))
+    assert len(fr.film_rgb) > 1
+    tmp = np.zeros(S.TMP_SIZE)
+    acc = np.zeros(4)
+    over_two = 0
+    for t_nm in np.linspace(100.0, 1000.0, 46):
+        for c in (1.0, 0.7, 0.3):
+            tmp[:] = 0.0
+            tmp[S.T_MODE] = S.MODE_EVENT
+            acc[:] = 1.0  # u = 1: the first point of any probability takes the path
+            dx, dz = math.sqrt(1.0 - c * c), -c
+            S._path_point(S.FILM, 3, 1.0, dx, 0.0, dz, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0, -1, -1, fr.objs,
+                          (np.array([t_nm]), fr.film_rgb), fr.env, fr.prm, tmp, acc)
+            assert tmp[S.T_EV_KIND] == S.FILM and acc[3] == 0.0
+            R = np.array(lookup_rgb(fr.film_rgb, fr.prm[S.P_FILM_TMAX], t_nm, -c))
+            np.testing.assert_allclose(tmp[S.T_EV_W:S.T_EV_W + 3], R / R.max(), rtol=1e-9)
+            luma = 0.2126 * R[0] + 0.7152 * R[1] + 0.0722 * R[2]
+            over_two += R.max() / luma > 2.0
+    assert over_two > 0
