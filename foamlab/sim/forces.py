@@ -204,7 +204,7 @@ def repulsion_half(pos, rad, ids, nl_start, nl_index, k_r, chunks, Fb, lb, cb, b
             if tally:
                 for k in range(nl_start[i], nl_start[i + 1]):
                     j = nl_index[k]
-                    m, f, s = _pair_into(Fb, c, pos, rad, ids, i, j, k_r, box, branchless)
+                    m, s = _pair_into(Fb, c, pos, rad, ids, i, j, k_r, box, branchless)
                     lb[c, i] += s
                     lb[c, j] += s
                     cb[c, i] += m
@@ -217,18 +217,18 @@ def repulsion_half(pos, rad, ids, nl_start, nl_index, k_r, chunks, Fb, lb, cb, b
 @nb.njit(cache=True, inline="always")
 def _pair_into(Fb, c, pos, rad, ids, i, j, k_r, box, branchless):
     """Pair (i, j)'s repulsion added into run ``c``'s buffer for i and, opposite, for j (skipped for
-    a pair that does not touch unless ``branchless``); returns :func:`_contact`'s ``(m, f, s)``
-    (``f`` and ``s`` 0 where it was skipped)."""
+    a pair that does not touch unless ``branchless``); returns :func:`_contact`'s contact flag and
+    stiffness ``(m, s)`` (both 0 where it was skipped)."""
     m, _d, ux, uy, uz, f, s = _contact(pos, rad, ids, i, j, k_r, box)
     if not branchless and m == 0:
-        return 0, 0.0, 0.0
+        return 0, 0.0
     Fb[c, i, 0] += f * ux
     Fb[c, i, 1] += f * uy
     Fb[c, i, 2] += f * uz
     Fb[c, j, 0] -= f * ux
     Fb[c, j, 1] -= f * uy
     Fb[c, j, 2] -= f * uz
-    return m, f, s
+    return m, s
 
 
 @kernel

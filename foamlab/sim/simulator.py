@@ -260,7 +260,7 @@ class Simulator:
         attraction), objects (surface forces and friction), velocity (the §4.4 system)."""
         n = len(self._rad)
         F = self._buffer("F", (n, 3))   # becomes b_i = F^ra_i + g_i + F_g
-        lam = self._buffer("lam", (n,))  # stiffness bound per bubble (stable step); the force pass writes it
+        lam = self._buffer("lam", (n,))  # stiffness bound per bubble (stable step), written by the forces
         D = self._buffer("D", (n,))      # kof_i + k_air
         D[:] = self._scene.foam.k_air
         contacts = self._bubble_forces(t, y, F, lam)
@@ -402,7 +402,8 @@ class Simulator:
         lone bubbles), under a periodic box, and for :meth:`evaluate`, which reports ``|NB_i|``.
         Otherwise nothing reads them (``lam`` and ``|NB|`` stay 0, ``stable_dt`` infinite) and
         the pass skips four of its ten updates a pair."""
-        return self._control.cfl > 0 or self._surf.count > 0 or self._box is not None or self._evaluating
+        return (self._control.cfl > 0 or self._surf.count > 0 or self._box is not None
+                or self._evaluating)
 
     def _object_forces(self, t, y, n_nb, F, D, lam):
         """§4.2: object repulsion and attraction into ``F``, friction into ``F`` and ``D``.
