@@ -179,76 +179,69 @@ def contact_forces(P, ids, c_start, n_nb, c_index, k_r, k_a, gravity, F, lam, bo
 
 
 @kernel
-def repulsion_half(pos, rad, ids, nl_start, nl_index, k_r, chunks, Fb, lb, cb, box, branchless=True,
-                   tally=True):
-    """Repulsion over a half list (each pair once, Newton's third law: ``F^r_ji = -F^r_ij``), for
-    pipelines that need no contact graph (no attraction, no viscosity). Runs of bubbles go to
-    ``chunks`` threads, each adding into its own buffers ``Fb[c]``, ``lb[c]``, ``cb[c]``
-    (force, stiffness bound, contact count); :func:`reduce_chunks` sums them. With ``tally``
-    false only the forces are summed (``lb`` and ``cb`` are neither read nor written): the caller
-    needs no stable step and no contact counts, and the pass does four updates a pair fewer
-    (0.76 x its time at N = 10,000, docs/performance.md)."""
+def repulsion_owned(pos, rad, ids, nl_start, nl_index, x_start, x_a, x_b, k_r, gravity, F, lam,
+                    n_nb, box, branchless=True, tally=True):
+    """``F_i = F_g + sum_j F^r_ij`` over a half list (each pair once; for pipelines that need no
+    contact graph: no attraction, no viscosity), each thread writing only the rows of its own run
+    (``len(x_start) - 1`` runs of ``ceil(n / runs)`` rows): a pair within a run adds to both its
+    bubbles (Newton's third law), a pair across two runs is taken by each run for its own bubble
+    (``x_start, x_a, x_b``: :func:`foamlab.sim.neighbours.cross_pairs`, 1-2 % of the pairs at two
+    runs). So there are no per-thread copies of the forces to clear and sum afterwards: 0.95 x the
+    step at N = 100,000 and 36 bytes a bubble a thread less memory (docs/performance.md). With
+    ``tally`` also the stiffness bound ``lam_i`` and the contact count ``|NB_i|`` (else both 0:
+    without a stable-step cap, surfaces, a periodic box or ``evaluate()`` nothing reads them, and
+    the pass does four updates a pair fewer)."""
     n = len(rad)
-    size = (n + chunks - 1) // chunks
+    chunks = len(x_start) - 1
+    size = max(1, (n + chunks - 1) // chunks)
     for c in nb.prange(chunks):
-        for i in range(n):
-            Fb[c, i, 0] = 0.0
-            Fb[c, i, 1] = 0.0
-            Fb[c, i, 2] = 0.0
-        if tally:
-            for i in range(n):
-                lb[c, i] = 0.0
-                cb[c, i] = 0
-        for i in range(c * size, min(n, (c + 1) * size)):
+        lo, hi = c * size, min(n, (c + 1) * size)
+        for i in range(lo, hi):
+            F[i, 0], F[i, 1], F[i, 2] = gravity[0], gravity[1], gravity[2]
+            lam[i] = 0.0
+            n_nb[i] = 0
+        for i in range(lo, hi):
             # two loops rather than one with `if tally` inside: 0.90 x the time without the tally
             if tally:
                 for k in range(nl_start[i], nl_start[i + 1]):
                     j = nl_index[k]
-                    m, s = _pair_into(Fb, c, pos, rad, ids, i, j, k_r, box, branchless)
-                    lb[c, i] += s
-                    lb[c, j] += s
-                    cb[c, i] += m
-                    cb[c, j] += m
+                    if j >= lo and j < hi:
+                        m, s = _pair_add(F, pos, rad, ids, i, j, k_r, box, branchless)
+                        lam[i] += s
+                        lam[j] += s
+                        n_nb[i] += m
+                        n_nb[j] += m
             else:
                 for k in range(nl_start[i], nl_start[i + 1]):
-                    _pair_into(Fb, c, pos, rad, ids, i, nl_index[k], k_r, box, branchless)
+                    j = nl_index[k]
+                    if j >= lo and j < hi:
+                        _pair_add(F, pos, rad, ids, i, j, k_r, box, branchless)
+        for q in range(x_start[c], x_start[c + 1]):  # pairs across runs: the own bubble's half
+            a = x_a[q]
+            m, _d, ux, uy, uz, f, s = _contact(pos, rad, ids, a, x_b[q], k_r, box)
+            F[a, 0] += f * ux
+            F[a, 1] += f * uy
+            F[a, 2] += f * uz
+            if tally:
+                lam[a] += s
+                n_nb[a] += m
 
 
 @nb.njit(cache=True, inline="always")
-def _pair_into(Fb, c, pos, rad, ids, i, j, k_r, box, branchless):
-    """Pair (i, j)'s repulsion added into run ``c``'s buffer for i and, opposite, for j (skipped for
-    a pair that does not touch unless ``branchless``); returns :func:`_contact`'s contact flag and
-    stiffness ``(m, s)`` (both 0 where it was skipped)."""
+def _pair_add(F, pos, rad, ids, i, j, k_r, box, branchless):
+    """Pair (i, j)'s repulsion added to i and, opposite, to j (skipped for a pair that does not
+    touch unless ``branchless``); returns :func:`_contact`'s contact flag and stiffness ``(m, s)``
+    (both 0 where it was skipped)."""
     m, _d, ux, uy, uz, f, s = _contact(pos, rad, ids, i, j, k_r, box)
     if not branchless and m == 0:
         return 0, 0.0
-    Fb[c, i, 0] += f * ux
-    Fb[c, i, 1] += f * uy
-    Fb[c, i, 2] += f * uz
-    Fb[c, j, 0] -= f * ux
-    Fb[c, j, 1] -= f * uy
-    Fb[c, j, 2] -= f * uz
+    F[i, 0] += f * ux
+    F[i, 1] += f * uy
+    F[i, 2] += f * uz
+    F[j, 0] -= f * ux
+    F[j, 1] -= f * uy
+    F[j, 2] -= f * uz
     return m, s
-
-
-@kernel
-def reduce_chunks(F, lam, n_nb, gravity, Fb, lb, cb, tally=True):
-    """``F_i = F_g + sum_c Fb[c, i]``, and likewise the stiffness bound and the contact count
-    (0 without ``tally``: :func:`repulsion_half` did not sum them)."""
-    for i in nb.prange(len(F)):
-        fx, fy, fz, l, m = gravity[0], gravity[1], gravity[2], 0.0, 0
-        for c in range(Fb.shape[0]):
-            fx += Fb[c, i, 0]
-            fy += Fb[c, i, 1]
-            fz += Fb[c, i, 2]
-            if tally:
-                l += lb[c, i]
-                m += cb[c, i]
-        F[i, 0] = fx
-        F[i, 1] = fy
-        F[i, 2] = fz
-        lam[i] = l
-        n_nb[i] = m
 
 
 @nb.njit(cache=True, inline="always")

@@ -324,6 +324,75 @@ def _mirror_reverse(count, out, fill, index):
 
 
 @kernel
+def _leaving(start, index, chunks, size, k_out, cnt):
+    """For each run of rows c (in parallel): the entries ``k`` of its rows whose bubble lies in
+    another run, into ``k_out`` from ``start[lo]`` on; ``cnt[c]`` how many. One flat sweep over
+    the run's entries (a loop over rows and their entries takes 4 x as long)."""
+    n = len(start) - 1
+    for c in nb.prange(chunks):
+        lo, hi = c * size, min(n, (c + 1) * size)
+        if lo >= hi:
+            cnt[c] = 0
+            continue
+        s0 = start[lo]
+        m = 0
+        for k in range(s0, start[hi]):
+            j = index[k]
+            if j < lo or j >= hi:
+                k_out[s0 + m] = k
+                m += 1
+        cnt[c] = m
+
+
+@nb.njit(cache=True)
+def _cross_fill(start, index, chunks, size, k_out, cnt):
+    """:func:`cross_pairs` from :func:`_leaving`'s entries (a few per cent of the list)."""
+    per = np.zeros(chunks, np.int64)
+    for c in range(chunks):
+        if cnt[c] == 0:
+            continue
+        s0 = start[c * size]
+        per[c] += cnt[c]
+        for q in range(s0, s0 + cnt[c]):
+            per[index[k_out[q]] // size] += 1
+    x_start = np.zeros(chunks + 1, np.int64)
+    for c in range(chunks):
+        x_start[c + 1] = x_start[c] + per[c]
+    fill = x_start[:-1].copy()
+    x_a = np.empty(x_start[-1], np.int32)
+    x_b = np.empty(x_start[-1], np.int32)
+    for c in range(chunks):
+        if cnt[c] == 0:
+            continue
+        s0 = start[c * size]
+        for q in range(s0, s0 + cnt[c]):
+            k = k_out[q]
+            i = np.searchsorted(start, k, side="right") - 1  # the row holding entry k
+            j = index[k]
+            cj = j // size
+            x_a[fill[c]], x_b[fill[c]] = i, j
+            fill[c] += 1
+            x_a[fill[cj]], x_b[fill[cj]] = j, i
+            fill[cj] += 1
+    return x_start, x_a, x_b
+
+
+def cross_pairs(start, index, chunks):
+    """The pairs of a half list (CSR ``start``, ``index``; each pair once) whose two bubbles lie in
+    different runs of rows (``chunks`` runs of ``ceil(n / chunks)`` rows, as :func:`runs` deals
+    them to threads), listed for each run from its own side: run c's pairs are
+    ``(x_a[q], x_b[q])`` for ``q`` in ``x_start[c] .. x_start[c + 1]``, with ``x_a[q]`` in run c.
+    Every such pair appears twice (once for each run); pairs within one run not at all. For
+    :func:`foamlab.sim.forces.repulsion_owned`, where each thread writes its own rows only."""
+    n = len(start) - 1
+    size = max(1, (n + chunks - 1) // chunks)
+    k_out = np.empty(len(index), np.int64)
+    cnt = np.zeros(chunks, np.int64)
+    _leaving(start, index, chunks, size, k_out, cnt)
+    return _cross_fill(start, index, chunks, size, k_out, cnt)
+
+
+@kernel
 def max_displacement_ratio(pos, ref, half_skin):
     """max_i |(p_i - ref_i) - c| / (skin / 2), with c the mean displacement.
 
@@ -442,9 +511,20 @@ class NeighbourList:
         self._out = None  # the query's (bubbles, room) scratch array, kept between builds
         self.box = box  # periodic boundaries (PeriodicBox) or None
         self._t_build = 0.0
+        self._cross_key = None
+        self._cross = None
 
     def invalidate(self):
         self.ref = None
+
+    def cross(self, chunks: int):
+        """:func:`cross_pairs` of the current half list for ``chunks`` runs, worked out once a
+        build."""
+        key = (self.builds, id(self.index), chunks)
+        if self._cross_key != key:
+            self._cross = cross_pairs(self.start, self.index, chunks)
+            self._cross_key = key
+        return self._cross
 
     def stale(self, pos, t: float = 0.0) -> bool:
         if self.ref is None or len(self.ref) != len(pos):

@@ -376,14 +376,9 @@ class Simulator:
         nl = self._nl
         box = self._box_array(t)
         if nl.half:
-            chunks = runs(n)
-            Fb = self._buffer("Fb", (chunks, n, 3))
-            lb = self._buffer("lb", (chunks, n))
-            cb = self._buffer("cb", (chunks, n), np.int32)
-            tally = self._tally()
-            forces.repulsion_half(y, rad, self._ids, nl.start, nl.index, f.k_r, chunks, Fb, lb, cb,
-                                  box, n >= forces.BRANCHLESS_MIN, tally)
-            forces.reduce_chunks(F, lam, n_nb, g, Fb, lb, cb, tally)
+            x_start, x_a, x_b = nl.cross(runs(n))
+            forces.repulsion_owned(y, rad, self._ids, nl.start, nl.index, x_start, x_a, x_b, f.k_r, g,
+                                   F, lam, n_nb, box, n >= forces.BRANCHLESS_MIN, self._tally())
             self._phase("forces", t0)
             return n_nb, np.zeros(n + 1, np.int64), np.zeros(0, np.int32)
         c_index = np.empty(len(nl.index), np.int32)
