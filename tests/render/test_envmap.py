@@ -122,7 +122,9 @@ CONSTANT = {"kind": "constant", "color": [0.3, 0.4, 0.5], "intensity": 0.9}
 # sha256 were 0e87f6f6... and 9299ee84...), paper-studio.npy a 64-bubble foam under the studio (its box
 # lights, films, borders and map lookups) rendered before the §5.2 cone angle and the map lookup lost
 # their library trig calls. They must agree to rounding (the speed-ups changed the last bits only); a
-# changed shading rule moves pixels by far more than the tolerance.
+# changed shading rule moves pixels by far more than the tolerance. The studio image's lookups differ
+# from the library's by about 1e-7 (relative; a few pixels more, under the old tolerance 1e-6 on the
+# Intel Xeon that made them, up to 2.0e-6 on an AMD EPYC), hence 1e-5.
 DATA = Path(__file__).parent / "data"
 
 
@@ -161,7 +163,7 @@ def test_paper_mode_images_are_unchanged(name):
         img = render(little_scene(name), st)
     want = np.load(DATA / f"paper-{name}.npy")
     assert img.shape == want.shape and want.std() > 0
-    np.testing.assert_allclose(img, want, rtol=1e-6, atol=1e-9)
+    np.testing.assert_allclose(img, want, rtol=1e-5, atol=1e-9)
 
 
 # ----------------------------------------------------------------------------------- readers
