@@ -94,6 +94,14 @@ def environment(env_kind, env_cols, env_up, dx, dy, dz, out):
             out[c] = env_cols[1, c] + w * (env_cols[2, c] - env_cols[1, c])
 
 
+# Sky and constant's irradiance placeholder, read-only like the cached irradiance of a map or the
+# studio (irradiance_map): numba types a read-only array apart from a writable one, so a placeholder
+# of the other kind compiled every kernel that takes ``env`` twice (about a minute each for the two
+# render loops on a cold cache).
+_NO_IRRADIANCE = np.zeros((1, 1, 3), np.float32)
+_NO_IRRADIANCE.setflags(write=False)
+
+
 def environment_tuple(env: dict):
     """The walk's ``env`` tuple: ``(kind (1,) int64, cols (3, 3), up (3,), texture (H, W, 3)
     float32, irradiance (h, w, 3) float32)``. Sky and constant: :func:`pack_environment` and 1x1
@@ -103,7 +111,7 @@ def environment_tuple(env: dict):
     in world coordinates) and the texture is the image (a map's file, read here; errors are
     PresetError at ``render.environment.path``) or the baked studio, times ``intensity``."""
     if env["kind"] not in ("map", "studio"):
-        return (*pack_environment(env), np.zeros((1, 1, 3), np.float32), np.zeros((1, 1, 3), np.float32))
+        return (*pack_environment(env), np.zeros((1, 1, 3), np.float32), _NO_IRRADIANCE)
     tex, frame = environment_map(env)
     irr_source = tex
     if env["kind"] == "studio":  # paper mode has the boxes as lights (renderer.prepare): the rest here
