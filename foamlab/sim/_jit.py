@@ -39,6 +39,14 @@ def runs(n: int) -> int:
     return nb.get_num_threads() if n >= PARALLEL_MIN else 1
 
 
+@nb.njit(cache=True, inline="always")
+def run_length(n, chunks):
+    """Rows in each of ``chunks`` runs of ``n`` rows (the last may hold fewer; at least 1): the
+    split that kernels sharing per-run work must agree on (``neighbours.cross_pairs`` and
+    ``forces.repulsion_owned``)."""
+    return max(1, (n + chunks - 1) // chunks)
+
+
 def kernel(fn=None, **opts):
     """Decorator: a :class:`Kernel` (parallel and serial builds) of ``fn``."""
     if fn is None:

@@ -10,7 +10,7 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
-from ._jit import kernel
+from ._jit import kernel, run_length
 
 from ..geometry.periodic import min_image
 from ..geometry.surfaces import HALFSPACE, SPHERE, surface_distance
@@ -186,14 +186,14 @@ def repulsion_owned(pos, rad, ids, nl_start, nl_index, x_start, x_a, x_b, k_r, g
     (``len(x_start) - 1`` runs of ``ceil(n / runs)`` rows): a pair within a run adds to both its
     bubbles (Newton's third law), a pair across two runs is taken by each run for its own bubble
     (``x_start, x_a, x_b``: :func:`foamlab.sim.neighbours.cross_pairs`, 1-2 % of the pairs at two
-    runs). So there are no per-thread copies of the forces to clear and sum afterwards: 0.95-0.98 x
+    runs). So there are no per-thread copies of the forces to clear and sum afterwards: 0.97-0.98 x
     the step at N = 100,000 and 36 bytes a bubble a thread less memory (docs/performance.md). With
     ``tally`` also the stiffness bound ``lam_i`` and the contact count ``|NB_i|`` (else both 0:
     without a stable-step cap, surfaces, a periodic box or ``evaluate()`` nothing reads them, and
     the pass does four updates a pair fewer)."""
     n = len(rad)
     chunks = len(x_start) - 1
-    size = max(1, (n + chunks - 1) // chunks)
+    size = run_length(n, chunks)
     for c in nb.prange(chunks):
         lo, hi = c * size, min(n, (c + 1) * size)
         for i in range(lo, hi):

@@ -26,7 +26,7 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
-from ._jit import kernel, runs
+from ._jit import kernel, run_length, runs
 
 _P1, _P2, _P3 = 73856093, 19349663, 83492791
 METHODS = ("auto", "uniform", "cells")
@@ -384,8 +384,7 @@ def cross_pairs(start, index, chunks):
     ``(x_a[q], x_b[q])`` for ``q`` in ``x_start[c] .. x_start[c + 1]``, with ``x_a[q]`` in run c.
     Every such pair appears twice (once for each run); pairs within one run not at all. For
     :func:`foamlab.sim.forces.repulsion_owned`, where each thread writes its own rows only."""
-    n = len(start) - 1
-    size = max(1, (n + chunks - 1) // chunks)
+    size = run_length(len(start) - 1, chunks)
     k_out = np.empty(len(index), np.int64)
     cnt = np.zeros(chunks, np.int64)
     _leaving(start, index, chunks, size, k_out, cnt)
@@ -520,7 +519,7 @@ class NeighbourList:
     def cross(self, chunks: int):
         """:func:`cross_pairs` of the current half list for ``chunks`` runs, worked out once a
         build."""
-        key = (self.builds, id(self.index), chunks)
+        key = (self.builds, chunks)
         if self._cross_key != key:
             self._cross = cross_pairs(self.start, self.index, chunks)
             self._cross_key = key
