@@ -522,7 +522,12 @@ def _emit(kind, rule, t, ox, oy, oz, dx, dy, dz, nx, ny, nz, qx, qy, qz, s0, s1,
           objs, films, lights, env, prm, tmp, acc, rec, rec_on, nrec, pm):
     """Shade one shading point, composite it front to back (``L += T c``, ``T *= 1 - a``) and
     record it when asked. ``n`` is the surface normal, ``q`` a Plateau border's principal
-    direction. Returns the new record count. In event and shadow mode: :func:`_path_point`."""
+    direction. Returns the new record count. In event and shadow mode: :func:`_path_point`.
+
+    Callers pass ``kind``, ``rule`` and the ``-1`` placeholders as ``np.int64``, never as literals:
+    numba compiles a called function once per combination of literal arguments, and the nine call
+    sites' literals made eleven copies of this function (and of ``_path_point``) a render mode,
+    each compiled with its callees, for a few comparisons saved a shading point."""
     if pm is not None:
         _path_point(kind, rule, t, dx, dy, dz, nx, ny, nz, qx, qy, qz, s0, s1, k_obj, objs, films, env, prm,
                     tmp, acc)
@@ -591,12 +596,13 @@ def _flush_glass(t_limit, gh, ng, ox, oy, oz, dx, dy, dz, objs, films, lights, e
     """Composite the glass panes in front of ``t_limit``; returns (next pane, record count)."""
     g_t, g_n, g_obj, tmp, acc = work[7], work[8], work[9], work[10], work[11]
     app = objs[1]
+    none = np.int64(-1)  # not a literal -1: see _emit
     while gh < ng and g_t[gh] < t_limit and acc[3] >= prm[P_MIN_T]:
         k = g_obj[gh]
         rule = RULE_BODY if app[k] == APP_SOLID or app[k] == APP_LIQUID else RULE_GLASS
-        nrec = _emit(OBJECT, rule, g_t[gh], ox, oy, oz, dx, dy, dz, g_n[gh, 0], g_n[gh, 1],
-                     g_n[gh, 2], 0.0, 0.0, 0.0, g_obj[gh], -1, -1, g_obj[gh], objs, films, lights, env, prm,
-                     tmp, acc, rec, rec_on, nrec, pm)
+        nrec = _emit(np.int64(OBJECT), rule, g_t[gh], ox, oy, oz, dx, dy, dz, g_n[gh, 0], g_n[gh, 1], g_n[gh, 2],
+                     0.0, 0.0, 0.0, g_obj[gh], none, none, g_obj[gh], objs, films, lights, env, prm, tmp, acc, rec,
+                     rec_on, nrec, pm)
         gh += 1
     return gh, nrec
 
@@ -636,14 +642,15 @@ def walk_ray(ox, oy, oz, dx, dy, dz, tmin, tend, geo, grid, objs, lights, env, p
         acc[3] = 1.0
         if tmp[T_MODE] == MODE_EVENT:
             acc[3] = 1.0 / max(tmp[T_U], 1e-300)
-    nrec = 0
+    nrec = np.int64(0)
     w = prm[P_WIDTH]
     min_t = prm[P_MIN_T]
+    none = np.int64(-1)  # not a literal -1: see _emit
 
     t_op, k_op, ng = object_hits(ox, oy, oz, dx, dy, dz, tmin, tend, objs, g_t, g_n, g_obj,
                                  tmp[11:14])
     opx, opy, opz = tmp[11], tmp[12], tmp[13]
-    gh = 0
+    gh = np.int64(0)
     tmax = min(t_op, tend)
 
     # ---- grid walk set-up (3D-DDA, Amanatides & Woo)
@@ -683,11 +690,11 @@ def walk_ray(ox, oy, oz, dx, dy, dz, tmin, tend, geo, grid, objs, lights, env, p
 
     have_prev = False
     prev_t = 0.0
-    prev_s = -1
+    prev_s = none
     pnx = pny = pnz = 0.0
     pend = False
     pend_t = 0.0
-    pend_s = -1
+    pend_s = none
     qnx = qny = qnz = 0.0
 
     while True:
@@ -792,8 +799,9 @@ def walk_ray(ox, oy, oz, dx, dy, dz, tmin, tend, geo, grid, objs, lights, env, p
             if not (entry and n_in == 0 and have_prev and prev_s != s and t - prev_t < w):
                 gh, nrec = _flush_glass(pend_t, gh, ng, ox, oy, oz, dx, dy, dz, objs, films, lights, env, prm,
                                         work, rec, rec_on, nrec, pm)
-                nrec = _emit(FILM, 4, pend_t, ox, oy, oz, dx, dy, dz, qnx, qny, qnz, 0.0, 0.0, 0.0,
-                             pend_s, -1, -1, -1, objs, films, lights, env, prm, tmp, acc, rec, rec_on, nrec, pm)
+                nrec = _emit(np.int64(FILM), np.int64(4), pend_t, ox, oy, oz, dx, dy, dz, qnx, qny, qnz, 0.0, 0.0,
+                             0.0, pend_s, none, none, none, objs, films, lights, env, prm, tmp, acc, rec, rec_on,
+                             nrec, pm)
                 if acc[3] < min_t:
                     return nrec
 
@@ -803,11 +811,13 @@ def walk_ray(ox, oy, oz, dx, dy, dz, tmin, tend, geo, grid, objs, lights, env, p
                                         work, rec, rec_on, nrec, pm)
                 if have_prev and prev_s != s and t - prev_t < w:  # rule 1, gap case
                     qx, qy, qz = principal_direction2(pnx, pny, pnz, nx, ny, nz, dx, dy, dz)
-                    nrec = _emit(PLATEAU_BORDER, 1, t, ox, oy, oz, dx, dy, dz, nx, ny, nz, qx, qy, qz,
-                                 prev_s, s, -1, -1, objs, films, lights, env, prm, tmp, acc, rec, rec_on, nrec, pm)
+                    nrec = _emit(np.int64(PLATEAU_BORDER), np.int64(1), t, ox, oy, oz, dx, dy, dz, nx, ny, nz, qx,
+                                 qy, qz, prev_s, s, none, none, objs, films, lights, env, prm, tmp, acc, rec,
+                                 rec_on, nrec, pm)
                 else:  # rule 3, film entering
-                    nrec = _emit(FILM, 3, t, ox, oy, oz, dx, dy, dz, nx, ny, nz, 0.0, 0.0, 0.0,
-                                 s, -1, -1, -1, objs, films, lights, env, prm, tmp, acc, rec, rec_on, nrec, pm)
+                    nrec = _emit(np.int64(FILM), np.int64(3), t, ox, oy, oz, dx, dy, dz, nx, ny, nz, 0.0, 0.0, 0.0,
+                                 s, none, none, none, objs, films, lights, env, prm, tmp, acc, rec, rec_on, nrec,
+                                 pm)
                 if acc[3] < min_t:
                     return nrec
             if n_in < INSIDE_CAP:
@@ -844,9 +854,9 @@ def walk_ray(ox, oy, oz, dx, dy, dz, tmin, tend, geo, grid, objs, lights, env, p
                         mat[2, 0] = mat[0, 2]
                         mat[2, 1] = mat[1, 2]
                         qx, qy, qz = smallest_eigenvector(mat)
-                        nrec = _emit(PLATEAU_BORDER, 2, t, ox, oy, oz, dx, dy, dz, nx, ny, nz, qx, qy,
-                                     qz, in_s[0], in_s[1], in_s[2], -1, objs, films, lights, env, prm, tmp,
-                                     acc, rec, rec_on, nrec, pm)
+                        nrec = _emit(np.int64(PLATEAU_BORDER), np.int64(2), t, ox, oy, oz, dx, dy, dz, nx, ny, nz,
+                                     qx, qy, qz, in_s[0], in_s[1], in_s[2], none, objs, films, lights, env, prm,
+                                     tmp, acc, rec, rec_on, nrec, pm)
                         if acc[3] < min_t:
                             return nrec
                 elif n_in == 2 and k == 0:  # rule 5, separating film
@@ -859,9 +869,9 @@ def walk_ray(ox, oy, oz, dx, dy, dz, tmin, tend, geo, grid, objs, lights, env, p
                         mx, my, mz, mn = _normalise(ax + bx, ay + by, az + bz)
                         if mn == 0.0:
                             mx, my, mz = -dx, -dy, -dz
-                        nrec = _emit(SEPARATING_FILM, 5, ta, ox, oy, oz, dx, dy, dz, mx, my, mz, 0.0,
-                                     0.0, 0.0, in_s[0], in_s[1], -1, -1, objs, films, lights, env, prm, tmp,
-                                     acc, rec, rec_on, nrec, pm)
+                        nrec = _emit(np.int64(SEPARATING_FILM), np.int64(5), ta, ox, oy, oz, dx, dy, dz, mx, my,
+                                     mz, 0.0, 0.0, 0.0, in_s[0], in_s[1], none, none, objs, films, lights, env,
+                                     prm, tmp, acc, rec, rec_on, nrec, pm)
                         if acc[3] < min_t:
                             return nrec
                 elif n_in == 1 and t >= tmin:  # rule 4 candidate: decide at the next intersection
@@ -882,8 +892,8 @@ def walk_ray(ox, oy, oz, dx, dy, dz, tmin, tend, geo, grid, objs, lights, env, p
     if pend:  # no next intersection: rule 4 holds
         gh, nrec = _flush_glass(pend_t, gh, ng, ox, oy, oz, dx, dy, dz, objs, films, lights, env, prm, work,
                                 rec, rec_on, nrec, pm)
-        nrec = _emit(FILM, 4, pend_t, ox, oy, oz, dx, dy, dz, qnx, qny, qnz, 0.0, 0.0, 0.0, pend_s, -1,
-                     -1, -1, objs, films, lights, env, prm, tmp, acc, rec, rec_on, nrec, pm)
+        nrec = _emit(np.int64(FILM), np.int64(4), pend_t, ox, oy, oz, dx, dy, dz, qnx, qny, qnz, 0.0, 0.0, 0.0,
+                     pend_s, none, none, none, objs, films, lights, env, prm, tmp, acc, rec, rec_on, nrec, pm)
         if acc[3] < min_t:
             return nrec
     gh, nrec = _flush_glass(tmax, gh, ng, ox, oy, oz, dx, dy, dz, objs, films, lights, env, prm, work, rec,
@@ -891,11 +901,13 @@ def walk_ray(ox, oy, oz, dx, dy, dz, tmin, tend, geo, grid, objs, lights, env, p
     if acc[3] < min_t:
         return nrec
     if k_op >= 0:
-        nrec = _emit(OBJECT, RULE_OPAQUE, t_op, ox, oy, oz, dx, dy, dz, opx, opy, opz, 0.0, 0.0, 0.0,
-                     k_op, -1, -1, k_op, objs, films, lights, env, prm, tmp, acc, rec, rec_on, nrec, pm)
+        nrec = _emit(np.int64(OBJECT), np.int64(RULE_OPAQUE), t_op, ox, oy, oz, dx, dy, dz, opx, opy, opz, 0.0,
+                     0.0, 0.0, k_op, none, none, k_op, objs, films, lights, env, prm, tmp, acc, rec, rec_on, nrec,
+                     pm)
     else:
-        nrec = _emit(BACKGROUND, RULE_BACKGROUND, np.inf, ox, oy, oz, dx, dy, dz, 0.0, 0.0, 0.0, 0.0,
-                     0.0, 0.0, -1, -1, -1, -1, objs, films, lights, env, prm, tmp, acc, rec, rec_on, nrec, pm)
+        nrec = _emit(np.int64(BACKGROUND), np.int64(RULE_BACKGROUND), np.inf, ox, oy, oz, dx, dy, dz, 0.0, 0.0,
+                     0.0, 0.0, 0.0, 0.0, none, none, none, none, objs, films, lights, env, prm, tmp, acc, rec,
+                     rec_on, nrec, pm)
     return nrec
 
 
