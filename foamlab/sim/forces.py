@@ -511,6 +511,16 @@ def rigid_stiffest(c_start, n_nb, c_index, lam_obj, D):
     return m
 
 
+@nb.njit(cache=True, inline="always")
+def stiffness_and_rate(lam, D, n_nb, k_v, n_obj, skip_lone, v, rad, i):
+    """Bubble i's terms of :func:`stiffest`: ``(lam_i / drag_i``, or 0 where a lone bubble is left
+    out, ``|v_i|^2 / r_i^2)``."""
+    w = (v[i, 0] * v[i, 0] + v[i, 1] * v[i, 1] + v[i, 2] * v[i, 2]) / (rad[i] * rad[i])
+    if skip_lone and n_nb[i] == 0 and n_obj[i] > 0:
+        return 0.0, w
+    return lam[i] / (D[i] + (k_v if n_nb[i] > 0 else 0.0)), w
+
+
 @kernel
 def stiffest(lam, D, n_nb, k_v, n_obj, skip_lone, v, rad):
     """``max_i lam_i / (D_i + k_v [|NB_i| > 0])``, the stiffness over the drag each bubble feels
@@ -518,18 +528,16 @@ def stiffest(lam, D, n_nb, k_v, n_obj, skip_lone, v, rad):
     this. With ``skip_lone``, over the bubbles that have neighbours or touch no surface only (the
     others take substeps of their own: foamlab/sim/subcycle.py). In the same pass, for the
     integrator's move limit, ``max_i |v_i| / r_i`` of the velocities ``v`` (``inf`` when any is
-    not finite). Returns both."""
+    not finite). Returns both. Without viscosity the velocity pass works both out itself
+    (velocity.explicit_velocities_bounded)."""
     m = 0.0
     q = 0.0
     bad = 0
     for i in nb.prange(len(lam)):
-        w = (v[i, 0] * v[i, 0] + v[i, 1] * v[i, 1] + v[i, 2] * v[i, 2]) / (rad[i] * rad[i])
+        s, w = stiffness_and_rate(lam, D, n_nb, k_v, n_obj, skip_lone, v, rad, i)
         if not np.isfinite(w):
             bad += 1
         else:
             q = max(q, w)
-        if skip_lone and n_nb[i] == 0 and n_obj[i] > 0:
-            continue
-        drag = D[i] + (k_v if n_nb[i] > 0 else 0.0)
-        m = max(m, lam[i] / drag)
+        m = max(m, s)
     return m, (np.sqrt(q) if bad == 0 else np.inf)

@@ -270,12 +270,14 @@ class Simulator:
             forces.shear_flow(y, contacts[1], contacts[0], contacts[2], self._box_array(t),
                               b.shear_rate, 0.5 * (b.lo[1] + b.hi[1]), self._scene.foam.k_air, k_v, F)
         n_obj = self._object_forces(t, y, contacts[0], F, D, lam)
-        v = self._solve_velocities(F, D, contacts)
+        v, bounds = self._solve_velocities(F, D, contacts, lam, n_obj)
         self._last_eval = (F, D, contacts[0], n_obj)
         self._last_contacts = contacts
-        k_v = self._scene.foam.k_v if "viscosity" in self._effects else 0.0
-        lmax, self.max_rate = forces.stiffest(lam, D, contacts[0], k_v, n_obj, self.subcycling, v,
-                                              self._rad) if n else (0.0, 0.0)
+        if bounds is None:  # a velocity system was solved; the explicit pass worked them out
+            k_v = self._scene.foam.k_v if "viscosity" in self._effects else 0.0
+            bounds = forces.stiffest(lam, D, contacts[0], k_v, n_obj, self.subcycling, v,
+                                     self._rad) if n else (0.0, 0.0)
+        lmax, self.max_rate = bounds
         self.stable_dt = 2.0 / lmax if lmax > 0 else math.inf
         self.stats["stable_dt"] = self.stable_dt
         return v
@@ -416,9 +418,10 @@ class Simulator:
         self._phase("objects", t0)
         return n_obj
 
-    def _solve_velocities(self, b, D, contacts):
+    def _solve_velocities(self, b, D, contacts, lam, n_obj):
         """§4.4: explicit when ``k_v = 0``, else Jacobi, CG or Chebyshev warm-started from the last
-        solution; returns the velocities."""
+        solution; returns the velocities and, from the explicit pass, forces.stiffest's two
+        figures (else None)."""
         t0 = time.perf_counter()
         self.stats["evaluations"] += 1
         n_nb, c_start, c_index = contacts
@@ -443,10 +446,14 @@ class Simulator:
             self.stats["residual"] = res
         else:
             v = np.empty((n, 3))
-            velocity.explicit_velocities(b, D, v)
+            bounds = velocity.explicit_velocities_bounded(b, D, v, lam, n_nb, n_obj, self.subcycling,
+                                                          self._rad)
+            self._v_last = v
+            self._phase("velocity", t0)
+            return v, (float(bounds[0]), float(bounds[1]))
         self._v_last = v
         self._phase("velocity", t0)
-        return v
+        return v, None
 
     def _vel_guess(self, n):
         """The solver's start: the last solution (extrapolating from the two last solves in time

@@ -28,6 +28,7 @@ import numba as nb
 import numpy as np
 
 from ._jit import kernel
+from .forces import stiffness_and_rate
 
 
 @nb.njit(cache=True, inline="always")
@@ -65,6 +66,29 @@ def explicit_velocities(b, D, v):
         v[i, 0] = b[i, 0] * w
         v[i, 1] = b[i, 1] * w
         v[i, 2] = b[i, 2] * w
+
+
+@kernel
+def explicit_velocities_bounded(b, D, v, lam, n_nb, n_obj, skip_lone, rad):
+    """:func:`explicit_velocities` and, in the same pass, :func:`foamlab.sim.forces.stiffest`'s
+    two figures for ``k_v = 0`` (the stiffest ``lam_i / D_i`` and ``max_i |v_i| / r_i``, ``inf``
+    when a velocity is not finite): one parallel region and one pass over ``v`` a step fewer
+    where there is no velocity system (docs/performance.md). The same numbers as the two passes."""
+    m = 0.0
+    q = 0.0
+    bad = 0
+    for i in nb.prange(len(D)):
+        w = 1.0 / D[i]
+        v[i, 0] = b[i, 0] * w
+        v[i, 1] = b[i, 1] * w
+        v[i, 2] = b[i, 2] * w
+        s, r2 = stiffness_and_rate(lam, D, n_nb, 0.0, n_obj, skip_lone, v, rad, i)
+        if not np.isfinite(r2):
+            bad += 1
+        else:
+            q = max(q, r2)
+        m = max(m, s)
+    return m, (np.sqrt(q) if bad == 0 else np.inf)
 
 
 @kernel
