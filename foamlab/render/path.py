@@ -230,7 +230,8 @@ def _transmittance(px, py, pz, wx, wy, wz, tmin, dist, geo, grid, objs, lights, 
     """Transmittance (r, g, b) of the foam and objects from p along w up to ``dist``."""
     tmp, acc = work[10], work[11]
     tmp[T_MODE] = MODE_SHADOW
-    walk_ray(px, py, pz, wx, wy, wz, tmin, dist, geo, grid, objs, lights, env, prm, work, rec, False, tmp)
+    no_rec = np.bool_(False)  # a plain bool, as from Python: walk_ray compiles once (see _emit)
+    walk_ray(px, py, pz, wx, wy, wz, tmin, dist, geo, grid, objs, lights, env, prm, work, rec, no_rec, tmp)
     return acc[0], acc[1], acc[2]
 
 
@@ -247,6 +248,7 @@ def trace_path(ox, oy, oz, dx, dy, dz, geo, grid, objs, lights, env, envd, prm, 
     ``first``: the uniform numbers of the path's first scattering (the choice along the camera ray,
     the environment sample, the new direction), stratified over the pixel's samples by the caller."""
     tmp, acc = work[10], work[11]
+    no_rec = np.bool_(False)  # as in _transmittance
     light_kind, light_vec, light_rgb = lights
     col = objs[2]
     mat = objs[6]
@@ -266,7 +268,7 @@ def trace_path(ox, oy, oz, dx, dy, dz, geo, grid, objs, lights, env, envd, prm, 
     while True:
         tmp[T_MODE] = MODE_EVENT
         tmp[T_U] = first[0] if depth == 0 else _next(key)
-        walk_ray(ox, oy, oz, dx, dy, dz, tmin, np.inf, geo, grid, objs, lights, env, prm, work, rec, False, tmp)
+        walk_ray(ox, oy, oz, dx, dy, dz, tmin, np.inf, geo, grid, objs, lights, env, prm, work, rec, no_rec, tmp)
         br *= acc[0] * tmp[T_EV_W]
         bg *= acc[1] * tmp[T_EV_W + 1]
         bb *= acc[2] * tmp[T_EV_W + 2]
