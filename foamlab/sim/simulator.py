@@ -273,10 +273,9 @@ class Simulator:
         v, bounds = self._solve_velocities(F, D, contacts, lam, n_obj)
         self._last_eval = (F, D, contacts[0], n_obj)
         self._last_contacts = contacts
-        if bounds is None:  # a velocity system was solved; the explicit pass worked them out
-            k_v = self._scene.foam.k_v if "viscosity" in self._effects else 0.0
-            bounds = forces.stiffest(lam, D, contacts[0], k_v, n_obj, self.subcycling, v,
-                                     self._rad) if n else (0.0, 0.0)
+        if bounds is None:  # a velocity system was solved (n > 1): the bounds take their own pass
+            bounds = forces.stiffest(lam, D, contacts[0], self._scene.foam.k_v, n_obj, self.subcycling, v,
+                                     self._rad)
         lmax, self.max_rate = bounds
         self.stable_dt = 2.0 / lmax if lmax > 0 else math.inf
         self.stats["stable_dt"] = self.stable_dt
@@ -427,6 +426,7 @@ class Simulator:
         n_nb, c_start, c_index = contacts
         n = len(D)
         k_v = self._scene.foam.k_v
+        bounds = None
         if "viscosity" in self._effects and n > 1:
             acc = self.accuracy
             if acc.solver == "cg":  # from the last solution into a new array, in the first pass
@@ -448,12 +448,9 @@ class Simulator:
             v = np.empty((n, 3))
             bounds = velocity.explicit_velocities_bounded(b, D, v, lam, n_nb, n_obj, self.subcycling,
                                                           self._rad)
-            self._v_last = v
-            self._phase("velocity", t0)
-            return v, (float(bounds[0]), float(bounds[1]))
         self._v_last = v
         self._phase("velocity", t0)
-        return v, None
+        return v, bounds
 
     def _vel_guess(self, n):
         """The solver's start: the last solution (extrapolating from the two last solves in time

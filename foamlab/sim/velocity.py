@@ -58,22 +58,13 @@ def _row_residual(b, D, n_nb, c_start, c_index, k_v, x, i):
 
 
 @kernel
-def explicit_velocities(b, D, v):
-    """``k_v = 0``: ``v_i = b_i / D_i`` (as ``b_i (1 / D_i)``: one division a bubble instead of
-    three, 0.42 x the pass's time at N = 10,000; a division is the slow part of this pass)."""
-    for i in nb.prange(len(D)):
-        w = 1.0 / D[i]
-        v[i, 0] = b[i, 0] * w
-        v[i, 1] = b[i, 1] * w
-        v[i, 2] = b[i, 2] * w
-
-
-@kernel
 def explicit_velocities_bounded(b, D, v, lam, n_nb, n_obj, skip_lone, rad):
-    """:func:`explicit_velocities` and, in the same pass, :func:`foamlab.sim.forces.stiffest`'s
-    two figures for ``k_v = 0`` (the stiffest ``lam_i / D_i`` and ``max_i |v_i| / r_i``, ``inf``
-    when a velocity is not finite): one parallel region and one pass over ``v`` a step fewer
-    where there is no velocity system (docs/performance.md). The same numbers as the two passes."""
+    """``k_v = 0``: ``v_i = b_i / D_i`` (as ``b_i (1 / D_i)``: one division a bubble instead of
+    three, 0.42 x the pass's time at N = 10,000; a division is the slow part of this pass) and, in
+    the same pass, :func:`foamlab.sim.forces.stiffest`'s two figures for ``k_v = 0`` (the stiffest
+    ``lam_i / D_i`` and ``max_i |v_i| / r_i``, ``inf`` when a velocity is not finite): one parallel
+    region and one pass over ``v`` a step fewer than a separate ``stiffest`` (docs/performance.md),
+    the same numbers."""
     m = 0.0
     q = 0.0
     bad = 0

@@ -1,8 +1,8 @@
 """The explicit velocity pass that also works out the stable-step and move-rate figures
-(velocity.explicit_velocities_bounded) against the two passes it replaces and against the
-formulas written out in numpy: ``v_i = b_i / D_i``, ``max_i lam_i / D_i`` over the bubbles that
-are not lone ones at a surface (when those are subcycled), ``max_i |v_i| / r_i`` (``inf`` when a
-velocity is not finite)."""
+(velocity.explicit_velocities_bounded) against the velocities and forces.stiffest's pass it
+replaces and against the formulas written out in numpy: ``v_i = b_i / D_i``, ``max_i lam_i /
+D_i`` over the bubbles that are not lone ones at a surface (when those are subcycled),
+``max_i |v_i| / r_i`` (``inf`` when a velocity is not finite)."""
 
 import numpy as np
 import pytest
@@ -40,8 +40,7 @@ def test_one_pass_equals_the_two_and_the_formulas(n, skip, bad):
     b, D, lam, n_nb, n_obj, rad = _case(n, 7 + n, bad)
     v1 = np.empty((n, 3))
     m1, r1 = velocity.explicit_velocities_bounded(b, D, v1, lam, n_nb, n_obj, skip, rad)
-    v2 = np.empty((n, 3))
-    velocity.explicit_velocities(b, D, v2)
+    v2 = b * (1.0 / D)[:, None]  # the rule the simulator's explicit pass used to apply alone
     m2, r2 = forces.stiffest(lam, D, n_nb, 0.0, n_obj, skip, v2, rad)
     np.testing.assert_array_equal(v1, v2)
     assert (m1, r1) == (m2, r2)
