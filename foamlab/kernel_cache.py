@@ -89,6 +89,21 @@ def cached_kernels(root: str) -> list[str]:
     return out
 
 
+def cached(source_file: str, qualname: str) -> bool:
+    """Whether numba's cache holds machine code of the kernel ``qualname`` defined in
+    ``source_file`` (its ``<module>.<qualname>-<line>.py<ver>.<k>.nbc`` files, in the folder
+    :func:`cache_folders` names); False where that folder cannot be read."""
+    d = os.path.dirname(os.path.abspath(source_file))
+    base = _numba_cache_dir()
+    folder = (os.path.join(base, f"{os.path.basename(d)}_{hashlib.sha1(d.encode()).hexdigest()}") if base
+              else os.path.join(d, "__pycache__"))
+    prefix = f"{os.path.splitext(os.path.basename(source_file))[0]}.{qualname}-"
+    try:
+        return any(f.startswith(prefix) and f.endswith(".nbc") for f in os.listdir(folder))
+    except OSError:
+        return False
+
+
 def stamp_path(root: str) -> str:
     base = _numba_cache_dir()
     if base:

@@ -92,3 +92,22 @@ def test_fingerprint_ignores_caches_and_sees_new_files(tmp_path):
     assert fingerprint(str(tmp_path)) != a
     os.remove(tmp_path / "b.py")
     assert fingerprint(str(tmp_path)) == a
+
+
+@pytest.mark.parametrize("where", ["pycache", "NUMBA_CACHE_DIR"])
+def test_cached_says_whether_a_kernel_has_machine_code_in_the_cache(tmp_path, monkeypatch, where):
+    from foamlab.kernel_cache import cached
+
+    if where == "pycache":
+        monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)
+    else:
+        monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "cache"))
+    pkg = tmp_path / "pkg"
+    pkg.mkdir()
+    (pkg / "__init__.py").write_text("")
+    (pkg / "caller.py").write_text(CALLER)
+    (pkg / "callee.py").write_text(_callee(1))
+    assert not cached(str(pkg / "caller.py"), "g")
+    assert _run(tmp_path, False) == 1  # compiles g (and f) into the cache
+    assert cached(str(pkg / "caller.py"), "g") and cached(str(pkg / "callee.py"), "f")
+    assert not cached(str(pkg / "caller.py"), "f") and not cached(str(pkg / "caller.py"), "gg")

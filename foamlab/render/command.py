@@ -29,6 +29,7 @@ import sys
 import time
 
 from ..cliutil import Parser, UsageError, check_writable_file
+from . import warm
 
 PROG = "foamlab render"
 
@@ -96,6 +97,16 @@ def _load_state(args, scene):
     return scene.initial_state()
 
 
+def _warm_child(args, scene):
+    """foamlab/render/warm.py's child for the mode this command renders in, where a simulation
+    runs first (``--seconds`` above 0) and the kernels are not cached yet; else None."""
+    if args.reference or not args.seconds or args.state is not None:
+        return None
+    if args.mode is not None:
+        scene = scene.replace(render=dict(scene.render or {}, mode=args.mode))
+    return warm.start(scene)
+
+
 def run(argv: list[str]) -> int:
     """Entry point (``argv`` without the word ``render``); returns the exit status."""
     from ..errors import PresetError, SimulationError
@@ -122,7 +133,14 @@ def run(argv: list[str]) -> int:
         if not args.out.lower().endswith(".png"):
             raise UsageError(f"--out: must name a .png file, got {args.out}")
         scene = Scene.load(args.preset)
-        state = _load_state(args, scene)
+        # a fresh install compiles the shader in a child process while the foam is simulated here
+        child = _warm_child(args, scene)
+        try:
+            state = _load_state(args, scene)
+        except BaseException:
+            warm.stop(child)
+            raise
+        warm.wait(child)  # then the render below loads the kernels from numba's cache
 
         from . import renderer
         from .params import resolve

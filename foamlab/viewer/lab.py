@@ -46,7 +46,7 @@ from .pictures import exposure_of, picture8, write_snapshot
 from .presets import sanitize_preset_name, write_new
 from .estimate_control import EstimateControl, md
 from .record_control import RecordControl
-from .render_worker import RenderJob, RenderWorker
+from .render_worker import RenderCancelled, RenderJob, RenderWorker
 from .scene_view import SceneView
 from .sim_thread import CpuShare, SimThread
 
@@ -133,19 +133,24 @@ class FoamLab:
         self._ui_thread = threading.Thread(target=self._ui_loop, name="foamlab-ui", daemon=True)
         self._ui_thread.start()
         self.cpu = CpuShare()  # renders and error estimates first, the simulation steps aside
-        self._render = RenderWorker(render_fn or default_render, on_progress=self._render_progress,
+        self._render = RenderWorker(render_fn or self._own_render, on_progress=self._render_progress,
                                     on_done=self._render_done, on_error=self._render_error,
                                     on_cancelled=self._render_cancelled, cpu=self.cpu,
                                     on_preview=self._render_preview)
         self.records = RecordControl(self)
-        # the shader compiles (or loads from numba's cache) in the background once the simulation
-        # runs (numba compiles one thing at a time: the foam comes first), so that the first Render
-        # answers at once; only for foamlab's own renderer (a render_fn of the caller's is theirs)
+        # the shader is loaded from numba's cache in the background once the simulation runs, so
+        # that the first Render answers at once; only for foamlab's own renderer (a render_fn of the
+        # caller's is theirs)
         self.shader_ready_seconds = None
-        self._shader_thread = None
+        self._shader_thread = self._shader_child = None
         if render_fn is None:
             self._shader_thread = threading.Thread(target=self._warm_shader, args=(scene,),
                                                    name="foamlab-shader", daemon=True)
+            # a fresh install compiles it first, in a process of its own beside the simulation's
+            # compile here (numba compiles one function at a time in a process): warm.py
+            from ..render import warm
+
+            self._shader_child = warm.start(scene)
         self.sim = SimThread(self._make_sim, scene, on_frame=self._new_frame,
                              on_fault=self._sim_fault, on_status=self._sim_status, playing=playing,
                              realtime=realtime, cpu=self.cpu)
@@ -178,6 +183,10 @@ class FoamLab:
         self.sim.stop()
         self._render.stop()
         self.records.stop()
+        if self._shader_child is not None:
+            from ..render import warm
+
+            warm.stop(self._shader_child)
         if self._shader_thread is not None and self._shader_thread.is_alive():
             self._shader_thread.join(60)  # a compile in progress cannot be interrupted
         if self._ui_thread is not None:
@@ -547,22 +556,35 @@ class FoamLab:
         return True
 
     # ------------------------------------------------------------------- render callbacks
+    def _own_render(self, *args, **kwargs):
+        """:func:`default_render`, once the shader's child process (a fresh install's compile,
+        foamlab/render/warm.py) is done: a Render pressed before then loads the kernels the child
+        writes instead of compiling them a second time beside it."""
+        cancel = kwargs.get("cancel")
+        child = self._shader_child
+        while child is not None and child.poll() is None:
+            if cancel is not None and cancel.is_set():
+                raise RenderCancelled()
+            time.sleep(0.1)
+        return default_render(*args, **kwargs)
+
     def _warm_shader(self, scene) -> None:
         """Render thread's twin at start: a 16x12 picture of a few of the scene's bubbles in the
-        scene's render mode compiles the shader's kernels (numba caches them for later starts)."""
-        from .. import render
-        from ..state import FoamState
+        scene's render mode loads the shader's kernels from numba's cache, once the child process
+        started in ``__init__`` (if any) has compiled them there; or compiles them here
+        (foamlab/render/warm.py)."""
+        from ..render import warm
 
         self._post(lambda: setattr(self.panel.render_info, "content",
                                    "Preparing the shader in the background (the first start compiles it: "
                                    "up to a minute; later starts load it in a second or two) ..."))
         try:
-            st = scene.initial_state()
-            k = min(len(st.radii), 40)
-            small = FoamState(st.positions[:k].copy(), st.radii[:k].copy())
-            mode = (scene.render or {}).get("mode", "paper")
-            render.render(scene, small, width=16, height=12, samples=1,
-                          params={"mode": mode, "exposure": 0.0, "denoise": False})
+            child = self._shader_child
+            while child is not None and child.poll() is None and not self._stopping.is_set():
+                self._stopping.wait(0.2)
+            if self._stopping.is_set():
+                return
+            warm.warm(scene)
         except Exception as e:  # noqa: BLE001 -- the first Render compiles then, and says why it fails
             self._log(f"shader warm-up failed ({type(e).__name__}: {e}); the first Render compiles it")
             return

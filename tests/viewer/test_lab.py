@@ -327,6 +327,46 @@ def test_the_shader_is_prepared_in_the_background_at_start(make_lab):
     assert other._shader_thread is None and other.shader_ready_seconds is None
 
 
+def test_a_first_start_waits_for_the_shader_s_child_process_and_stop_ends_it(make_lab, monkeypatch):
+    """Where the shader is not in numba's cache yet, the lab starts a child process to compile it
+    (foamlab/render/warm.py) and loads it once the child is done; stopping the lab ends a child
+    still at work instead of waiting for its compile."""
+    import subprocess
+    import sys
+    import time
+
+    from foamlab.render import warm
+
+    children = []
+
+    def child(seconds):
+        def start(scene):
+            children.append(subprocess.Popen([sys.executable, "-c", f"import time; time.sleep({seconds})"]))
+            return children[-1]
+        return start
+
+    monkeypatch.setattr(warm, "start", child(120))
+    lab = make_lab()
+    assert lab._shader_child is children[0]
+    wait_until(lambda: lab.ready_seconds is not None, what="the simulation")
+    time.sleep(1.0)
+    assert lab.shader_ready_seconds is None  # still waiting for the child
+    assert lab.request_render()  # a Render pressed meanwhile waits for the child too, and cancels
+    time.sleep(1.0)
+    assert lab.rendering and lab.render_result is None
+    lab.panel.cancel_button.value = True
+    wait_until(lambda: not lab.rendering and "cancelled" in lab.panel.render_info.content,
+               what="the cancel while waiting")
+    assert children[0].poll() is None
+    t0 = time.monotonic()
+    lab.stop()
+    assert time.monotonic() - t0 < 20 and children[0].poll() is not None
+    monkeypatch.setattr(warm, "start", child(0.5))
+    done = make_lab()
+    wait_until(lambda: done.shader_ready_seconds is not None, timeout=180, what="the warm-up after the child")
+    assert children[1].poll() == 0
+
+
 def test_the_picture_is_shown_large_and_toggles_with_the_live_view(make_lab):
     lab = make_lab()
     assert not lab.panel.picture_window.visible and not lab.panel.picture_toggle.visible
