@@ -75,14 +75,16 @@ class FoamLab:
     ``save_snapshot``) returning whether it was accepted; refusals go to ``lab.messages`` and to the
     browser that asked. ``render_fn`` (default :func:`default_render`) returns the linear image
     before exposure; the lab applies the scene's ``render.exposure`` (or the automatic one) to show
-    and save it.
+    and save it. ``shader_process``: where numba's cache lacks foamlab's shader, compile it in a
+    process of its own beside the simulation's compile (foamlab/render/warm.py); False compiles it
+    in this process once the foam runs (the tests' labs, which start and stop by the dozen).
     """
 
     def __init__(self, preset=None, *, host: str = "127.0.0.1", port: int = 8080,
                  presets_dir=None, snapshots_dir=None, seed: int = 0, playing: bool = True,
                  realtime: bool = True, sphere_detail: int = 1, max_fps: float = 30.0,
                  simulator_factory=None, render_fn=None, verbose: bool = False, log=None,
-                 restart_for_first_client: bool = False, allow_origins=()):
+                 restart_for_first_client: bool = False, allow_origins=(), shader_process: bool = True):
         self._t_start = time.perf_counter()
         # serve(): the simulation starts (and compiles) at once, and starts over from t = 0 when the
         # first browser connects, so that the first thing a user sees is the scene's beginning
@@ -148,9 +150,10 @@ class FoamLab:
                                                    name="foamlab-shader", daemon=True)
             # a fresh install compiles it first, in a process of its own beside the simulation's
             # compile here (numba compiles one function at a time in a process): warm.py
-            from ..render import warm
+            if shader_process:
+                from ..render import warm
 
-            self._shader_child = warm.start(scene)
+                self._shader_child = warm.start(scene)
         self.sim = SimThread(self._make_sim, scene, on_frame=self._new_frame,
                              on_fault=self._sim_fault, on_status=self._sim_status, playing=playing,
                              realtime=realtime, cpu=self.cpu)

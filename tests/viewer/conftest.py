@@ -61,6 +61,7 @@ def make_lab(presets, tmp_path):
 
     def make(preset="small", **options):
         options.setdefault("sphere_detail", 0)
+        options.setdefault("shader_process", False)  # no compile process killed at every stop
         lab = FoamLab(presets / f"{preset}.json", port=0, presets_dir=presets,
                       snapshots_dir=tmp_path / "snapshots", log=lambda text: None, **options)
         labs.append(lab)

@@ -36,6 +36,9 @@ def browser(width=800, height=600):
     with tempfile.TemporaryDirectory() as profile, sync_playwright() as p:
         ctx = p.chromium.launch_persistent_context(profile, executable_path=CHROMIUM, headless=True,
                                                    args=ARGS, viewport={"width": width, "height": height})
+        # the suite runs in two processes (README): beside the other one's tests this chromium draws
+        # its 3D view in software on the same 2 cores, and a click can wait past playwright's 30 s
+        ctx.set_default_timeout(120_000)
         try:
             yield ctx
         finally:

@@ -346,7 +346,8 @@ def test_a_first_start_waits_for_the_shader_s_child_process_and_stop_ends_it(mak
         return start
 
     monkeypatch.setattr(warm, "start", child(120))
-    lab = make_lab()
+    assert make_lab()._shader_child is None and children == []  # shader_process=False: none
+    lab = make_lab(shader_process=True)
     assert lab._shader_child is children[0]
     wait_until(lambda: lab.ready_seconds is not None, what="the simulation")
     time.sleep(1.0)
@@ -362,7 +363,7 @@ def test_a_first_start_waits_for_the_shader_s_child_process_and_stop_ends_it(mak
     lab.stop()
     assert time.monotonic() - t0 < 20 and children[0].poll() is not None
     monkeypatch.setattr(warm, "start", child(0.5))
-    done = make_lab()
+    done = make_lab(shader_process=True)
     wait_until(lambda: done.shader_ready_seconds is not None, timeout=180, what="the warm-up after the child")
     assert children[1].poll() == 0
 
