@@ -43,8 +43,9 @@ def _run(tmp_path, invalidate):
     return int(out.stdout.split()[-1])
 
 
-@pytest.mark.parametrize("where", ["pycache", "NUMBA_CACHE_DIR"])
-def test_an_edit_in_a_called_file_reaches_the_cached_caller(tmp_path, monkeypatch, where):
+def _package(tmp_path, monkeypatch, where):
+    """The package ``pkg`` (caller.py's g calls callee.py's f, which returns 1) in ``tmp_path``, its
+    kernels cached in ``__pycache__`` or under ``NUMBA_CACHE_DIR``."""
     if where == "pycache":
         monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)
     else:
@@ -54,6 +55,12 @@ def test_an_edit_in_a_called_file_reaches_the_cached_caller(tmp_path, monkeypatc
     (pkg / "__init__.py").write_text("")
     (pkg / "caller.py").write_text(CALLER)
     (pkg / "callee.py").write_text(_callee(1))
+    return pkg
+
+
+@pytest.mark.parametrize("where", ["pycache", "NUMBA_CACHE_DIR"])
+def test_an_edit_in_a_called_file_reaches_the_cached_caller(tmp_path, monkeypatch, where):
+    pkg = _package(tmp_path, monkeypatch, where)
     assert _run(tmp_path, True) == 1
     assert cached_kernels(str(pkg)), "numba wrote no cache: the test would prove nothing"
     (pkg / "callee.py").write_text(_callee(22))  # another size too, whatever the clock's resolution
@@ -98,15 +105,7 @@ def test_fingerprint_ignores_caches_and_sees_new_files(tmp_path):
 def test_cached_says_whether_a_kernel_has_machine_code_in_the_cache(tmp_path, monkeypatch, where):
     from foamlab.kernel_cache import cached
 
-    if where == "pycache":
-        monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)
-    else:
-        monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "cache"))
-    pkg = tmp_path / "pkg"
-    pkg.mkdir()
-    (pkg / "__init__.py").write_text("")
-    (pkg / "caller.py").write_text(CALLER)
-    (pkg / "callee.py").write_text(_callee(1))
+    pkg = _package(tmp_path, monkeypatch, where)
     assert not cached(str(pkg / "caller.py"), "g")
     assert _run(tmp_path, False) == 1  # compiles g (and f) into the cache
     assert cached(str(pkg / "caller.py"), "g") and cached(str(pkg / "callee.py"), "f")
