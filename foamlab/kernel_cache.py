@@ -71,13 +71,17 @@ def _numba_cache_dir() -> str:
     return os.environ.get("NUMBA_CACHE_DIR", "")
 
 
-def cache_folders(root: str) -> list[str]:
-    """The folders where numba keeps the cached kernels of ``root``'s source folders."""
+def _cache_folder(d: str) -> str:
+    """Where numba keeps the cached kernels of the source folder ``d`` (an absolute path)."""
     base = _numba_cache_dir()
     if base:
-        return [os.path.join(base, f"{os.path.basename(d)}_{hashlib.sha1(d.encode()).hexdigest()}")
-                for d in _source_dirs(root)]
-    return [os.path.join(d, "__pycache__") for d in _source_dirs(root)]
+        return os.path.join(base, f"{os.path.basename(d)}_{hashlib.sha1(d.encode()).hexdigest()}")
+    return os.path.join(d, "__pycache__")
+
+
+def cache_folders(root: str) -> list[str]:
+    """The folders where numba keeps the cached kernels of ``root``'s source folders."""
+    return [_cache_folder(d) for d in _source_dirs(root)]
 
 
 def cached_kernels(root: str) -> list[str]:
@@ -93,10 +97,7 @@ def cached(source_file: str, qualname: str) -> bool:
     """Whether numba's cache holds machine code of the kernel ``qualname`` defined in
     ``source_file`` (its ``<module>.<qualname>-<line>.py<ver>.<k>.nbc`` files, in the folder
     :func:`cache_folders` names); False where that folder cannot be read."""
-    d = os.path.dirname(os.path.abspath(source_file))
-    base = _numba_cache_dir()
-    folder = (os.path.join(base, f"{os.path.basename(d)}_{hashlib.sha1(d.encode()).hexdigest()}") if base
-              else os.path.join(d, "__pycache__"))
+    folder = _cache_folder(os.path.dirname(os.path.abspath(source_file)))
     prefix = f"{os.path.splitext(os.path.basename(source_file))[0]}.{qualname}-"
     try:
         return any(f.startswith(prefix) and f.endswith(".nbc") for f in os.listdir(folder))

@@ -71,9 +71,15 @@ def start(scene) -> subprocess.Popen | None:
     return child
 
 
-def wait(child: subprocess.Popen | None) -> int | None:
-    """Wait for a child of :func:`start` to finish (None: there is none); its exit status."""
-    return None if child is None else child.wait()
+def wait(child: subprocess.Popen | None, abandon=None) -> bool:
+    """Wait for a child of :func:`start` to finish (at once where ``child`` is None); with
+    ``abandon`` (a ``threading.Event``) stop waiting when it is set. Returns False where it was."""
+    while child is not None and child.poll() is None:
+        if abandon is None:
+            child.wait()
+        elif abandon.wait(0.1):
+            return False
+    return True
 
 
 def stop(child: subprocess.Popen | None) -> None:

@@ -563,12 +563,10 @@ class FoamLab:
         """:func:`default_render`, once the shader's child process (a fresh install's compile,
         foamlab/render/warm.py) is done: a Render pressed before then loads the kernels the child
         writes instead of compiling them a second time beside it."""
-        cancel = kwargs.get("cancel")
-        child = self._shader_child
-        while child is not None and child.poll() is None:
-            if cancel is not None and cancel.is_set():
-                raise RenderCancelled()
-            time.sleep(0.1)
+        from ..render import warm
+
+        if not warm.wait(self._shader_child, kwargs.get("cancel")):  # the worker's CancelFlag
+            raise RenderCancelled()
         return default_render(*args, **kwargs)
 
     def _warm_shader(self, scene) -> None:
@@ -582,10 +580,7 @@ class FoamLab:
                                    "Preparing the shader in the background (the first start compiles it: "
                                    "up to a minute; later starts load it in a second or two) ..."))
         try:
-            child = self._shader_child
-            while child is not None and child.poll() is None and not self._stopping.is_set():
-                self._stopping.wait(0.2)
-            if self._stopping.is_set():
+            if not warm.wait(self._shader_child, self._stopping) or self._stopping.is_set():
                 return
             warm.warm(scene)
         except Exception as e:  # noqa: BLE001 -- the first Render compiles then, and says why it fails

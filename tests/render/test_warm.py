@@ -65,3 +65,20 @@ def test_render_command_compiles_ahead_only_while_it_simulates(monkeypatch, tmp_
     child("--seconds", "1")
     child("--seconds", "1", "--mode", "path")
     assert started == ["paper", "path"]
+
+
+def test_wait_ends_with_the_child_or_when_abandoned():
+    import threading
+    import time
+
+    assert warm.wait(None)
+    quick = subprocess.Popen([sys.executable, "-c", "pass"])
+    assert warm.wait(quick, threading.Event()) and quick.poll() == 0
+    slow = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    flag = threading.Event()
+    threading.Timer(0.5, flag.set).start()
+    t0 = time.monotonic()
+    assert not warm.wait(slow, flag)
+    assert time.monotonic() - t0 < 10 and slow.poll() is None
+    warm.stop(slow)
+    assert slow.poll() is not None
