@@ -106,3 +106,29 @@ def test_large_foam_glass_holds_its_bubbles_and_reports_frames():
     bench.section_large(rep, 1, (300,), settle_s=0.1)
     table = rep.parts[-1]
     assert table.count("| 300 |") == 2 and "| 2 |" in table
+
+
+@pytest.mark.parametrize("dynamics, same", [("overdamped", True), ("inertial", False)])
+def test_lammps_overdamped_runs_foamlabs_dynamics(dynamics, same):
+    """Section 8c's LAMMPS (fix brownian, noise off, gamma_t = k_air) moves the atoms as foamlab's
+    massless bubbles move (the forces apart only by LAMMPS's binned radii); section 8's inertial
+    LAMMPS (mass 1, fix viscous) starts from rest and moves them far less. Needs LAMMPS
+    (``pip install 'lammps[mpi]'``; not a foamlab dependency)."""
+    import numpy as np
+
+    pytest.importorskip("lammps")
+    from foamlab import Simulator
+
+    n, steps = 500, 50
+    scene = bench.lammps_scene(n)
+    start = scene.initial_state().positions
+    sim = Simulator(scene, seed=0)
+    sim.advance(steps * bench.DT)
+    moved = float(np.sqrt(np.mean(np.sum((sim.state.positions - start) ** 2, axis=1))))
+    lmp = bench._run_python(bench._LAMMPS_CODE, [n, steps, 1, 0, dynamics],
+                            env=bench._lammps_env())[0]
+    if same:
+        assert lmp["moved"] == pytest.approx(moved, rel=0.01)
+        assert abs(lmp["builds"] - sim.stats["neighbour_rebuilds"]) <= 1
+    else:
+        assert lmp["moved"] < 0.2 * moved

@@ -17,7 +17,10 @@ the same run on the same machine (figures vary by up to 25% between runs; see
 5. frame cost of each preset in ``presets/*.json`` at ``balanced`` (target: slide-3000 <= 40 ms);
 6. peak memory at the largest N (target <= 1 GB);
 7. numba compile time, cold (empty cache folder) and cached;
-8. LAMMPS side by side (``--lammps``; only when the ``lammps`` module imports; never a dependency);
+8. LAMMPS side by side (``--lammps``; only when the ``lammps`` module imports; never a dependency):
+   inertial atoms (mass 1, ``fix viscous``, as first measured), the step and the build apart (8b),
+   and LAMMPS with foamlab's own massless dynamics (8c: ``fix brownian`` with its noise off, the
+   same motion and builds as foamlab's window);
 9. bubble order: a foam handed over in random order, with and without the spatial reordering;
 10. large foams in a glass: a 1/25-s frame at ``balanced`` for 30,000 and 100,000 bubbles (at most
     the largest ``--sizes``), from the packing and settled (target: 30,000 in real time, <= 40 ms);
@@ -798,6 +801,7 @@ import numpy as np
 from lammps import lammps
 from foamlab.bench.sim import foam_scene
 n, steps, threads, every = int(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3]), sys.argv[4] == "1"
+dynamics = sys.argv[5]  # "inertial" (mass 1, viscous drag, nve) or "overdamped" (foamlab's)
 st = foam_scene(n, "draft").initial_state()
 p, r = st.positions, st.radii
 # bin the radii into atom types; harmonic/cut: E = k (rc - d)^2, F = 2 k (rc - d) for d < rc;
@@ -828,16 +832,27 @@ for a in range(T):
         cmds.append(f"pair_coeff {a + 1} {b + 1} {1.0 / (2 * R)} {R}")
 # every: a neighbour build every step (check no), to time one build by difference
 cmds += ["neighbor 0.3 bin", f"neigh_modify delay 0 every 1 check {'no' if every else 'yes'}",
-         "fix damp all viscous 0.1", "fix move all nve", "timestep 0.01", "thermo 0", "run 0"]
+         "timestep 0.01", "thermo 0"]
+if dynamics == "overdamped":
+    # massless bubbles, foamlab's model at k_v = 0: dx = dt F / gamma_t with gamma_t = k_air;
+    # fix brownian with its noise off (rng none; the temperature then enters nothing)
+    cmds += ["fix move all brownian 1.0 1 rng none gamma_t 0.1"]
+else:
+    cmds += ["fix damp all viscous 0.1", "fix move all nve"]
+cmds += ["run 0"]
 for c in cmds:
     lmp.command(c)
 t0 = time.perf_counter()
 lmp.command(f"run {steps}")
 wall = time.perf_counter() - t0
+ids = lmp.numpy.extract_atom("id")
+x = np.empty((n, 3))
+x[ids - 1] = lmp.numpy.extract_atom("x")[: len(ids)]
+moved = float(np.sqrt(np.mean(np.sum((x - p) ** 2, axis=1))))  # RMS move from the packing
 lmp.close()
 builds = [int(l.split("=")[1]) for l in open(log) if l.startswith("Neighbor list builds")]
 print(json.dumps({"ms_step": wall * 1e3 / steps, "builds": builds[-1] if builds else -1,
-                  "version": lmp.version()}))
+                  "moved": moved, "version": lmp.version()}))
 """
 
 
@@ -859,18 +874,18 @@ def section_lammps(rep: Report, sizes, repeats, enabled: bool):
                   ["The 'lammps' Python module does not import (try pip install 'lammps[mpi]'; "
                    "it is not a foamlab dependency)."])
         return
-    rows, build_rows = [], []
+    rows, build_rows, od_rows = [], [], []
     same = LAMMPS_SAME
     for n in [s for s in sizes if s >= 10_000] or [max(sizes)]:
         steps = max(20, min(500, int(2_000_000 / n)))
 
-        def lammps_run(threads, every=False):
+        def lammps_run(threads, every=False, dynamics="inertial"):
             try:
-                return _run_python(_LAMMPS_CODE, [n, steps, threads, int(every)],
+                return _run_python(_LAMMPS_CODE, [n, steps, threads, int(every), dynamics],
                                    env=_lammps_env())[0]
             except Exception as e:
-                rep.text(f"LAMMPS N={n} threads={threads}: {e}"[:200])
-                return {"ms_step": float("nan"), "builds": -1}
+                rep.text(f"LAMMPS N={n} threads={threads} {dynamics}: {e}"[:200])
+                return {"ms_step": float("nan"), "builds": -1, "moved": float("nan")}
 
         def foamlab_window(acc):
             # LAMMPS's window: from the packing (after the first step, as LAMMPS's timed run
@@ -880,34 +895,55 @@ def section_lammps(rep: Report, sizes, repeats, enabled: bool):
             return res["ms_step"], res["rebuilds"] * res["steps"], res["sim"]
 
         lam1 = lammps_run(1)["ms_step"]
-        reps = {k: [] for k in ("lammps", "lammps_every", "same", "draft", "balanced",
-                                "fl_build")}
-        builds = {"lammps": 0, "same": 0}
+        reps = {k: [] for k in ("lammps", "lammps_every", "od", "od_every", "same", "draft",
+                                "balanced", "fl_build")}
+        builds = {"lammps": 0, "od": 0, "same": 0}
+        moved = {"od": float("nan"), "same": float("nan")}
+        start = lammps_scene(n).initial_state().positions
         for _ in range(max(3, min(repeats, 5))):  # interleaved: each ratio from one machine state
             r = lammps_run(2)
             reps["lammps"].append(r["ms_step"])
             builds["lammps"] = r["builds"]
             reps["lammps_every"].append(lammps_run(2, every=True)["ms_step"])
+            r = lammps_run(2, dynamics="overdamped")
+            reps["od"].append(r["ms_step"])
+            builds["od"], moved["od"] = r["builds"], r["moved"]
+            reps["od_every"].append(lammps_run(2, every=True, dynamics="overdamped")["ms_step"])
             for name, acc in (("same", same), ("draft", "draft"), ("balanced", "balanced")):
                 ms, nb_, sim = foamlab_window(acc)
                 reps[name].append(ms)
                 if name == "same":
                     builds["same"] = nb_
                     reps["fl_build"].append(_build_ms(sim))
+                    end = sim.state.positions
+                    moved["same"] = float(np.sqrt(np.mean(np.sum((end - start) ** 2, axis=1))))
         med = {k: statistics.median(v) for k, v in reps.items()}
-        bl = max(builds["lammps"], 0)
-        # one LAMMPS build, by difference: the every-step run holds `steps` builds, the other `bl`
-        lam_build = (med["lammps_every"] - med["lammps"]) * steps / max(steps - bl, 1)
-        lam_free = med["lammps"] - bl / steps * lam_build  # a LAMMPS step without builds
-        fl_free = med["same"] - builds["same"] / steps * med["fl_build"]  # and foamlab's
         per = builds["same"] / steps
-        ratio = {k: statistics.median(a / b for a, b in zip(reps[k], reps["lammps"]))
-                 for k in ("same", "draft")}
+        fl_free = med["same"] - per * med["fl_build"]  # a foamlab step without builds
+
+        def apart(window, every, nb):
+            """(one LAMMPS build, a LAMMPS step without builds), by difference: the every-step
+            run holds ``steps`` builds, the other ``nb``."""
+            nb = max(nb, 0)
+            build = (med[every] - med[window]) * steps / max(steps - nb, 1)
+            return build, med[window] - nb / steps * build
+
+        lam_build, lam_free = apart("lammps", "lammps_every", builds["lammps"])
+        od_build, od_free = apart("od", "od_every", builds["od"])
+
+        def ratio(k, base):
+            return statistics.median(a / b for a, b in zip(reps[k], reps[base]))
+
         rows.append([n, lam1, med["lammps"], med["same"], med["draft"], med["balanced"],
-                     ratio["same"], ratio["draft"], f"{builds['lammps']} / {builds['same']}"])
+                     ratio("same", "lammps"), ratio("draft", "lammps"),
+                     f"{builds['lammps']} / {builds['same']}"])
         build_rows.append([n, lam_free, fl_free, fl_free / lam_free, lam_build,
                            med["fl_build"], med["fl_build"] / lam_build,
                            med["same"] / (lam_free + per * lam_build)])
+        od_rows.append([n, med["od"], med["same"], ratio("same", "od"), ratio("draft", "od"),
+                        f"{builds['od']} / {builds['same']}",
+                        f"{moved['od']:.4g} / {moved['same']:.4g}", od_free, fl_free,
+                        fl_free / od_free, od_build, med["fl_build"] / od_build])
     rep.table("8. LAMMPS side by side (repulsion + drag only)",
               ["N", "LAMMPS 1 thread ms/step", "LAMMPS 2 OpenMP ms/step",
                "foamlab same step ms/step", "foamlab draft ms/step",
@@ -922,7 +958,8 @@ def section_lammps(rep: Report, sizes, repeats, enabled: bool):
                      "run each time); LAMMPS and foamlab runs alternate, ratios are medians of the "
                      "per-repeat ratios. The windows do not hold the same work: LAMMPS's atoms start "
                      "from rest and barely move, foamlab's massless bubbles move at once at F / k_air "
-                     "and need neighbour builds; the next table separates the two costs."])
+                     "and need neighbour builds; the next table separates the two costs, and 8c "
+                     "runs LAMMPS with foamlab's own (massless) dynamics."])
     rep.table("8b. The step and the neighbour build, separately (2 threads each)",
               ["N", "LAMMPS step without builds ms", "foamlab same step without builds ms",
                "step: foamlab / LAMMPS (issue 14: <= 1)", "LAMMPS one build ms",
@@ -934,6 +971,21 @@ def section_lammps(rep: Report, sizes, repeats, enabled: bool):
                            "positions, median of 5. Each step without builds: the window's ms/step "
                            "less its builds' share. Last column: foamlab's window against LAMMPS's "
                            "step plus foamlab's number of builds at LAMMPS's build cost."])
+    rep.table("8c. LAMMPS with foamlab's dynamics: massless bubbles (fix brownian, noise off)",
+              ["N", "LAMMPS 2 OpenMP ms/step", "foamlab same step ms/step",
+               "window: foamlab / LAMMPS (issue 14: <= 1)", "draft window / LAMMPS",
+               "neighbour builds (LAMMPS / foamlab)", "RMS move from the packing (LAMMPS / foamlab)",
+               "LAMMPS step without builds ms", "foamlab same step without builds ms",
+               "step: foamlab / LAMMPS (issue 14: <= 1)", "LAMMPS one build ms",
+               "build: foamlab / LAMMPS"],
+              od_rows, ["LAMMPS as in 8 but integrated as foamlab's model is at k_v = 0: fix "
+                        "brownian 1.0 1 rng none gamma_t 0.1, LAMMPS's overdamped integrator with "
+                        "its noise turned off, which moves each atom by dt F / gamma_t (gamma_t = "
+                        "k_air) as foamlab's explicit Euler does; no mass, no velocity Verlet. Both "
+                        "windows now hold the same motion (the RMS move; the forces differ only by "
+                        "LAMMPS's binned radii) and about the same builds. fix brownian has no "
+                        "OpenMP version: its O(N) update runs on one thread, the pair forces on "
+                        "two. Step and build apart as in 8b, from LAMMPS's own every-step run."])
 
 
 def _build_ms(sim, repeats: int = 5) -> float:
