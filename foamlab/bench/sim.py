@@ -892,11 +892,13 @@ def section_lammps(rep: Report, sizes, repeats, enabled: bool):
             # starts after its setup run), the same simulated time, a fresh simulator each time
             scene = lammps_scene(n, acc)
             res = time_simulator(scene, 1, steps, warmup_s=DT, unit=DT)
-            return res["ms_step"], res["rebuilds"] * res["steps"], res["sim"]
+            # (ms a step of the level's own, ms per 0.01 s simulated: the window's cost, builds)
+            return (res["ms_step"], res["ms_step"] * res["steps"] / steps,
+                    res["rebuilds"] * res["steps"], res["sim"])
 
         lam1 = lammps_run(1)["ms_step"]
         reps = {k: [] for k in ("lammps", "lammps_every", "od", "od_every", "same", "draft",
-                                "balanced", "fl_build")}
+                                "balanced", "same_dt", "draft_dt", "balanced_dt", "fl_build")}
         builds = {"lammps": 0, "od": 0, "same": 0}
         moved = {"od": float("nan"), "same": float("nan")}
         start = lammps_scene(n).initial_state().positions
@@ -910,8 +912,9 @@ def section_lammps(rep: Report, sizes, repeats, enabled: bool):
             builds["od"], moved["od"] = r["builds"], r["moved"]
             reps["od_every"].append(lammps_run(2, every=True, dynamics="overdamped")["ms_step"])
             for name, acc in (("same", same), ("draft", "draft"), ("balanced", "balanced")):
-                ms, nb_, sim = foamlab_window(acc)
+                ms, per_dt, nb_, sim = foamlab_window(acc)
                 reps[name].append(ms)
+                reps[name + "_dt"].append(per_dt)
                 if name == "same":
                     builds["same"] = nb_
                     reps["fl_build"].append(_build_ms(sim))
@@ -940,7 +943,8 @@ def section_lammps(rep: Report, sizes, repeats, enabled: bool):
         build_rows.append([n, lam_free, fl_free, fl_free / lam_free, lam_build,
                            med["fl_build"], med["fl_build"] / lam_build,
                            med["same"] / (lam_free + per * lam_build)])
-        od_rows.append([n, med["od"], med["same"], ratio("same", "od"), ratio("draft", "od"),
+        od_rows.append([n, med["od"], med["same"], ratio("same", "od"), ratio("draft_dt", "od"),
+                        ratio("balanced_dt", "od"),
                         f"{builds['od']} / {builds['same']}",
                         f"{moved['od']:.4g} / {moved['same']:.4g}", od_free, fl_free,
                         fl_free / od_free, od_build, med["fl_build"] / od_build])
@@ -974,6 +978,7 @@ def section_lammps(rep: Report, sizes, repeats, enabled: bool):
     rep.table("8c. LAMMPS with foamlab's dynamics: massless bubbles (fix brownian, noise off)",
               ["N", "LAMMPS 2 OpenMP ms/step", "foamlab same step ms/step",
                "window: foamlab / LAMMPS (issue 14: <= 1)", "draft window / LAMMPS",
+               "balanced window / LAMMPS",
                "neighbour builds (LAMMPS / foamlab)", "RMS move from the packing (LAMMPS / foamlab)",
                "LAMMPS step without builds ms", "foamlab same step without builds ms",
                "step: foamlab / LAMMPS (issue 14: <= 1)", "LAMMPS one build ms",
@@ -985,7 +990,10 @@ def section_lammps(rep: Report, sizes, repeats, enabled: bool):
                         "windows now hold the same motion (the RMS move; the forces differ only by "
                         "LAMMPS's binned radii) and about the same builds. fix brownian has no "
                         "OpenMP version: its O(N) update runs on one thread, the pair forces on "
-                        "two. Step and build apart as in 8b, from LAMMPS's own every-step run."])
+                        "two. Step and build apart as in 8b, from LAMMPS's own every-step run. "
+                        "The draft and balanced windows: the same simulated time at those levels' "
+                        "own steps (and their own accuracy, not that of LAMMPS's explicit Euler "
+                        "at dt 0.01)."])
 
 
 def _build_ms(sim, repeats: int = 5) -> float:
