@@ -898,7 +898,7 @@ def section_lammps(rep: Report, sizes, repeats, enabled: bool):
 
         lam1 = lammps_run(1)["ms_step"]
         reps = {k: [] for k in ("lammps", "lammps_every", "od", "od_every", "same", "draft",
-                                "balanced", "same_dt", "draft_dt", "balanced_dt", "fl_build")}
+                                "balanced", "draft_dt", "balanced_dt", "fl_build")}
         builds = {"lammps": 0, "od": 0, "same": 0}
         moved = {"od": float("nan"), "same": float("nan")}
         start = lammps_scene(n).initial_state().positions
@@ -914,7 +914,8 @@ def section_lammps(rep: Report, sizes, repeats, enabled: bool):
             for name, acc in (("same", same), ("draft", "draft"), ("balanced", "balanced")):
                 ms, per_dt, nb_, sim = foamlab_window(acc)
                 reps[name].append(ms)
-                reps[name + "_dt"].append(per_dt)
+                if name != "same":  # the same step is 0.01 s: its ms a step is the window's
+                    reps[name + "_dt"].append(per_dt)
                 if name == "same":
                     builds["same"] = nb_
                     reps["fl_build"].append(_build_ms(sim))
