@@ -68,6 +68,10 @@ SCHEMA_DOC = {
                           f"from 0 to {MAX_DEPTH}"),
     "denoise": ("auto", "path mode: \"auto\" (denoise with Open Image Denoise when the 'denoise' extra is "
                         "installed), true or false (foamlab/render/denoise.py)"),
+    "film_next_event": (True, "path mode: true (the light of the environment that the films and glass "
+                              "panes a path passes reflect is estimated by a shadow ray from one of them: "
+                              "less noise, foamlab/render/path.py) or false (only by the path's own "
+                              "reflections)"),
     "plateau_color": ([1.0, 1.0, 1.0], "path mode: the fraction of each colour a Plateau border passes "
                                        "on when it scatters light (the liquid's absorption), 3 numbers "
                                        "from 0 to 1"),
@@ -297,6 +301,10 @@ def validate_render(d: Any, path: str = "render") -> dict:
     if not (isinstance(dn, bool) or dn == "auto"):
         raise PresetError(p("denoise"), f'must be "auto", true or false, got {dn!r}')
     out["denoise"] = dn
+    fn = d.get("film_next_event", True)
+    if not isinstance(fn, bool):
+        raise PresetError(p("film_next_event"), f"must be true or false, got {fn!r}")
+    out["film_next_event"] = fn
     pc = _vec3(d.get("plateau_color", [1.0, 1.0, 1.0]), p("plateau_color"), lo=0.0)
     for i, x in enumerate(pc):
         if x > 1.0:

@@ -46,9 +46,11 @@ QUICK = dict(preset="slide", seconds=0.0, width=160, height=126, window=(48, 36)
              ref_samples=64, repeats=1, target=0.05)
 NOTE = ("The converged image is itself a Monte Carlo estimate: FLIP against it includes its own noise, "
         "so the error of the last rows flattens towards the floor above. Path mode's grain comes mostly "
-        "from the paths that scatter many times inside the foam (paths cut after their first scattering, "
-        "glints included, have 8 % of a sample's variance on this scene: docs/render.md, \"Where path mode's "
-        "noise comes from\").\n")
+        "from the studio's contrast (a constant environment of the same mean brightness leaves an eighth of "
+        "a sample's variance on this scene) and most of it from the light that films mirror; the films' "
+        "next event (render key film_next_event, on by default) estimates that light by a shadow ray and "
+        "takes 0.41 x the variance of the path's own reflections alone here: docs/render.md, \"Where path "
+        "mode's noise comes from\").\n")
 TARGET_S = 10.0  # the issue's budget for a converged-looking 800x630 frame on this machine
 
 

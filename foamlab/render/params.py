@@ -44,6 +44,7 @@ class RenderParams:
     roulette_depth: int = 8
     plateau_color: list = field(default_factory=lambda: [1.0, 1.0, 1.0])
     denoise: bool | str = "auto"
+    film_next_event: bool = True  # path mode: the films' next event (foamlab/render/path.py)
     periodic_view: str | dict = "tile"  # a periodic scene's picture (foamlab/geometry/tile.py)
     extra: dict = field(default_factory=dict)
 

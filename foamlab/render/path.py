@@ -49,6 +49,28 @@ border and glass pane it passes multiplies its transmittance by ``1 - R`` (per c
 foam casts a soft, coloured shadow; glass balls and liquids block it (as Mitsuba's do). Films reflect lights only through such paths: a point or
 directional light has no extent, so its mirror image in a film is not seen (as in the reference).
 
+**The films' next event** (``film_next_event``, on by default). Films and panes are mirrors, so
+the light they reflect cannot be sampled towards; without help it is found only when a path
+happens to reflect at a film and then leave the foam towards something bright, and under a studio
+those paths carry most of the noise (docs/render.md, "Where path mode's noise comes from"). So the
+event walk of each segment (in air) also keeps, by weighted reservoir sampling with one uniform
+number, one of the films and panes the path passes on it (or stops at), drawn with weight ``w_k =
+luma(v_k)``, ``v_k = t_k R_k E(m_k)``: the segment's throughput to film ``k`` (the ``(1 - R) /
+(1 - p)`` of the points before it), its reflectance and the environment in its mirror direction
+``m_k``. A shadow walk along ``m_k`` then adds ``(W / w_k) v_k T(m_k)`` (``W = sum w``): an
+unbiased estimate of ``sum_k t_k R_k T(m_k) E(m_k)``, the light that reaches the segment by one
+reflection at one of its films and no further event, since each film is offered exactly when the
+path reaches it. That light is therefore not counted again when a path's own film reflection
+leaves the foam (the environment it meets after a film's reflection adds nothing). The estimate
+is at most ``W`` times the largest channel ratio, whatever the foam's shadow. Segments whose
+bound ``max(b) W`` (``b`` the path's throughput) is below ``theta`` take the shadow walk only with
+probability ``max(b) W / theta`` (and divide by it); ``theta`` is a quarter of the environment's
+mean luminance (``env_mean_luminance``), so faint segments deep in a path rarely pay for a walk.
+The film's choice of reflecting is then its plain probability ``R`` (the guide by the environment
+in the mirror and straight directions, shading.py, steered paths towards light that the next
+event now finds itself). Inside a glass ball or a liquid (shadow walks are blocked there) the
+segment keeps the path's own estimate and the guide.
+
 The path ends after ``max_depth`` scattering events (reflections, border and object bounces;
 going through a film is not one), or by Russian roulette from ``roulette_depth`` on: it goes on
 with probability ``q = min(0.95, max(weight))`` and its weight is divided by ``q`` (unbiased).
@@ -70,8 +92,9 @@ from .sampling import cosine_hemisphere, hash_uniform, orthonormal, pixel_ray, s
 from .objects import M_IOR, M_SIGMA
 from .shading import (BACKGROUND, FILM, MODE_EVENT, MODE_SHADOW, OBJECT, P_COS_POWER, P_EPS, P_GLASS_IOR,
                       P_MAX_DEPTH, P_PC_R, P_PHASE_NORM, P_RR_DEPTH, PLATEAU_BORDER, RULE_BODY, RULE_GLASS,
-                      SEPARATING_FILM, fresnel,
-                      T_EV_KIND, T_EV_N, T_EV_OBJ, T_EV_Q, T_EV_RULE, T_EV_T, T_EV_W, T_MODE, T_U, make_record_nb,
+                      P_NEE_THETA, SEPARATING_FILM, _luma, fresnel,
+                      T_EV_KIND, T_EV_N, T_EV_OBJ, T_EV_Q, T_EV_RULE, T_EV_T, T_EV_W, T_MODE, T_NEE_ON, T_NEE_R, T_NEE_T,
+                      T_NEE_U, T_NEE_V, T_NEE_W, T_NEE_WK, T_U, make_record_nb,
                       make_work_nb, walk_ray)
 
 _PATH_STREAM = 1 << 40  # counters of path mode's numbers start here (the camera jitter uses 2s, 2s+1)
@@ -223,6 +246,22 @@ def env_sample(env, envd, key, u1=-1.0, u2=-1.0):
     return x, y, z, pdf[j, i]
 
 
+@njit(cache=True)
+def env_mean_luminance(env, n=4096):
+    """The environment's mean luminance over the sphere of directions, from ``n`` directions of a
+    Fibonacci lattice (equal areas): the scale of the films' next event's roulette."""
+    env_kind, env_cols, env_up, env_tex, _env_irr = env
+    out = np.zeros(3)
+    tot = 0.0
+    ga = math.pi * (3.0 - math.sqrt(5.0))
+    for i in range(n):
+        z = 1.0 - (2.0 * i + 1.0) / n
+        r = math.sqrt(max(0.0, 1.0 - z * z))
+        environment_lookup(env_kind, env_cols, env_up, env_tex, r * math.cos(ga * i), r * math.sin(ga * i), z, out)
+        tot += _luma(out[0], out[1], out[2])
+    return tot / n
+
+
 # ------------------------------------------------------------------------------- the path
 
 @njit(cache=True, _nrt=False)
@@ -240,6 +279,29 @@ def _mis(a, b):
     """Power heuristic weight of a strategy with density a against one with density b."""
     a2 = a * a
     return a2 / (a2 + b * b)
+
+
+@njit(cache=True, _nrt=False)
+def _film_next_event(ox, oy, oz, dx, dy, dz, b_max, theta, geo, grid, objs, lights, env, prm, work, rec, key):
+    """The films' next event for the segment just walked (module docstring): the light of the
+    environment that the reached film drawn by the walk's reservoir (``tmp[T_NEE_*]``) reflects
+    along its mirror direction, through the foam's transmittance, divided by its probability
+    ``w / W``; taken with probability ``q = min(1, b_max W / theta)`` and divided by it. Returns the
+    (r, g, b) to multiply by the path's throughput at the segment's start; keeps ``acc[0:3]``."""
+    tmp, acc = work[10], work[11]
+    W = tmp[T_NEE_W]
+    q = min(1.0, b_max * W / theta)
+    if q < 1.0 and _next(key) >= q:
+        return 0.0, 0.0, 0.0
+    s = W / (tmp[T_NEE_WK] * q)
+    tk = tmp[T_NEE_T]
+    mx, my, mz = tmp[T_NEE_R], tmp[T_NEE_R + 1], tmp[T_NEE_R + 2]
+    vr, vg, vb = tmp[T_NEE_V], tmp[T_NEE_V + 1], tmp[T_NEE_V + 2]
+    ar, ag, ab = acc[0], acc[1], acc[2]  # the segment's own weights, which the shadow walk overwrites
+    tr, tg, tb = _transmittance(ox + tk * dx, oy + tk * dy, oz + tk * dz, mx, my, mz, 10.0 * prm[P_EPS], np.inf,
+                                geo, grid, objs, lights, env, prm, work, rec)
+    acc[0], acc[1], acc[2] = ar, ag, ab
+    return s * vr * tr, s * vg * tg, s * vb * tb
 
 
 @njit(cache=True, _nrt=False)
@@ -265,10 +327,23 @@ def trace_path(ox, oy, oz, dx, dy, dz, geo, grid, objs, lights, env, envd, prm, 
     last_pdf = 0.0  # density of the last direction (0: the camera or a mirror, a delta)
     depth = 0
     med = -1  # the body the path is in (-1: air)
+    theta = prm[P_NEE_THETA]
+    film_nee = False  # the last event was a film's or pane's reflection whose direct light was estimated
     while True:
         tmp[T_MODE] = MODE_EVENT
         tmp[T_U] = first[0] if depth == 0 else _next(key)
+        nee = theta > 0.0 and depth < max_depth and med < 0  # the films' next event on this segment
+        tmp[T_NEE_ON] = 1.0 if nee else 0.0
+        tmp[T_NEE_W] = 0.0
+        if nee:
+            tmp[T_NEE_U] = _next(key)
         walk_ray(ox, oy, oz, dx, dy, dz, tmin, np.inf, geo, grid, objs, lights, env, prm, work, rec, no_rec, tmp)
+        if nee and tmp[T_NEE_W] > 0.0:
+            er, eg, eb = _film_next_event(ox, oy, oz, dx, dy, dz, max(br, max(bg, bb)), theta, geo, grid, objs,
+                                          lights, env, prm, work, rec, key)
+            lr += br * er
+            lg += bg * eg
+            lb += bb * eb
         br *= acc[0] * tmp[T_EV_W]
         bg *= acc[1] * tmp[T_EV_W + 1]
         bb *= acc[2] * tmp[T_EV_W + 2]
@@ -282,6 +357,8 @@ def trace_path(ox, oy, oz, dx, dy, dz, geo, grid, objs, lights, env, envd, prm, 
                 bg *= math.exp(-mat[med, M_SIGMA + 1] * seg)
                 bb *= math.exp(-mat[med, M_SIGMA + 2] * seg)
         if kind == BACKGROUND:
+            if film_nee:  # this light was the last segment's films' next event
+                break
             environment_lookup(env_kind, env_cols, env_up, env_tex, dx, dy, dz, tmp[8:11])
             w = 1.0
             if env_is and last_pdf > 0.0:
@@ -296,7 +373,9 @@ def trace_path(ox, oy, oz, dx, dy, dz, geo, grid, objs, lights, env, envd, prm, 
         rule = int(tmp[T_EV_RULE])
         if depth >= max_depth:
             break
+        film_nee = False
         if kind == FILM or kind == SEPARATING_FILM or (kind == OBJECT and rule == RULE_GLASS):
+            film_nee = nee
             dn = dx * nx + dy * ny + dz * nz
             dx, dy, dz = dx - 2.0 * dn * nx, dy - 2.0 * dn * ny, dz - 2.0 * dn * nz
             last_pdf = 0.0

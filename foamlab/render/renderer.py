@@ -27,7 +27,7 @@ from .lights import environment_tuple, pack_lights
 from .objects import pack_objects
 from .params import RenderParams, kernel_params, resolve
 from .sampling import hash_uniform, pixel_ray, scattered  # noqa: F401  (hash_uniform re-exported)
-from .shading import (KIND_NAMES, OBJECT, P_FILM_TMAX, PLATEAU_BORDER, RULE_OPAQUE, make_record,
+from .shading import (KIND_NAMES, OBJECT, P_FILM_TMAX, P_NEE_THETA, PLATEAU_BORDER, RULE_OPAQUE, make_record,
                       make_record_nb, make_work, make_work_nb, walk_ray)
 
 
@@ -103,9 +103,11 @@ def prepare(scene, state, params: RenderParams) -> Frame:
         film_rgb, prm[P_FILM_TMAX] = table.rgb, table.t_max_nm
     envd = None
     if params.mode == "path":
-        from .path import env_distribution
+        from .path import env_distribution, env_mean_luminance
 
         envd = env_distribution(env)
+        if params.film_next_event:  # its roulette's scale (path.py); 0 switches it off
+            prm[P_NEE_THETA] = max(0.25 * float(env_mean_luminance(env)), 1e-12)
     return Frame(params, geo, grid, objs, lights, env, prm, cam, film_nm, film_rgb, envd)
 
 

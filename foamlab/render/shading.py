@@ -86,7 +86,8 @@ P_RR_DEPTH = 11  # path mode: Russian roulette from this depth on
 P_PHASE_NORM = 12  # path mode: C_n, the integral of cos^n over (-pi/2, pi/2) (the border's spread)
 P_PC_R = 13  # path mode: plateau_color (3 entries)
 P_HIGHLIGHT_MIN = 16  # the cosine below which a highlight c^h is under HIGHLIGHT_FLOOR (skipped)
-N_PARAMS = 17
+P_NEE_THETA = 17  # path mode: the films' next event's roulette scale (0: off; renderer.prepare sets it)
+N_PARAMS = 18
 # a light's highlight ``c^h`` below this fraction of its intensity is not added: it could not change
 # a float64 sum that holds any environment radiance above about 1e-4 (its last bit is 1.1e-16 of it)
 HIGHLIGHT_FLOOR = 1e-20
@@ -108,7 +109,16 @@ T_EV_Q = 20  # 3 entries: a Plateau border's principal direction
 T_EV_S0 = 23
 T_EV_OBJ = 24
 T_EV_W = 25  # 3 entries: the event's weight (reflectance / probability, per channel)
-TMP_SIZE = 32
+# event mode, the films' next event (foamlab/render/path.py): one reached film or pane drawn in
+# proportion to what its mirror direction would show it, kept by a one-number reservoir
+T_NEE_ON = 32  # 1: draw one (the caller sets it and T_NEE_U, and zeroes T_NEE_W)
+T_NEE_U = 33  # the reservoir's uniform number
+T_NEE_W = 34  # the sum of the candidates' weights
+T_NEE_WK = 35  # the drawn candidate's weight
+T_NEE_T = 36  # its distance along the ray
+T_NEE_R = 37  # 3 entries: its mirror direction
+T_NEE_V = 40  # 3 entries: its throughput x reflectance x environment in the mirror direction
+TMP_SIZE = 43
 
 EVENT_CAP = 1024  # intersections known but not yet processed, per ray
 INSIDE_CAP = 64  # spheres the ray is inside at once
@@ -435,6 +445,33 @@ def _diffuse(k_obj, px, py, pz, nx, ny, nz, objs, lights, env, prm, tmp):
 
 
 @njit(cache=True, _nrt=False)
+def _nee_candidate(t, mx, my, mz, vr, vg, vb, tmp):
+    """Offer a reached film or pane at distance t, mirror direction m, to the films' next event:
+    weight ``w = luma(v)``, ``v`` the path's throughput to it times its reflectance times the
+    environment in m. The reservoir keeps one candidate with probability ``w / sum w`` from one
+    uniform number (kept: ``u < w / W`` rescaled to ``u W / w``; passed: ``(u - w/W) / (1 - w/W)``)."""
+    w = _luma(vr, vg, vb)
+    if not w > 0.0:
+        return
+    W = tmp[T_NEE_W] + w
+    tmp[T_NEE_W] = W
+    f = w / W
+    u = tmp[T_NEE_U]
+    if u < f:
+        tmp[T_NEE_U] = u / f
+        tmp[T_NEE_WK] = w
+        tmp[T_NEE_T] = t
+        tmp[T_NEE_R] = mx
+        tmp[T_NEE_R + 1] = my
+        tmp[T_NEE_R + 2] = mz
+        tmp[T_NEE_V] = vr
+        tmp[T_NEE_V + 1] = vg
+        tmp[T_NEE_V + 2] = vb
+    else:
+        tmp[T_NEE_U] = (u - f) / (1.0 - f)
+
+
+@njit(cache=True, _nrt=False)
 def _path_point(kind, rule, t, dx, dy, dz, nx, ny, nz, qx, qy, qz, s0, s1, k_obj, objs, films, env, prm, tmp,
                 acc):
     """A shading point in event or shadow mode (the module docstring's last paragraph)."""
@@ -471,6 +508,9 @@ def _path_point(kind, rule, t, dx, dy, dz, nx, ny, nz, qx, qy, qz, s0, s1, k_obj
     # docs/render.md) and g the share of its reflection in what it shows, guessed from the
     # environment in the mirror and the straight direction, ``g = r E(m) / (r E(m) + (1 - r)
     # E(d))``: a film that mirrors a bright box is chosen to reflect more often (less noise).
+    # Where the films' next event runs (``tmp[T_NEE_ON]``, foamlab/render/path.py) the film is
+    # offered to its reservoir instead and reflects with plain p: that light is then found by a
+    # shadow walk, and the guide's paths towards it would add nothing.
     if rr == rg and rg == rb:
         p = min(max(rr, 0.0), 1.0)
     else:
@@ -478,14 +518,16 @@ def _path_point(kind, rule, t, dx, dy, dz, nx, ny, nz, qx, qy, qz, s0, s1, k_obj
     if (kind == FILM or kind == SEPARATING_FILM or kind == OBJECT) and 0.0 < p < 1.0:
         env_kind, env_cols, env_up, env_tex, env_irr = env
         dn = dx * nx + dy * ny + dz * nz
-        environment_lookup(env_kind, env_cols, env_up, env_tex, dx - 2.0 * dn * nx, dy - 2.0 * dn * ny,
-                           dz - 2.0 * dn * nz, tmp[8:11])
+        mx, my, mz = dx - 2.0 * dn * nx, dy - 2.0 * dn * ny, dz - 2.0 * dn * nz
+        environment_lookup(env_kind, env_cols, env_up, env_tex, mx, my, mz, tmp[8:11])
         em = _luma(tmp[8], tmp[9], tmp[10])
+        if tmp[T_NEE_ON] != 0.0:
+            _nee_candidate(t, mx, my, mz, acc[0] * rr * tmp[8], acc[1] * rg * tmp[9], acc[2] * rb * tmp[10], tmp)
         environment_lookup(env_kind, env_cols, env_up, env_tex, dx, dy, dz, tmp[8:11])
         ed = _luma(tmp[8], tmp[9], tmp[10])
         a = p * em
         b = (1.0 - p) * ed
-        if a + b > 0.0:
+        if a + b > 0.0 and tmp[T_NEE_ON] == 0.0:
             p = 0.5 * p + 0.5 * a / (a + b)
     if p >= 1.0 or acc[3] * (1.0 - p) < 1.0:
         tmp[T_EV_W] = 1.0

@@ -40,28 +40,50 @@ def scene(objects=(), **render_keys):
 # ------------------------------------------------------------------------------ energy
 
 def test_white_furnace_without_roulette_every_path_returns_one():
-    """Non-absorbing films and borders in a uniform environment of radiance 1: every path ends in
-    the environment with weight exactly 1 (films reflect or pass with their own probability,
-    borders scatter with weight plateau_color = 1)."""
-    img = render(scene(max_depth=4096, roulette_depth=4096), cluster())
+    """Non-absorbing films and borders in a uniform environment of radiance 1: without the films'
+    next event every path ends in the environment with weight exactly 1 (films reflect or pass with
+    their own probability, borders scatter with weight plateau_color = 1)."""
+    img = render(scene(max_depth=4096, roulette_depth=4096, film_next_event=False), cluster())
     np.testing.assert_allclose(img, 1.0, rtol=0, atol=1e-12)
 
 
-def test_white_furnace_with_roulette_and_interference_is_one_within_noise():
-    """With Russian roulette and interference colours the weights vary path by path; the mean must
-    still be 1 (an unbiased estimator of a conserving foam)."""
-    sc = scene(samples=16, width=24, height=20, roulette_depth=1,
-               film_thickness={"top_nm": 150, "bottom_nm": 900, "jitter": 0.3})
-    img = render(sc, cluster(n=60, spread=1.0))
+def test_white_furnace_with_the_films_next_event_is_one_within_noise():
+    """The films' next event replaces the light a path finds right after a film's reflection by a
+    shadow ray from one film it passed: each path's radiance then varies (the shadow ray's
+    transmittance, the film drawn, the roulette), but its mean stays 1."""
+    img = render(scene(max_depth=4096, roulette_depth=4096, samples=16, width=24, height=20),
+                 cluster(n=60, spread=1.0))
     per_pixel = img.reshape(-1, 3)
     m = per_pixel.mean(axis=0)
     se = per_pixel.std(axis=0, ddof=1) / math.sqrt(len(per_pixel))
     assert np.all(np.abs(m - 1.0) < 4 * se + 1e-3), (m, se)
-    assert per_pixel.std() > 1e-3  # the weights did vary: the test is not the one above
+    assert per_pixel.std() > 1e-3  # the estimate did vary: the films' next event ran
+
+
+def test_films_next_event_has_the_plain_estimators_mean_and_less_noise():
+    """Under the studio, where much of a foam's light comes from films mirroring its boxes, the
+    films' next event and the path's own reflections alone are two estimators of the same image:
+    their means agree within their noise, and the next event's variance of one sample is the
+    smaller (the reason it exists: 0.49-0.66 x here, 0.41 x on slide-3000, docs/render.md)."""
+    st = cluster(n=400, spread=1.6)
+    spp, pairs = 16, ((1, 2), (3, 4), (5, 6))
+    mean, var1 = {}, {}
+    for on in (True, False):
+        imgs = [[render(scene(environment={"kind": "studio"}, samples=spp, width=24, height=20,
+                              film_next_event=on, seed=sd), st) for sd in pair] for pair in pairs]
+        mean[on] = np.mean([a + b for a, b in imgs], axis=0) / 2
+        var1[on] = float(np.mean([0.5 * np.mean((a - b) ** 2) * spp for a, b in imgs]))
+    n = spp * 2 * len(pairs)  # samples a pixel in each mean
+    diff = (mean[True] - mean[False]).reshape(-1, 3).mean(axis=0)
+    se = math.sqrt((var1[True] + var1[False]) / n / (24 * 20))
+    assert np.all(np.abs(diff) < 4 * se), (diff, se)
+    assert var1[True] < 0.8 * var1[False], var1
 
 
 def test_absorbing_borders_darken_the_furnace():
-    sc = scene(max_depth=4096, roulette_depth=4096, plateau_color=[0.5, 0.5, 0.5], plateau_opacity=1.0)
+    # without the films' next event each path's radiance is at most 1 (with it, only the mean)
+    sc = scene(max_depth=4096, roulette_depth=4096, plateau_color=[0.5, 0.5, 0.5], plateau_opacity=1.0,
+               film_next_event=False)
     img = render(sc, cluster())
     assert img.min() < 0.9 and img.max() <= 1.0 + 1e-12
 
@@ -266,6 +288,8 @@ def test_paper_mode_is_the_default():
     ("roulette_depth", -1, "from 0 to 4096"),
     ("plateau_color", [1.0, 1.2, 0.0], "from 0 to 1"),
     ("plateau_color", [1.0, 1.0], "3 numbers"),
+    ("film_next_event", "yes", "true or false"),
+    ("film_next_event", 1, "true or false"),
 ])
 def test_validation_names_the_field(key, value, words):
     with pytest.raises(PresetError) as e:

@@ -330,8 +330,11 @@ def nonperiodic_scene(mode, **extra):
 @pytest.mark.parametrize("view", [None, "tile", "off"])
 def test_a_scene_without_a_box_renders_bit_for_bit_as_before(mode, view):
     """tests/render/data/nonperiodic.npz: these images (automatic camera, a floor, 36 bubbles)
-    rendered by commit c1d661a, before ``periodic_view`` existed."""
+    rendered by commit c1d661a, before ``periodic_view`` existed (path mode's with the path's own
+    estimator, as then: ``film_next_event`` false)."""
     extra = {} if view is None else {"periodic_view": view}
+    if mode == "path":
+        extra["film_next_event"] = False
     img = render(nonperiodic_scene(mode, **extra), nonperiodic_foam())
     want = np.load(DATA / "nonperiodic.npz")[mode]
     assert want.std() > 0
