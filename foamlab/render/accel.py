@@ -2,10 +2,12 @@
 (3D-DDA), and the ray / flattened-sphere interval.
 
 The grid (Amanatides and Woo 1987) stores, per cell, the spheres whose ball meets the cell.
-``grid_walk`` in shading.py visits the cells in ray order and *claims* each sphere in the one cell
-whose t-range holds ``max(t0, tmin)``, the first point of its interval on the ray: every sphere is
-claimed exactly once, with no per-ray mailbox, and once a cell is done every intersection before
-its exit is known (the point lies inside the sphere, so the sphere is registered in that cell).
+The walk (``walk_ray`` in shading.py) visits the cells in ray order and tests each sphere the first
+time it meets it, once a walk (a mailbox: the walk's number kept per sphere, so a sphere registered
+in several cells the ray crosses is not tested again; 60 tests a ray through slide-3000's foam
+instead of 113); a sphere the ray enters goes into the walk's sorted pending list then. Once a
+cell is done every intersection before its exit is known: the first point of a sphere's interval,
+``max(t0, tmin)``, lies inside the sphere, so the sphere is registered in the cell that holds it.
 """
 
 from __future__ import annotations

@@ -510,7 +510,7 @@ def render_rows_path(row0, nrows, x0, width, height, sa, sb, s0, s1, seed, cam, 
     for kk in prange(nrows):
         k = scattered(kk, nrows)  # out's row; rows of unequal cost spread over the threads
         y = row0 + k
-        work = make_work_nb()
+        work = make_work_nb(len(geo[1]))
         rec = make_record_nb(1)
         key = np.zeros(3, np.uint64)
         res = np.zeros(3)

@@ -132,7 +132,7 @@ def render_rows(row0, nrows, x0, width, height, sa, sb, s0, s1, seed, cam, geo, 
     for kk in prange(nrows):
         k = scattered(kk, nrows)  # out's row; rows of unequal cost spread over the threads
         y = row0 + k
-        work = make_work_nb()
+        work = make_work_nb(len(geo[1]))
         rec = make_record_nb(1)
         acc = work[11]
         for i in range(out.shape[1]):
@@ -292,7 +292,7 @@ def shading_points(scene, state, origin, direction, *, params: dict | None = Non
            "up": [0.0, 0.0, 1.0] if abs(d[2]) < 0.99 else [1.0, 0.0, 0.0]}
     p = resolve(scene, state, width=1, height=1, camera=cam, overrides=over)
     frame = prepare(scene, state, p)
-    work = make_work()
+    work = make_work(frame.geometry.count)
     rec = make_record(int(max_points))
     n = walk_ray(o[0], o[1], o[2], d[0], d[1], d[2], 0.0, np.inf, *frame.kernel_args(), work, rec, True,
                  None)
@@ -319,7 +319,7 @@ def plateau_border_counts(scene, state, params: RenderParams, origins, direction
     object ends it (``inf`` where none does). ``foamlab.reference`` gives its tubes the diameter
     at which rays meet them as often."""
     frame = prepare(scene, state, replace(params, min_transmittance=0.0))
-    work = make_work()
+    work = make_work(frame.geometry.count)
     rec = make_record(int(max_points))
     o = np.asarray(origins, dtype=np.float64).reshape(-1, 3)
     d = np.asarray(directions, dtype=np.float64).reshape(-1, 3)

@@ -671,7 +671,9 @@ def walk_ray(ox, oy, oz, dx, dy, dz, tmin, tend, geo, grid, objs, lights, env, p
     centers, radii, clip_start, clip_planes, film_nm, film_rgb = geo
     films = (film_nm, film_rgb)
     g_lo, g_cell, g_dims, c_start, c_items = grid
-    ev_t, ev_s, ev_e, ev_n, in_s, in_t, in_n, g_t, g_n, g_obj, tmp, acc, _m = work
+    ev_t, ev_s, ev_e, ev_n, in_s, in_t, in_n, g_t, g_n, g_obj, tmp, acc, _m, mbox = work
+    stamp = mbox[0] + 1  # this walk's number: each sphere is tested once a walk
+    mbox[0] = stamp
     if pm is None:
         acc[0] = 0.0
         acc[1] = 0.0
@@ -723,7 +725,6 @@ def walk_ray(ox, oy, oz, dx, dy, dz, tmin, tend, geo, grid, objs, lights, env, p
                 sz, tmz, tdz = 1, (g_lo[2] + (iz + 1) * h - oz) / dz, h / dz
             elif dz < 0.0:
                 sz, tmz, tdz = -1, (g_lo[2] + iz * h - oz) / dz, -h / dz
-    tc_enter = -np.inf
     processed = False
     head = 0
     tail = 0
@@ -740,7 +741,7 @@ def walk_ray(ox, oy, oz, dx, dy, dz, tmin, tend, geo, grid, objs, lights, env, p
     qnx = qny = qnz = 0.0
 
     while True:
-        # ---- make the front event final: claim spheres cell by cell until it lies in a done cell
+        # ---- make the front event final: walk cells, testing their spheres, until it lies in a done cell
         while cells_left:
             tc_exit = min(tmx, min(tmy, tmz))
             if processed:
@@ -749,7 +750,6 @@ def walk_ray(ox, oy, oz, dx, dy, dz, tmin, tend, geo, grid, objs, lights, env, p
                 if tc_exit >= tmax:
                     cells_left = False
                     break
-                tc_enter = tc_exit
                 if tmx <= tmy and tmx <= tmz:
                     ix += sx
                     tmx += tdx
@@ -779,6 +779,9 @@ def walk_ray(ox, oy, oz, dx, dy, dz, tmin, tend, geo, grid, objs, lights, env, p
             cid = ix + g_dims[0] * (iy + g_dims[1] * iz)
             for j in range(c_start[cid], c_start[cid + 1]):
                 s = c_items[j]
+                if mbox[s + 1] == stamp:
+                    continue
+                mbox[s + 1] = stamp
                 if not clipped_interval(ox, oy, oz, dx, dy, dz, s, centers, radii, clip_start,
                                         clip_planes, iv):
                     continue
@@ -786,10 +789,9 @@ def walk_ray(ox, oy, oz, dx, dy, dz, tmin, tend, geo, grid, objs, lights, env, p
                 t1 = iv[1]
                 if t1 <= tmin:
                     continue
-                tf = max(t0, tmin)
-                if tf > tmax or tf < tc_enter or (tf >= tc_exit and not last):
+                if max(t0, tmin) > tmax:
                     continue
-                # claim: insert the entry and (if before tmax) the exit, keeping ev sorted
+                # insert the entry and (if before tmax) the exit, keeping ev sorted
                 for e in range(2):
                     te_ = t0 if e == 0 else t1
                     if e == 1 and te_ > tmax:
@@ -953,9 +955,10 @@ def walk_ray(ox, oy, oz, dx, dy, dz, tmin, tend, geo, grid, objs, lights, env, p
     return nrec
 
 
-def make_work():
-    """Per-ray scratch arrays for :func:`walk_ray` (allocate once per row / thread)."""
-    return make_work_nb()
+def make_work(n_spheres: int):
+    """Per-ray scratch arrays for :func:`walk_ray` over ``n_spheres`` flattened spheres (allocate
+    once per row / thread)."""
+    return make_work_nb(int(n_spheres))
 
 
 def make_record(cap: int):
@@ -964,12 +967,15 @@ def make_record(cap: int):
 
 
 @njit(cache=True)
-def make_work_nb():
-    """Per-ray scratch arrays for :func:`walk_ray`, made inside numba or from Python."""
+def make_work_nb(n_spheres):
+    """Per-ray scratch arrays for :func:`walk_ray`, made inside numba or from Python; the last is
+    the walk's mailbox (``[0]`` the last walk's number, ``[1 + s]`` the last walk that tested
+    sphere ``s``)."""
     return (np.empty(EVENT_CAP), np.empty(EVENT_CAP, np.int64), np.empty(EVENT_CAP, np.int64),
             np.empty((EVENT_CAP, 3)), np.empty(INSIDE_CAP, np.int64), np.empty(INSIDE_CAP),
             np.empty((INSIDE_CAP, 3)), np.empty(GLASS_CAP), np.empty((GLASS_CAP, 3)),
-            np.empty(GLASS_CAP, np.int64), np.zeros(TMP_SIZE), np.zeros(4), np.zeros((3, 3)))
+            np.empty(GLASS_CAP, np.int64), np.zeros(TMP_SIZE), np.zeros(4), np.zeros((3, 3)),
+            np.zeros(n_spheres + 1, np.int64))
 
 
 @njit(cache=True)

@@ -191,7 +191,7 @@ def test_shadow_walk_transmittance_is_the_product_of_the_paper_alphas():
     want = np.prod([1 - q.alpha for q in pts if q.kind != "background"])
     assert {q.kind for q in pts} == {"film", "separating_film", "plateau_border", "background"}
     fr = prepare(sc, st, resolve(sc, st, width=1, height=1, overrides={"min_transmittance": 0.0}))
-    work = S.make_work()
+    work = S.make_work(fr.geometry.count)
     work[10][S.T_MODE] = S.MODE_SHADOW
     S.walk_ray(o[0], o[1], o[2], d[0], d[1], d[2], 0.0, np.inf, *fr.kernel_args(), work, S.make_record(1), False,
                work[10])
