@@ -8,9 +8,9 @@ Path mode is that step. It walks the same shading points with the same rules (:f
 - **Films** (rules 3-5) and **glass panes**: the path reflects in the mirror direction with the
   film's probability ``R`` (§5.1's incoherent two-interface Fresnel reflectance, or, with
   ``film_thickness``, the largest channel ``p`` of the interference colour ``R_rgb`` and then the
-  weight ``R_rgb / p``, or ``(1 - R_rgb) / (1 - p)`` when it goes through; either probability is
-  then guided by the environment, shading.py, where the films' next event below is off) and otherwise goes straight
-  through (a film is thin: no refraction). The choice is made by one uniform number per walk: the
+  weight ``R_rgb / p``, or ``(1 - R_rgb) / (1 - p)`` when it goes through; where the films' next
+  event below is off, either probability is then guided by the environment, shading.py) and
+  otherwise goes straight through (a film is thin: no refraction). The choice is made by one uniform number per walk: the
   path stops at the first point where the probability of having passed every point before,
   ``prod (1 - p_i)``, falls below it, which picks each point with its right probability.
 - **Plateau borders** (rules 1-2) take the path with probability ``plateau_opacity`` (the share of
@@ -65,8 +65,8 @@ leaves the foam (the environment it meets after a film's reflection adds nothing
 roulette below the estimate is at most ``W`` (per channel, times ``v_c / luma(v)``), whatever the
 foam's shadow. Segments whose bound ``max(b) W`` (``b`` the path's throughput) is below ``theta``
 take the shadow walk only with probability ``max(b) W / theta`` (and divide by it); ``theta`` is a
-quarter of the environment's
-mean luminance (``env_mean_luminance``), so faint segments deep in a path rarely pay for a walk.
+quarter of the environment's mean luminance (``env_mean_luminance``), so faint segments deep in a
+path rarely pay for a walk.
 The film's choice of reflecting is then its plain probability ``R`` (the guide by the environment
 in the mirror and straight directions, shading.py, steered paths towards light that the next
 event now finds itself). Inside a glass ball or a liquid (shadow walks are blocked there) the

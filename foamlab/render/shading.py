@@ -523,12 +523,13 @@ def _path_point(kind, rule, t, dx, dy, dz, nx, ny, nz, qx, qy, qz, s0, s1, k_obj
         em = _luma(tmp[8], tmp[9], tmp[10])
         if tmp[T_NEE_ON] != 0.0:
             _nee_candidate(t, mx, my, mz, acc[0] * rr * tmp[8], acc[1] * rg * tmp[9], acc[2] * rb * tmp[10], tmp)
-        environment_lookup(env_kind, env_cols, env_up, env_tex, dx, dy, dz, tmp[8:11])
-        ed = _luma(tmp[8], tmp[9], tmp[10])
-        a = p * em
-        b = (1.0 - p) * ed
-        if a + b > 0.0 and tmp[T_NEE_ON] == 0.0:
-            p = 0.5 * p + 0.5 * a / (a + b)
+        else:
+            environment_lookup(env_kind, env_cols, env_up, env_tex, dx, dy, dz, tmp[8:11])
+            ed = _luma(tmp[8], tmp[9], tmp[10])
+            a = p * em
+            b = (1.0 - p) * ed
+            if a + b > 0.0:
+                p = 0.5 * p + 0.5 * a / (a + b)
     if p >= 1.0 or acc[3] * (1.0 - p) < 1.0:
         tmp[T_EV_W] = 1.0
         tmp[T_EV_W + 1] = 1.0

@@ -60,6 +60,19 @@ def test_white_furnace_with_the_films_next_event_is_one_within_noise():
     assert per_pixel.std() > 1e-3  # the estimate did vary: the films' next event ran
 
 
+def test_white_furnace_with_roulette_and_interference_is_one_within_noise():
+    """With Russian roulette and interference colours the weights vary path by path; the mean must
+    still be 1 (an unbiased estimator of a conserving foam)."""
+    sc = scene(samples=16, width=24, height=20, roulette_depth=1,
+               film_thickness={"top_nm": 150, "bottom_nm": 900, "jitter": 0.3})
+    img = render(sc, cluster(n=60, spread=1.0))
+    per_pixel = img.reshape(-1, 3)
+    m = per_pixel.mean(axis=0)
+    se = per_pixel.std(axis=0, ddof=1) / math.sqrt(len(per_pixel))
+    assert np.all(np.abs(m - 1.0) < 4 * se + 1e-3), (m, se)
+    assert per_pixel.std() > 1e-3  # the weights did vary: the test is not the one above
+
+
 def test_films_next_event_has_the_plain_estimators_mean_and_less_noise():
     """Under the studio, where much of a foam's light comes from films mirroring its boxes, the
     films' next event and the path's own reflections alone are two estimators of the same image:
