@@ -96,7 +96,7 @@ from .shading import (BACKGROUND, FILM, MODE_EVENT, MODE_SHADOW, OBJECT, P_COS_P
                       P_NEE_THETA, SEPARATING_FILM, _luma, fresnel,
                       T_EV_KIND, T_EV_N, T_EV_OBJ, T_EV_Q, T_EV_RULE, T_EV_T, T_EV_W, T_MODE, T_NEE_ON, T_NEE_R, T_NEE_T,
                       T_NEE_U, T_NEE_V, T_NEE_W, T_NEE_WK, T_U, make_record_nb,
-                      make_work_nb, walk_ray)
+                      thread_work_nb, walk_ray)
 
 _PATH_STREAM = 1 << 40  # counters of path mode's numbers start here (the camera jitter uses 2s, 2s+1)
 
@@ -503,14 +503,14 @@ def _first_numbers(seed, pix, s, sa, sb, first):
 
 @njit(cache=True, parallel=True)
 def render_rows_path(row0, nrows, x0, width, height, sa, sb, s0, s1, seed, cam, geo, grid, objs, lights, env,
-                     envd, prm, out):
+                     envd, prm, out, mbox):
     """Rows ``row0 .. row0 + nrows``, columns ``x0 .. x0 + out.shape[1]`` of a path-mode image:
-    samples ``s0 .. s1`` added in order to the sums in ``out`` (as renderer.render_rows)."""
+    samples ``s0 .. s1`` added in order to the sums in ``out`` (as renderer.render_rows, ``mbox`` too)."""
     ox, oy, oz = cam[0], cam[1], cam[2]
     for kk in prange(nrows):
         k = scattered(kk, nrows)  # out's row; rows of unequal cost spread over the threads
         y = row0 + k
-        work = make_work_nb(len(geo[1]))
+        work = thread_work_nb(mbox, len(geo[1]))
         rec = make_record_nb(1)
         key = np.zeros(3, np.uint64)
         res = np.zeros(3)

@@ -28,7 +28,7 @@ from .objects import pack_objects
 from .params import RenderParams, kernel_params, resolve
 from .sampling import hash_uniform, pixel_ray, scattered  # noqa: F401  (hash_uniform re-exported)
 from .shading import (KIND_NAMES, OBJECT, P_FILM_TMAX, P_NEE_THETA, PLATEAU_BORDER, RULE_OPAQUE, make_record,
-                      make_record_nb, make_work, make_work_nb, walk_ray)
+                      make_record_nb, make_work, mailboxes, thread_work_nb, walk_ray)
 
 
 class RenderCancelled(Exception):
@@ -122,17 +122,18 @@ def strata(samples: int) -> tuple[int, int]:
 
 @njit(cache=True, parallel=True)
 def render_rows(row0, nrows, x0, width, height, sa, sb, s0, s1, seed, cam, geo, grid, objs, lights, env, prm,
-                out):
+                out, mbox):
     """Rows ``row0 .. row0 + nrows``, columns ``x0 .. x0 + out.shape[1]`` of the image (``width`` x
     ``height``): samples ``s0 .. s1`` of the pixel's ``sa x sb`` added, in order, to the sums in
     ``out`` (the caller divides by ``sa sb`` at the end: in batches or at once, the same sums in the
-    same order, so a progressive render ends on the one-shot image bit for bit); rows in parallel."""
+    same order, so a progressive render ends on the one-shot image bit for bit); rows in parallel,
+    each thread walking with its own row of ``mbox`` (shading.mailboxes)."""
     ox, oy, oz = cam[0], cam[1], cam[2]
     no_rec = np.bool_(False)  # a plain bool, as from Python: walk_ray compiles once (see _emit)
     for kk in prange(nrows):
         k = scattered(kk, nrows)  # out's row; rows of unequal cost spread over the threads
         y = row0 + k
-        work = make_work_nb(len(geo[1]))
+        work = thread_work_nb(mbox, len(geo[1]))
         rec = make_record_nb(1)
         acc = work[11]
         for i in range(out.shape[1]):
@@ -209,6 +210,7 @@ def render_frame(frame: Frame, progress=None, cancel=None, band: int | None = No
     spp = sa * sb
     img = np.zeros((h, w, 3))
     args = frame.kernel_args()
+    mbox = mailboxes(frame.geometry.count)  # each thread's, for the whole render
     if band is None:
         band = max(8, min(64, (200_000 // max(1, W * (p.samples if preview is None else 1))) or 8))
     if preview is not None and p.mode == "path" and window is None and spp > 1 and W >= 2 and H >= 2:
@@ -219,7 +221,7 @@ def render_frame(frame: Frame, progress=None, cancel=None, band: int | None = No
         hw, hh = W // 2, H // 2
         small = np.zeros((hh, hw, 3))
         render_rows_path(0, hh, 0, hw, hh, 1, 1, 0, 1, p.seed, frame.cam, *args[:5], frame.envd, args[5],
-                         small)
+                         small, mbox)
         if _cancelled(cancel):
             raise RenderCancelled("render cancelled")
         big = np.repeat(np.repeat(small, 2, axis=0), 2, axis=1)  # an odd last row or column: repeated
@@ -238,9 +240,9 @@ def render_frame(frame: Frame, progress=None, cancel=None, band: int | None = No
                 from .path import render_rows_path
 
                 render_rows_path(row0, n, x0, W, H, sa, sb, done, s1, p.seed, frame.cam, *args[:5], frame.envd,
-                                 args[5], img[r0:r0 + n])
+                                 args[5], img[r0:r0 + n], mbox)
             else:
-                render_rows(row0, n, x0, W, H, sa, sb, done, s1, p.seed, frame.cam, *args, img[r0:r0 + n])
+                render_rows(row0, n, x0, W, H, sa, sb, done, s1, p.seed, frame.cam, *args, img[r0:r0 + n], mbox)
             if progress is not None:
                 progress((done + (s1 - done) * (r0 + n) / h) / spp)
         per_sample = (time.perf_counter() - t0) / (s1 - done)

@@ -48,6 +48,7 @@ from __future__ import annotations
 
 import math
 
+import numba
 import numpy as np
 from numba import njit
 
@@ -977,6 +978,28 @@ def make_work_nb(n_spheres):
             np.empty((INSIDE_CAP, 3)), np.empty(GLASS_CAP), np.empty((GLASS_CAP, 3)),
             np.empty(GLASS_CAP, np.int64), np.zeros(TMP_SIZE), np.zeros(4), np.zeros((3, 3)),
             np.zeros(n_spheres + 1, np.int64))
+
+
+@njit(cache=True)
+def thread_work_nb(mailboxes, n_spheres):
+    """:func:`make_work_nb`'s arrays for the calling thread of a parallel image loop, with row
+    ``numba.get_thread_id()`` of ``mailboxes`` (one row of ``n_spheres + 1`` a thread, zeroed once
+    a render by :func:`mailboxes`) as the mailbox instead of a new zeroed one: a 100,000-bubble
+    frame would otherwise clear 0.8 MB a row of pixels. Walk numbers keep counting up from row to
+    row of one thread, so a stamp left by an earlier row is never taken for the current walk's. A
+    thread without a row (more threads than rows) gets a fresh mailbox."""
+    w = make_work_nb(0)
+    tid = numba.get_thread_id()
+    if tid < mailboxes.shape[0] and mailboxes.shape[1] == n_spheres + 1:
+        mbox = mailboxes[tid]
+    else:
+        mbox = np.zeros(n_spheres + 1, np.int64)
+    return (w[0], w[1], w[2], w[3], w[4], w[5], w[6], w[7], w[8], w[9], w[10], w[11], w[12], mbox)
+
+
+def mailboxes(n_spheres: int) -> np.ndarray:
+    """One zeroed mailbox row per thread of numba's pool as it is set now (:func:`thread_work_nb`)."""
+    return np.zeros((numba.get_num_threads(), int(n_spheres) + 1), np.int64)
 
 
 @njit(cache=True)

@@ -202,3 +202,52 @@ def test_any_band_size_gives_the_same_image(slide):
         images = [renderer.render_frame(frame, band=b) for b in (1, 5, 8, 29)]
         for img in images[1:]:
             assert np.array_equal(img, images[0]), mode
+
+
+def test_each_thread_walks_with_its_own_mailbox(slide):
+    """The per-thread mailboxes (shading.thread_work_nb): a thread's row of the render's array is
+    its walks' mailbox, written through; a render's image does not depend on how many threads
+    share the rows (a thread taking another's row, or stamps read across rows, would drop spheres
+    from walks); a row that does not fit the spheres gives a fresh zeroed mailbox."""
+    import numba
+
+    from foamlab.render import renderer
+    from foamlab.render.params import resolve
+    from foamlab.render.shading import mailboxes, thread_work_nb
+
+    boxes = mailboxes(10)
+    assert boxes.shape == (numba.get_num_threads(), 11) and not boxes.any()
+    w = thread_work_nb(boxes, 10)
+    w[13][0] = 5
+    assert boxes[0, 0] == 5  # outside a parallel region: thread 0's row
+    fresh = thread_work_nb(boxes, 12)[13]
+    assert fresh.shape == (13,) and not fresh.any() and boxes[0, 0] == 5
+    scene, state = slide
+    n0 = numba.get_num_threads()
+    try:
+        for mode in ("paper", "path"):
+            p = resolve(scene, state, width=40, height=29, samples=2, overrides={"mode": mode, "denoise": False})
+            frame = renderer.prepare(scene, state, p)
+            images = []
+            for n in sorted({1, n0}):
+                numba.set_num_threads(n)
+                images.append(renderer.render_frame(frame, band=29))
+            assert all(np.array_equal(img, images[0]) for img in images), mode
+            # a fresh mailbox for every row (a mailbox array that fits no geometry) renders the same
+            fresh_rows = np.zeros((29, 40, 3))
+            sa, sb = renderer.strata(2)
+            args = frame.kernel_args()
+            if mode == "paper":
+                renderer.render_rows(0, 29, 0, 40, 29, sa, sb, 0, 2, p.seed, frame.cam, *args,
+                                     fresh_rows, np.zeros((1, 1), np.int64))
+            else:
+                from foamlab.render.path import render_rows_path
+
+                render_rows_path(0, 29, 0, 40, 29, sa, sb, 0, 2, p.seed, frame.cam, *args[:5], frame.envd,
+                                 args[5], fresh_rows, np.zeros((1, 1), np.int64))
+            expect = renderer.render_frame(frame, band=29)
+            assert np.array_equal(images[0], expect), mode
+            assert np.array_equal(renderer.apply_exposure(fresh_rows * (1.0 / 2), p.exposure),
+                                  expect), mode
+    finally:
+        numba.set_num_threads(n0)
