@@ -60,7 +60,7 @@ from . import REPO
 # Sweeps leave the integrator alone: largest move cap, no CFL shortening, exact-ish velocities.
 BASE = {"level": "accurate", "solver": "cg", "solver_tol": 1e-12, "cg_max_iter": 100_000,
         "skin": 0.6, "max_move": 1.0, "cfl": 0.0, "jacobi_sweeps": 20}
-TEXTBOOK = {"euler": 1, "heun": 2, "rk23": 3, "rk45": 5}
+TEXTBOOK = {"euler": 1, "heun": 2, "ralston": 2, "rk23": 3, "rk45": 5}
 
 FULL = dict(
     seconds=0.3, repeats=3,
@@ -620,7 +620,7 @@ def write_charts(out, results, refs, render_rows) -> bool:
     os.makedirs(os.path.join(out, "img"), exist_ok=True)
     names = list(refs)
     fig, axes = plt.subplots(1, len(names), figsize=(5.2 * len(names), 4.6), squeeze=False)
-    markers = {"euler": "o", "heun": "s", "rk23": "^", "rk45": "v", "jacobi": "D", "cg": "P",
+    markers = {"euler": "o", "heun": "s", "ralston": "X", "rk23": "^", "rk45": "v", "jacobi": "D", "cg": "P",
                "chebyshev": "h", "skin": "x", "level": "*"}
     for ax, name in zip(axes[0], names):
         rows = [r for r in results if r["scene"] == name and math.isfinite(r["rms_err"])

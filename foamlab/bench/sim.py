@@ -395,6 +395,9 @@ EQUAL_RUNS = (  # (label, accuracy): the levels, the reference's own step, and s
     ("heun 0.03, CG 3e-3", {"level": "balanced", "dt": 0.03, "solver_tol": 3e-3}),
     ("heun 0.04, CG 3e-3", {"level": "balanced", "dt": 0.04, "solver_tol": 3e-3}),
     ("euler 0.02, CG 1e-3", dict(MATCHED, dt=0.02, solver_tol=1e-3)),
+    ("ralston 0.02, CG 3e-3", {"level": "balanced", "integrator": "ralston"}),
+    ("ralston 0.025, CG 1e-3", {"level": "balanced", "integrator": "ralston", "dt": 0.025, "solver_tol": 1e-3}),
+    ("ralston 0.025, CG 3e-3", {"level": "balanced", "integrator": "ralston", "dt": 0.025}),
 )
 
 

@@ -2,8 +2,13 @@
 
 Every method is an explicit Runge–Kutta tableau; :func:`advance` runs any of them:
 
-- ``euler`` (order 1) and ``heun`` (order 2) take fixed steps: ``dt``, shortened to ``cfl`` times the
-  stability limit the force kernels estimate (``2 / max lam_i``), then split evenly over the interval;
+- ``euler`` (order 1), ``heun`` and ``ralston`` (order 2) take fixed steps: ``dt``, shortened to
+  ``cfl`` times the stability limit the force kernels estimate (``2 / max lam_i``), then split
+  evenly over the interval. Ralston's method (Ralston 1962, "Runge-Kutta methods with minimum error
+  bounds") is the two-stage second-order method with the smallest bound on its local error: its
+  second stage at ``2/3 h``, weights ``1/4, 3/4``; it has Heun's stability polynomial ``1 + z +
+  z^2 / 2`` (every two-stage second-order method has), so the same stable step, and the same two
+  evaluations a step;
 - ``rk23`` (Bogacki–Shampine 3(2)) and ``rk45`` (Dormand–Prince 5(4)) are embedded pairs with error
   control: a step is accepted when ``max_i |err_i| / (tol r_i) <= 1``.
 
@@ -44,6 +49,7 @@ class Tableau:
 
 EULER = Tableau("euler", 1, (0.0,), ((),), (1.0,))
 HEUN = Tableau("heun", 2, (0.0, 1.0), ((), (1.0,)), (0.5, 0.5))
+RALSTON = Tableau("ralston", 2, (0.0, 2 / 3), ((), (2 / 3,)), (0.25, 0.75))
 RK23 = Tableau(
     "rk23", 3, (0.0, 0.5, 0.75, 1.0),
     ((), (0.5,), (0.0, 0.75), (2 / 9, 1 / 3, 4 / 9)),
@@ -59,14 +65,14 @@ RK45 = Tableau(
     (35 / 384 - 5179 / 57600, 0.0, 500 / 1113 - 7571 / 16695, 125 / 192 - 393 / 640,
      -2187 / 6784 + 92097 / 339200, 11 / 84 - 187 / 2100, -1 / 40), fsal=True)
 
-TABLEAUS = {t.name: t for t in (EULER, HEUN, RK23, RK45)}
+TABLEAUS = {t.name: t for t in (EULER, HEUN, RALSTON, RK23, RK45)}
 ADAPTIVE = ("rk23", "rk45")
 
 
 @dataclass
 class StepControl:
     integrator: str
-    dt: float          # fixed step (euler, heun) or first trial step (rk23, rk45)
+    dt: float          # fixed step (euler, heun, ralston) or first trial step (rk23, rk45)
     tol: float         # error tolerance as a fraction of each radius (rk23, rk45)
     max_move: float    # largest move in one step, as a fraction of the bubble's radius
     cfl: float         # fixed steps: at most cfl * the estimated stability limit (0: off)

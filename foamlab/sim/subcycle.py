@@ -13,7 +13,7 @@ against a surface over its drag, ``mu_i = lam_i / D_i``, can be twenty times the
 against at most 150 for the other 3,000, and set an explicit step of a fortieth of the one the
 foam needs (docs/model.md, "What cohesion costs in steps").
 
-With a fixed-step integrator (``euler``, ``heun``; the accuracy's ``subcycle``) the step is
+With a fixed-step integrator (``euler``, ``heun``, ``ralston``; the accuracy's ``subcycle``) the step is
 therefore chosen for the bubbles that have neighbours or touch nothing, and each lone bubble whose
 ``mu_i h`` exceeds the stable ``2 cfl`` (foamlab/sim/integrators.py), and each that is close to a
 surface but not yet touching it (it may land within the step), is advanced over the step by Heun

@@ -820,7 +820,7 @@ def cost_text(frame, scene) -> str:
     except Exception:  # noqa: BLE001
         acc = None
     head = (f"**{acc.level}**: {acc.integrator}, "
-            + (f"dt {acc.dt:g} s" if acc.integrator in ("euler", "heun") else f"tol {acc.tol:g} r")
+            + (f"dt {acc.dt:g} s" if acc.integrator in ("euler", "heun", "ralston") else f"tol {acc.tol:g} r")
             if acc else "")
     lines = [head,
              f"ms/frame **{frame.wall_ms:.1f}** · steps/frame **{frame.steps}** · "

@@ -19,7 +19,7 @@ def test_embedded_pairs_are_consistent(tab):
     assert sum(tab.b_err) == pytest.approx(0.0, abs=1e-15)
 
 
-@pytest.mark.parametrize("name", ["euler", "heun"])
+@pytest.mark.parametrize("name", ["euler", "heun", "ralston"])
 def test_fixed_step_order_on_a_smooth_problem(name):
     """A bubble held against a plane by attraction, never leaving contact, relaxes linearly:
     s' = (k_r (1 - s) - k_a (2 s - 1)) / k_air (r = 1). Fixed steps converge at the textbook order."""
@@ -33,7 +33,30 @@ def test_fixed_step_order_on_a_smooth_problem(name):
         sim.advance(0.4)
         lam, s_eq = 2.0, 0.75
         errs.append(abs(sim.state.positions[0, 2] - (s_eq + (0.9 - s_eq) * np.exp(-lam * 0.4))))
-    assert np.log2(errs[0] / errs[1]) == pytest.approx({"euler": 1, "heun": 2}[name], abs=0.2)
+    assert np.log2(errs[0] / errs[1]) == pytest.approx({"euler": 1, "heun": 2, "ralston": 2}[name], abs=0.2)
+
+
+def test_ralston_is_its_own_second_order_method():
+    """Ralston's tableau (Ralston 1962): consistent (sum b = 1, sum b c = 1/2, c_2 = a_21 = 2/3),
+    second order on a non-autonomous problem y' = t y (y = exp(t^2 / 2)), and not Heun there (on
+    an autonomous linear system every two-stage second-order method gives the same step). Its
+    smaller error bound is over all problems, not on each: here Heun's error is the smaller."""
+    from foamlab.sim.integrators import HEUN, RALSTON
+
+    assert RALSTON.c == (0.0, 2 / 3) and RALSTON.a[1] == (2 / 3,)
+    assert sum(RALSTON.b) == pytest.approx(1.0)
+    assert sum(b * c for b, c in zip(RALSTON.b, RALSTON.c)) == pytest.approx(0.5)
+    f = lambda t, y: t * y
+    errs = {}
+    for tab in (HEUN, RALSTON):
+        errs[tab.name] = []
+        for n in (20, 40):
+            y, h = np.array([[1.0]]), 1.0 / n
+            for k in range(n):
+                y, _, _, _ = rk_step(f, k * h, y, h, f(k * h, y), tab)
+            errs[tab.name].append(abs(y[0, 0] - np.exp(0.5)))
+        assert np.log2(errs[tab.name][0] / errs[tab.name][1]) == pytest.approx(2.0, abs=0.2)
+    assert abs(errs["ralston"][0] - errs["heun"][0]) > 0.5 * errs["heun"][0]
 
 
 @pytest.mark.parametrize("name", sorted(TABLEAUS))
