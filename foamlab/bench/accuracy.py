@@ -142,7 +142,7 @@ def stiffness_variants() -> list[tuple[str, str, Scene]]:
 def settings(cfg) -> list[tuple[str, str, dict]]:
     """``(method, setting label, accuracy dict)`` for every run of the simulation study."""
     out = []
-    for integ in ("euler", "heun"):
+    for integ in ("euler", "heun", "ralston"):
         for dt in cfg["dts"]:
             out.append((integ, f"dt={dt:g}", {**BASE, "integrator": integ, "dt": dt}))
     for integ in ("rk23", "rk45"):
