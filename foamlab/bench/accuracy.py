@@ -55,12 +55,13 @@ import numpy as np
 
 from ..cliutil import Parser, UsageError, check_writable_folder
 from ..scene import Scene
+from ..sim.integrators import ADAPTIVE, TABLEAUS
 from . import REPO
 
 # Sweeps leave the integrator alone: largest move cap, no CFL shortening, exact-ish velocities.
 BASE = {"level": "accurate", "solver": "cg", "solver_tol": 1e-12, "cg_max_iter": 100_000,
         "skin": 0.6, "max_move": 1.0, "cfl": 0.0, "jacobi_sweeps": 20}
-TEXTBOOK = {"euler": 1, "heun": 2, "ralston": 2, "rk23": 3, "rk45": 5}
+TEXTBOOK = {name: tab.order for name, tab in TABLEAUS.items()}  # each method's order
 
 FULL = dict(
     seconds=0.3, repeats=3,
@@ -142,10 +143,10 @@ def stiffness_variants() -> list[tuple[str, str, Scene]]:
 def settings(cfg) -> list[tuple[str, str, dict]]:
     """``(method, setting label, accuracy dict)`` for every run of the simulation study."""
     out = []
-    for integ in ("euler", "heun", "ralston"):
+    for integ in (name for name in TABLEAUS if name not in ADAPTIVE):  # the fixed steps
         for dt in cfg["dts"]:
             out.append((integ, f"dt={dt:g}", {**BASE, "integrator": integ, "dt": dt}))
-    for integ in ("rk23", "rk45"):
+    for integ in ADAPTIVE:
         for tol in cfg["tols"]:
             out.append((integ, f"tol={tol:g}", {**BASE, "integrator": integ, "tol": tol}))
     for sw in cfg["sweeps"]:

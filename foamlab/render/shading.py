@@ -987,7 +987,8 @@ def thread_work_nb(mailboxes, n_spheres):
     a render by :func:`mailboxes`) as the mailbox instead of a new zeroed one: a 100,000-bubble
     frame would otherwise clear 0.8 MB a row of pixels. Walk numbers keep counting up from row to
     row of one thread, so a stamp left by an earlier row is never taken for the current walk's. A
-    thread without a row (more threads than rows) gets a fresh mailbox."""
+    thread whose id has no row in ``mailboxes`` (the pool grown since it was made), or mailboxes of
+    another sphere count, get a fresh zeroed mailbox."""
     w = make_work_nb(0)
     tid = numba.get_thread_id()
     if tid < mailboxes.shape[0] and mailboxes.shape[1] == n_spheres + 1:

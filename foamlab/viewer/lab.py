@@ -813,6 +813,7 @@ def cost_text(frame, scene) -> str:
     """The live cost of the accuracy (markdown): the newest frame's ms, steps, rejected and capped
     steps, the velocity solve's iterations and residual, and the totals."""
     from ..sim.accuracy import resolve
+    from ..sim.integrators import ADAPTIVE
 
     s = frame.stats
     try:
@@ -820,7 +821,7 @@ def cost_text(frame, scene) -> str:
     except Exception:  # noqa: BLE001
         acc = None
     head = (f"**{acc.level}**: {acc.integrator}, "
-            + (f"dt {acc.dt:g} s" if acc.integrator in ("euler", "heun", "ralston") else f"tol {acc.tol:g} r")
+            + (f"dt {acc.dt:g} s" if acc.integrator not in ADAPTIVE else f"tol {acc.tol:g} r")
             if acc else "")
     lines = [head,
              f"ms/frame **{frame.wall_ms:.1f}** · steps/frame **{frame.steps}** · "
