@@ -427,7 +427,8 @@ def atan2_fast(y, x):
     return r if y >= 0.0 else -r
 
 
-@njit(cache=True, _nrt=False)
+# inlined (two callers): a call passes both arrays' descriptors on the stack (docs/render.md)
+@njit(cache=True, _nrt=False, inline="always")
 def map_texel(frame, tex, dx, dy, dz, out):
     """Bilinear lookup of the lat-long texture ``tex`` (H, W, 3) in world direction d (unit):
     ``frame @ d`` in the map's frame, texel centres as in the module's docstring."""

@@ -343,7 +343,8 @@ def _mirrored(px, py, pz, nx, ny, nz, dx, dy, dz, lights, env, prm, tmp):
     return cr, cg, cb
 
 
-@njit(cache=True, _nrt=False)
+# inlined into _emit (three sites): the calls passed the lights' and environment's eight array descriptors
+@njit(cache=True, _nrt=False, inline="always")
 def _reflective(px, py, pz, nx, ny, nz, dx, dy, dz, ior, lights, env, prm, tmp):
     """Film or glass pane: ``R (E(r) + sum_l I_l max(0, r . -l)^h)``, ``r`` the mirror direction."""
     R = film_R(dx * nx + dy * ny + dz * nz, ior)
