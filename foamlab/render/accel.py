@@ -121,8 +121,8 @@ def build_grid(geo: FoamGeometry, cells_per_sphere: float = 1.0) -> Grid:
 
 # ------------------------------------------------------------------------ ray / flattened sphere
 
-# inlined into its one caller, walk_ray's sphere test (60 a ray): numba passes every array argument as
-# its descriptor's 7-11 words, most of them on the stack, which cost more than the test (docs/render.md)
+# compiled into its one caller, walk_ray's sphere test (60 a ray), rather than called with five array
+# descriptors as arguments: 0.905 x paper mode's frame, 0.874 x path mode's (docs/render.md)
 @njit(cache=True, _nrt=False, inline="always")
 def clipped_interval(ox, oy, oz, dx, dy, dz, i, centers, radii, clip_start, clip_planes, out):
     """The interval ``[t0, t1]`` where the unit ray ``o + t d`` is inside flattened sphere ``i``.

@@ -213,7 +213,7 @@ def object_hits(ox, oy, oz, dx, dy, dz, tmin, tmax, objs, g_t, g_n, g_obj, op_n)
     return t_op, k_op, ng
 
 
-# inlined into _diffuse's light loop, its one caller: the call passed objs' seven array descriptors
+# compiled into _diffuse's light loop, its one caller (docs/render.md)
 @njit(cache=True, _nrt=False, inline="always")
 def occluded(px, py, pz, lx, ly, lz, dist, eps, objs):
     """True when an opaque object or a liquid blocks the segment from p towards the light (unit l,

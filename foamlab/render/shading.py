@@ -343,7 +343,7 @@ def _mirrored(px, py, pz, nx, ny, nz, dx, dy, dz, lights, env, prm, tmp):
     return cr, cg, cb
 
 
-# inlined into _emit (three sites): the calls passed the lights' and environment's eight array descriptors
+# compiled into _emit (three sites), every film's shading: 0.947 x paper mode's frame (docs/render.md)
 @njit(cache=True, _nrt=False, inline="always")
 def _reflective(px, py, pz, nx, ny, nz, dx, dy, dz, ior, lights, env, prm, tmp):
     """Film or glass pane: ``R (E(r) + sum_l I_l max(0, r . -l)^h)``, ``r`` the mirror direction."""
