@@ -69,3 +69,76 @@ def test_denoise_true_without_the_extra_is_a_clear_error(monkeypatch):
     assert "render.denoise" in str(e.value) and "denoise" in str(e.value) and "pip install" in str(e.value)
     # and "auto" quietly renders the raw image
     assert render(sc, st, params={"denoise": "auto"}).shape == (36, 48, 3)
+
+
+def _hdr_test_image(h=300, w=150, seed=5):
+    """A grainy HDR picture with structure: a gradient, a bright disc, stripes, multiplicative noise
+    and a few fireflies."""
+    rng = np.random.default_rng(seed)
+    y, x = np.mgrid[0:h, 0:w] / max(h, w)
+    base = 0.2 + 0.6 * x[..., None] * np.array([1.0, 0.8, 0.6])
+    base = base + 4.0 * (((x - 0.5) ** 2 + (y - 0.4) ** 2) < 0.02)[..., None]
+    base = base * (1.0 + 0.5 * (np.sin(40 * y) > 0))[..., None]
+    img = base * rng.gamma(2.0, 0.5, size=(h, w, 3))
+    img[rng.integers(0, h, 12), rng.integers(0, w, 12)] = 50.0
+    return img
+
+
+@needs_oidn
+@pytest.mark.parametrize("bands", [2, 3, 4])
+def test_bands_give_the_whole_images_result_bit_for_bit(bands):
+    """Denoised in bands of rows (each with OVERLAP rows of its neighbours, one exposure for the
+    whole image), the picture is the whole image's denoised, to the last bit."""
+    img = _hdr_test_image()
+    assert len(D.band_cuts(img.shape[0], bands)) == bands + 1  # really cut
+    whole = D.denoise(img, bands=1)
+    np.testing.assert_array_equal(D.denoise(img, bands=bands), whole)
+
+
+@needs_oidn
+def test_too_little_overlap_would_show_at_the_cuts(monkeypatch):
+    """The check above can fail: with a quarter of the overlap the bands differ from the whole."""
+    img = _hdr_test_image()
+    whole = D.denoise(img, bands=1)
+    monkeypatch.setattr(D, "OVERLAP", 24)
+    assert np.abs(D.denoise(img, bands=3) - whole).max() > 1e-4
+
+
+def test_autoexposure_is_oidns_rule():
+    """0.18 over the log-average of the 16 x 16-pixel bins' mean luminance (bins at or below 1e-8
+    left out), against a plain loop over the bins, and on images whose answer is known."""
+    rng = np.random.default_rng(2)
+    img = rng.gamma(1.5, 0.3, size=(37, 53, 3))
+    img[:16, :20] = 0.0  # dark bins do not count
+    h, w = img.shape[:2]
+    nh, nw = -(-h // 16), -(-w // 16)
+    logs = []
+    for i in range(nh):
+        for j in range(nw):
+            b = img[i * h // nh:(i + 1) * h // nh, j * w // nw:(j + 1) * w // nw]
+            lum = float(np.mean(0.212671 * b[..., 0] + 0.715160 * b[..., 1] + 0.072169 * b[..., 2]))
+            if lum > 1e-8:
+                logs.append(np.log2(lum))
+    assert D.autoexposure(img) == pytest.approx(0.18 / 2.0 ** np.mean(logs), rel=1e-12)
+    assert D.autoexposure(np.full((40, 40, 3), 0.5)) == pytest.approx(0.36, rel=1e-12)
+    half = np.zeros((32, 32, 3))
+    half[16:] = 2.0
+    assert D.autoexposure(half) == pytest.approx(0.09, rel=1e-12)  # the black half is left out
+    assert D.autoexposure(np.zeros((8, 8, 3))) == 1.0
+
+
+@pytest.mark.parametrize("h, bands", [(630, 2), (315, 2), (315, 3), (257, 4), (100, 2), (40, 3), (1000, 7)])
+def test_band_cuts_cover_the_rows_on_aligned_cuts(h, bands):
+    cuts = D.band_cuts(h, bands)
+    assert cuts[0] == 0 and cuts[-1] == h and all(a < b for a, b in zip(cuts, cuts[1:]))
+    assert all(c % D.ALIGN == 0 for c in cuts[1:-1])
+    assert len(cuts) - 1 <= bands
+    assert len(cuts) == 2 or min(b - a for a, b in zip(cuts, cuts[1:])) >= D.MIN_BAND - D.ALIGN
+
+
+@needs_oidn
+@pytest.mark.parametrize("bands", [0, -1, 1.5, True, "2"])
+def test_bad_bands_is_a_clear_error(bands):
+    with pytest.raises(ValueError) as e:
+        D.denoise(np.ones((20, 20, 3)), bands=bands)
+    assert "bands" in str(e.value) and ">= 1" in str(e.value)
