@@ -105,6 +105,22 @@ def test_render_in_path_mode_records_the_mode(small_preset, tmp_path):
     assert read_png_metadata(out)["render"]["mode"] == "path"
 
 
+def test_render_denoise_flag_overrides_the_preset(small_preset, tmp_path):
+    """--denoise false writes path mode's raw image (and records it); a value outside auto / true /
+    false is refused in one line."""
+    from foamlab.render.image import read_png_metadata
+
+    out = tmp_path / "raw.png"
+    r = run("render", str(small_preset), "--out", str(out), "--width", "24", "--height", "18",
+            "--mode", "path", "--denoise", "false", "--quiet")
+    assert r.returncode == 0, r.stderr
+    assert read_png_metadata(out)["render"]["denoise"] is False
+    r = run("render", str(small_preset), "--out", str(out), "--denoise", "maybe")
+    assert r.returncode == 2
+    lines = [l for l in r.stderr.splitlines() if l.strip()]
+    assert len(lines) == 1 and "--denoise" in lines[0] and "auto" in lines[0], r.stderr
+
+
 @pytest.mark.parametrize("where", ["missing-folder/x.npz", "readonly/x.npz"])
 def test_simulate_checks_its_out_folder_before_it_simulates(small_preset, tmp_path, where):
     """An --out in a folder that does not exist (or cannot be written) is refused in one line before

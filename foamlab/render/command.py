@@ -1,7 +1,11 @@
 """``python -m foamlab render PRESET [--state FILE.npz --frame K | --seconds S] --out IMAGE.png
-[--width W --height H --samples S --seed N] [--mode paper|path] [--exposure STOPS|auto] [--exr]
-[--reference [--max-depth N] [--variant V] [--border-width matched|D]]``: render one frame to a PNG
-with its metadata.
+[--width W --height H --samples S --seed N] [--mode paper|path] [--denoise auto|true|false]
+[--exposure STOPS|auto] [--exr] [--reference [--max-depth N] [--variant V] [--border-width
+matched|D]]``: render one frame to a PNG with its metadata.
+
+``--denoise`` overrides the preset's ``render.denoise`` (path mode's images through Open Image
+Denoise, foamlab/render/denoise.py): ``false`` keeps the raw Monte Carlo image, e.g. for a
+compositor's own denoiser together with ``--exr``.
 
 ``--exposure`` overrides the preset's ``render.exposure`` (a number of stops from -20 to 20, or
 ``auto``: chosen from the image, foamlab/render/image.py ``auto_exposure``); the stops used are in the
@@ -49,6 +53,9 @@ def _parser() -> Parser:
     p.add_argument("--mode", choices=("paper", "path"),
                    help="paper: the §5 shader; path: light transport along the same reconstruction "
                         "(default: the preset's render.mode, paper)")
+    p.add_argument("--denoise", choices=("auto", "true", "false"),
+                   help="path mode: denoise with Open Image Denoise (auto: when the 'denoise' extra is "
+                        "installed; default: the preset's render.denoise, auto)")
     p.add_argument("--exposure", metavar="STOPS|auto",
                    help="stops from -20 to 20, or auto (default: the preset's render.exposure, auto)")
     p.add_argument("--exr", action="store_true",
@@ -150,6 +157,8 @@ def run(argv: list[str]) -> int:
             over["exposure"] = exposure
         if args.mode is not None:
             over["mode"] = args.mode
+        if args.denoise is not None:
+            over["denoise"] = {"auto": "auto", "true": True, "false": False}[args.denoise]
         params = resolve(scene, state, width=args.width, height=args.height, samples=args.samples,
                          overrides=over or None)
         if args.reference:
