@@ -6,8 +6,25 @@ from foamlab.bench import sim as bench
 
 
 @pytest.fixture(scope="module")
-def equal_accuracy():
-    return bench.section_equal_accuracy(bench.Report(None), 400, 1)
+def equal_accuracy_report():
+    rep = bench.Report(None)
+    return bench.section_equal_accuracy(rep, 400, 1), "".join(rep.parts)
+
+
+@pytest.fixture(scope="module")
+def equal_accuracy(equal_accuracy_report):
+    return equal_accuracy_report[0]
+
+
+def test_the_fastest_settings_ratio_is_timed_again_and_the_verdict_takes_it(equal_accuracy_report):
+    """The fastest of several settings is picked partly for its luck on noisy repeats: its ratio is
+    timed again on fresh repeats, and that figure is the one the note's verdict names."""
+    r, text = equal_accuracy_report
+    assert r["best"] is not None  # at N = 400 some setting is as accurate as the reference
+    assert r["best"][0] in dict(bench.EQUAL_RUNS) and r["best_confirmed"] > 0
+    assert f"'{r['best'][0]}' {r['best'][1]:.1f}x the warm reference, {r['best_confirmed']:.1f}x timed again" in text
+    verdict = bench._verdict(r["best_confirmed"], 20, False)
+    assert f"(target >= 20x: {verdict})" in text
 
 
 def test_foamlab_taking_the_reference_step_follows_the_reference(equal_accuracy):

@@ -487,17 +487,31 @@ def section_equal_accuracy(rep: Report, n: int, repeats: int, start: str = "rela
              "time. 'as accurate' = error <= the warm reference's; 'reference wall / wall' = the "
              "median over the repeats of the warm reference's wall over the run's."]
     levels = [r for r in rows[2:5] if r[7] == "yes"]
+    confirmed = None
     if best is not None:
+        # the fastest of several settings, each timed on noisy repeats, is picked partly for its
+        # luck: its ratio is timed again on fresh repeats (in turn with the reference, as above),
+        # and the verdict takes that figure
+        acc = dict(EQUAL_RUNS)[best[0]]
+        again = []
+        for _ in range(reps):
+            _s, rw = reference_run(True, 1)
+            _o, fw, _st = foamlab_run(acc, 1)
+            again.append(rw / fw)
+        confirmed = statistics.median(again)
         notes.append(
             f"At the reference's accuracy or better over the same simulated time: fastest "
-            f"foamlab run '{best[0]}' {best[1]:.1f}x the warm reference; of the levels, "
+            f"foamlab run '{best[0]}' {best[1]:.1f}x the warm reference, {confirmed:.1f}x timed "
+            f"again on {reps} fresh repeats (the figure the verdict takes: the fastest of several "
+            "settings is picked partly for its luck); of the levels, "
             + (", ".join(f"{r[0].split()[-1]} {r[6]:.1f}x" for r in levels) or "none")
-            + f" (target >= 20x: {_verdict(best[1], 20, False)}).")
+            + f" (target >= 20x: {_verdict(confirmed, 20, False)}).")
     rep.table(f"2b. Equal accuracy at N = {n:,} from the {start} foam: the same simulated time, error "
               "against a fine solution", ["run", "settings", "wall ms", "ms per 0.01 s simulated",
                                           "rms err (r)", "err / reference's", "reference wall / wall",
                                           "as accurate", "steps"], rows, notes)
     return {"reference_error": ref_err, "cold_error": cold_err, "errors": errors, "best": best,
+            "best_confirmed": confirmed,
             "fine_bound": fine_bound, "same_step_difference": same_step,
             "kept_inside": fine_stats["kept_inside"], "reference_wall": ref_wall, "cold_wall": cold_wall}
 
