@@ -157,6 +157,18 @@ def test_from_a_saved_simulation_starts_at_its_last_frame(tiny, tmp_path):
     assert metas[0]["start"].startswith("from:")
 
 
+def test_denoise_flag_reaches_every_frame(tiny, tmp_path):
+    """--denoise false renders path mode's frames raw, and the frames record it (so a rerun with
+    another setting renders them again rather than keeping the old ones)."""
+    out = tmp_path / "raw.mp4"
+    assert animate(tiny, "--seconds", 0.08, "--out", out, "--serial", "--quiet", "--mode", "path",
+                   "--denoise", "false") == 0
+    folder = tmp_path / "raw_frames"
+    metas = [read_png_metadata(folder / n) for n in frames_of(folder)]
+    assert len(metas) == 2 and all(m["render"]["denoise"] is False for m in metas)
+    assert all(m["render"]["mode"] == "path" for m in metas)
+
+
 # --------------------------------------------------------------------------- bad arguments
 
 @pytest.mark.parametrize("args, word", [
@@ -171,6 +183,7 @@ def test_from_a_saved_simulation_starts_at_its_last_frame(tiny, tmp_path):
     (["--from", "missing.npz"], "--from"),
     (["--workers", "2", "--scheduler", "tcp://127.0.0.1:1"], "--scheduler"),
     (["--accuracy", "perfect"], "--accuracy"),
+    (["--denoise", "maybe"], "--denoise"),
 ])
 def test_bad_arguments_one_line_and_exit_2(tiny, tmp_path, monkeypatch, capsys, args, word):
     monkeypatch.chdir(tmp_path)

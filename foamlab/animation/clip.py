@@ -48,8 +48,9 @@ class Clip:
 
 
 def fixed_render(scene, state, width=None, height=None, samples=None, mode=None, exposure=None,
-                 camera=None) -> dict:
-    """The render overrides all frames share: size, samples, mode, the camera (given, or the
+                 camera=None, denoise=None) -> dict:
+    """The render overrides all frames share: size, samples, mode, denoising (given, else the
+    preset's), the camera (given, or the
     preset's, or auto-framed on ``state``) and the exposure (given, the preset's stops, or ``auto``
     metered once on a quarter-size render of ``state``) so that a clip neither jumps nor flickers."""
     from ..render import render
@@ -57,7 +58,8 @@ def fixed_render(scene, state, width=None, height=None, samples=None, mode=None,
     from ..render.params import resolve
 
     over = {k: v for k, v in (("width", width), ("height", height), ("samples", samples), ("mode", mode),
-                               ("camera", camera), ("exposure", exposure)) if v is not None}
+                               ("camera", camera), ("exposure", exposure), ("denoise", denoise))
+            if v is not None}
     p = resolve(scene, state, overrides=over)
     over["camera"] = {k: [float(x) for x in v] if isinstance(v, (list, tuple, np.ndarray)) else float(v)
                       for k, v in p.camera.items()}

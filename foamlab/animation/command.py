@@ -1,5 +1,6 @@
 """``python -m foamlab animate PRESET --seconds S --out FILE.mp4 [--fps F] [--width W --height H]
-[--samples N] [--accuracy LEVEL] [--mode paper|path] [--seed K] [--frames DIR] [--from STATE.npz]
+[--samples N] [--accuracy LEVEL] [--mode paper|path] [--denoise auto|true|false] [--seed K]
+[--frames DIR] [--from STATE.npz]
 [--gif] [--workers N | --scheduler tcp://HOST:PORT | --serial] [--quiet]``.
 
 Simulates the clip once, in this process (the simulation is sequential in time), and sends each
@@ -46,6 +47,9 @@ def _parser() -> Parser:
     p.add_argument("--samples", type=int, metavar="N", help="samples per pixel")
     p.add_argument("--accuracy", choices=["draft", "balanced", "accurate"])
     p.add_argument("--mode", choices=["paper", "path"], help="render mode (default: the preset's)")
+    p.add_argument("--denoise", choices=["auto", "true", "false"],
+                   help="path mode's frames through Open Image Denoise (default: the preset's "
+                        "render.denoise, auto)")
     p.add_argument("--seed", type=int, default=0, help="the simulation's seed (default 0)")
     p.add_argument("--frames", metavar="DIR", help="folder for the PNG frames (default: beside the "
                                                    "video, FILE_frames/)")
@@ -175,7 +179,9 @@ def _plan_and_run(a, folder, scene, start, start_name, farm) -> int:
     from .encode import EncoderUnavailable
 
     fps = check_fps(a.fps if a.fps is not None else scene.frame_rate)
-    render = fixed_render(scene, start, width=a.width, height=a.height, samples=a.samples, mode=a.mode)
+    render = fixed_render(scene, start, width=a.width, height=a.height, samples=a.samples, mode=a.mode,
+                          denoise=None if a.denoise is None else {"auto": "auto", "true": True,
+                                                                  "false": False}[a.denoise])
     plan, keys, todo = plan_clip(scene, start, start_name, a.seed, a.seconds, fps, render, folder)
     n = plan.count
     _say(a, f"{n} frames at {fps:g} fps ({render['width']}x{render['height']}, {render['samples']} spp, "
