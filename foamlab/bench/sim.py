@@ -496,6 +496,7 @@ def section_equal_accuracy(rep: Report, n: int, repeats: int, start: str = "rela
         again = []
         for _ in range(reps):
             _s, rw = reference_run(True, 1)
+            foamlab_run(acc, 1)  # untimed: as in the loop above, the timed run follows foamlab's own
             _o, fw, _st = foamlab_run(acc, 1)
             again.append(rw / fw)
         confirmed = statistics.median(again)
