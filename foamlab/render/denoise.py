@@ -9,12 +9,13 @@ package (ctypes bindings around Intel's own ``libOpenImageDenoise`` 1.4 binary, 
 image alone (no albedo or normal buffers), with ``hdr`` on. A device with more than one thread
 gives a result that varies in the last bit from run to run (OIDN 1.4, measured: up to 1.2e-6 at
 400x315), and path mode promises the same image for the same seed, so each device runs one thread
-and the cores share the image instead: it is cut into bands of whole rows, one a core (numba's
-thread count), each band denoised with ``OVERLAP`` rows of its neighbours around it and only its own
-rows kept. The network sees no further than that overlap, so with one exposure for the whole image
-(:func:`autoexposure`, OIDN's own rule, passed to every band as ``inputScale``) and cuts on multiples
-of ``ALIGN`` rows the stitched image is the whole image's denoised bit for bit, for any number of
-bands (tests/render/test_denoise.py). An 800x630 frame took 1.69 s whole and 1.02-1.10 s in two
+and the cores share the image instead: it is cut across its longer side into bands (of whole rows,
+or of whole columns for a wide image), one a core (numba's thread count), each band denoised with
+``OVERLAP`` rows (columns) of its neighbours around it and only its own kept. The network sees no
+further than that overlap, so with one exposure for the whole image (:func:`autoexposure`, OIDN's
+own rule, passed to every band as ``inputScale``) and cuts on multiples of ``ALIGN`` the stitched
+image is the whole image's denoised bit for bit, for any number of bands
+(tests/render/test_denoise.py). An 800x630 frame took 1.69 s whole and 1.02-1.10 s in two
 bands on this project's 2-core machine (docs/render.md).
 
 ``render.denoise``: ``"auto"`` (the default: path-mode images are denoised when the extra is
@@ -131,9 +132,9 @@ def autoexposure(image: np.ndarray) -> float:
 
 
 def band_cuts(height: int, bands: int) -> list[int]:
-    """Row cuts ``[0, c_1, .., height]`` of :func:`denoise`'s bands: ``bands`` of about equal height
-    (fewer where a band would hold under ``MIN_BAND`` rows), each inner cut on a multiple of
-    ``ALIGN``."""
+    """Cuts ``[0, c_1, .., height]`` of :func:`denoise`'s bands along a side of ``height`` pixels:
+    ``bands`` of about equal size (fewer where a band would hold under ``MIN_BAND``), each inner cut
+    on a multiple of ``ALIGN``."""
     k = max(1, min(int(bands), height // MIN_BAND))
     cuts = [0]
     for i in range(1, k):
@@ -180,8 +181,9 @@ def _threads() -> int:
 
 def denoise(image: np.ndarray, bands: int | None = None) -> np.ndarray:
     """The linear HDR image (H, W, 3) through OIDN's ``RT`` filter (``hdr`` on, the exposure of
-    :func:`autoexposure`): float64 (H, W, 3). ``bands``: how many bands of rows run at once, one
-    thread each (default: numba's thread count); the result does not depend on it. Raises
+    :func:`autoexposure`): float64 (H, W, 3). ``bands``: how many bands (across the longer side)
+    run at once, one thread each (default: numba's thread count); the result does not depend on
+    it. Raises
     RuntimeError with OIDN's message when it fails."""
     loaded = _load()
     if loaded is None:
@@ -192,21 +194,27 @@ def denoise(image: np.ndarray, bands: int | None = None) -> np.ndarray:
         raise ValueError(f"image: must have shape (H, W, 3), got {a.shape}")
     if bands is not None and (isinstance(bands, bool) or not isinstance(bands, int) or bands < 1):
         raise ValueError(f"bands: must be a whole number >= 1, got {bands!r}")
-    h = a.shape[0]
+    axis = 1 if a.shape[1] > a.shape[0] else 0  # cut across the longer side: less overlap to redo
+    size = a.shape[axis]
     scale = autoexposure(a)
     out = np.zeros_like(a)
-    cuts = band_cuts(h, _threads() if bands is None else bands)
+    cuts = band_cuts(size, _threads() if bands is None else bands)
     errors: list[BaseException] = []
 
     def band(k: int) -> None:
-        lo, hi = max(0, cuts[k] - OVERLAP), min(h, cuts[k + 1] + OVERLAP)
+        lo, hi = max(0, cuts[k] - OVERLAP), min(size, cuts[k + 1] + OVERLAP)
         try:
-            if lo == 0 and hi == h:
+            if lo == 0 and hi == size:
                 _filter(oidn, lib, a, out, scale)
                 return
-            part = np.zeros((hi - lo,) + a.shape[1:], np.float32)
-            _filter(oidn, lib, np.ascontiguousarray(a[lo:hi]), part, scale)
-            out[cuts[k]:cuts[k + 1]] = part[cuts[k] - lo:cuts[k + 1] - lo]
+            src = a[lo:hi] if axis == 0 else a[:, lo:hi]
+            part = np.zeros(src.shape, np.float32)
+            _filter(oidn, lib, np.ascontiguousarray(src), part, scale)
+            own = slice(cuts[k] - lo, cuts[k + 1] - lo)
+            if axis == 0:
+                out[cuts[k]:cuts[k + 1]] = part[own]
+            else:
+                out[:, cuts[k]:cuts[k + 1]] = part[:, own]
         except BaseException as e:  # noqa: BLE001 - handed to the caller below
             errors.append(e)
 

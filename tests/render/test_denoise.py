@@ -96,6 +96,14 @@ def test_bands_give_the_whole_images_result_bit_for_bit(bands):
 
 
 @needs_oidn
+@pytest.mark.parametrize("bands", [2, 3])
+def test_a_wide_image_is_cut_into_columns_with_the_same_result(bands):
+    img = np.ascontiguousarray(_hdr_test_image().transpose(1, 0, 2))  # 150 x 300: wider than high
+    whole = D.denoise(img, bands=1)
+    np.testing.assert_array_equal(D.denoise(img, bands=bands), whole)
+
+
+@needs_oidn
 def test_too_little_overlap_would_show_at_the_cuts(monkeypatch):
     """The check above can fail: with a quarter of the overlap the bands differ from the whole."""
     img = _hdr_test_image()
