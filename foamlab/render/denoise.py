@@ -15,8 +15,8 @@ or of whole columns for a wide image), one a core (numba's thread count), each b
 further than that overlap, so with one exposure for the whole image (:func:`autoexposure`, OIDN's
 own rule, passed to every band as ``inputScale``) and cuts on multiples of ``ALIGN`` the stitched
 image is the whole image's denoised bit for bit, for any number of bands
-(tests/render/test_denoise.py). An 800x630 frame took 1.69 s whole and 1.02-1.10 s in two
-bands on this project's 2-core machine (docs/render.md).
+(tests/render/test_denoise.py). On this project's 2-core machine two bands take 0.67 x the one
+thread's time at 800x630 and 0.77 x at 400x315 (docs/render.md).
 
 ``render.denoise``: ``"auto"`` (the default: path-mode images are denoised when the extra is
 installed), ``true`` (denoise; a PresetError naming ``render.denoise`` without the extra) or
