@@ -48,3 +48,20 @@ def check_writable_folder(folder: str, flag: str, prog: str = "") -> None:
 def check_writable_file(path: str, flag: str, prog: str = "") -> None:
     """:func:`check_writable_folder` for the folder a file ``path`` will be written into."""
     check_writable_folder(os.path.dirname(os.path.abspath(path)), flag, prog)
+
+
+#: the choices of ``--denoise`` (render and animate) and the ``render.denoise`` value each stands for
+DENOISE_CHOICES = {"auto": "auto", "true": True, "false": False}
+
+
+def add_denoise_flag(p: argparse.ArgumentParser, what: str) -> None:
+    """``--denoise auto|true|false``, overriding the preset's ``render.denoise`` for ``what``;
+    :func:`denoise_setting` turns the parsed text into the preset's value."""
+    p.add_argument("--denoise", choices=tuple(DENOISE_CHOICES),
+                   help=f"{what} through Open Image Denoise (auto: when the 'denoise' extra is installed; "
+                        "default: the preset's render.denoise, auto)")
+
+
+def denoise_setting(text: str | None):
+    """``--denoise``'s text as ``render.denoise``'s value (``"auto"``, True, False), or None."""
+    return None if text is None else DENOISE_CHOICES[text]

@@ -29,7 +29,7 @@ import time
 
 import numpy as np
 
-from ..cliutil import Parser, UsageError, check_writable_folder
+from ..cliutil import Parser, UsageError, add_denoise_flag, check_writable_folder, denoise_setting
 from .frames import check_fps
 
 PROG = "foamlab animate"
@@ -47,9 +47,7 @@ def _parser() -> Parser:
     p.add_argument("--samples", type=int, metavar="N", help="samples per pixel")
     p.add_argument("--accuracy", choices=["draft", "balanced", "accurate"])
     p.add_argument("--mode", choices=["paper", "path"], help="render mode (default: the preset's)")
-    p.add_argument("--denoise", choices=["auto", "true", "false"],
-                   help="path mode's frames through Open Image Denoise (default: the preset's "
-                        "render.denoise, auto)")
+    add_denoise_flag(p, "path mode's frames")
     p.add_argument("--seed", type=int, default=0, help="the simulation's seed (default 0)")
     p.add_argument("--frames", metavar="DIR", help="folder for the PNG frames (default: beside the "
                                                    "video, FILE_frames/)")
@@ -180,8 +178,7 @@ def _plan_and_run(a, folder, scene, start, start_name, farm) -> int:
 
     fps = check_fps(a.fps if a.fps is not None else scene.frame_rate)
     render = fixed_render(scene, start, width=a.width, height=a.height, samples=a.samples, mode=a.mode,
-                          denoise=None if a.denoise is None else {"auto": "auto", "true": True,
-                                                                  "false": False}[a.denoise])
+                          denoise=denoise_setting(a.denoise))
     plan, keys, todo = plan_clip(scene, start, start_name, a.seed, a.seconds, fps, render, folder)
     n = plan.count
     _say(a, f"{n} frames at {fps:g} fps ({render['width']}x{render['height']}, {render['samples']} spp, "

@@ -32,7 +32,7 @@ import os
 import sys
 import time
 
-from ..cliutil import Parser, UsageError, check_writable_file
+from ..cliutil import Parser, UsageError, add_denoise_flag, check_writable_file, denoise_setting
 from . import warm
 
 PROG = "foamlab render"
@@ -53,9 +53,7 @@ def _parser() -> Parser:
     p.add_argument("--mode", choices=("paper", "path"),
                    help="paper: the §5 shader; path: light transport along the same reconstruction "
                         "(default: the preset's render.mode, paper)")
-    p.add_argument("--denoise", choices=("auto", "true", "false"),
-                   help="path mode: denoise with Open Image Denoise (auto: when the 'denoise' extra is "
-                        "installed; default: the preset's render.denoise, auto)")
+    add_denoise_flag(p, "path mode's image")
     p.add_argument("--exposure", metavar="STOPS|auto",
                    help="stops from -20 to 20, or auto (default: the preset's render.exposure, auto)")
     p.add_argument("--exr", action="store_true",
@@ -158,7 +156,7 @@ def run(argv: list[str]) -> int:
         if args.mode is not None:
             over["mode"] = args.mode
         if args.denoise is not None:
-            over["denoise"] = {"auto": "auto", "true": True, "false": False}[args.denoise]
+            over["denoise"] = denoise_setting(args.denoise)
         params = resolve(scene, state, width=args.width, height=args.height, samples=args.samples,
                          overrides=over or None)
         if args.reference:
