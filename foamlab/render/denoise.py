@@ -32,6 +32,7 @@ import os
 import threading
 import warnings
 
+import numba
 import numpy as np
 
 from ..errors import PresetError
@@ -44,8 +45,9 @@ OVERLAP = 96
 #: band cuts fall on multiples of this many rows, so that each band's rows meet the network's
 #: pooling grid where the whole image's do
 ALIGN = 16
-#: a band holds at least this many of its own rows (smaller images are denoised whole)
-MIN_BAND = 64
+#: a band holds at least this many of its own rows: with fewer, a band and its overlap would be about
+#: the whole image, denoised again on another core for nothing (smaller images are denoised whole)
+MIN_BAND = OVERLAP
 _LOCK = threading.Lock()
 _LIB = None
 
@@ -170,21 +172,11 @@ def _filter(oidn, lib, a: np.ndarray, out: np.ndarray, scale: float) -> None:
         oidn.ReleaseDevice(dev)
 
 
-def _threads() -> int:
-    try:
-        import numba
-
-        return max(1, int(numba.get_num_threads()))
-    except Exception:  # noqa: BLE001 - numba is a dependency; this only guards odd builds
-        return max(1, os.cpu_count() or 1)
-
-
 def denoise(image: np.ndarray, bands: int | None = None) -> np.ndarray:
     """The linear HDR image (H, W, 3) through OIDN's ``RT`` filter (``hdr`` on, the exposure of
     :func:`autoexposure`): float64 (H, W, 3). ``bands``: how many bands (across the longer side)
     run at once, one thread each (default: numba's thread count); the result does not depend on
-    it. Raises
-    RuntimeError with OIDN's message when it fails."""
+    it. Raises RuntimeError with OIDN's message when it fails."""
     loaded = _load()
     if loaded is None:
         raise PresetError("render.denoise", f"needs Open Image Denoise, the 'denoise' extra ({INSTALL})")
@@ -198,7 +190,7 @@ def denoise(image: np.ndarray, bands: int | None = None) -> np.ndarray:
     size = a.shape[axis]
     scale = autoexposure(a)
     out = np.zeros_like(a)
-    cuts = band_cuts(size, _threads() if bands is None else bands)
+    cuts = band_cuts(size, numba.get_num_threads() if bands is None else bands)
     errors: list[BaseException] = []
 
     def band(k: int) -> None:

@@ -71,7 +71,7 @@ def test_denoise_true_without_the_extra_is_a_clear_error(monkeypatch):
     assert render(sc, st, params={"denoise": "auto"}).shape == (36, 48, 3)
 
 
-def _hdr_test_image(h=300, w=150, seed=5):
+def _hdr_test_image(h=400, w=150, seed=5):
     """A grainy HDR picture with structure: a gradient, a bright disc, stripes, multiplicative noise
     and a few fireflies."""
     rng = np.random.default_rng(seed)
