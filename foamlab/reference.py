@@ -44,7 +44,8 @@ What the Mitsuba scene holds
   one only the faces whose plane has the camera on its inner side, the walls where camera rays
   *leave* it, as foamlab's cut-away draws them.
 - The camera: the resolved pinhole camera as ``perspective`` (``fov_axis`` "y", the same look-at
-  frame, image y down), ``hdrfilm`` rgb with a ``box`` reconstruction filter (each sample lands in the
+  frame, image y down; with ``aperture_radius`` > 0 Mitsuba's ``thinlens`` with the same radius and
+  focus distance, the model of foamlab/render/camera.py), ``hdrfilm`` rgb with a ``box`` reconstruction filter (each sample lands in the
   pixel it was taken in, as foamlab's jittered samples do), an ``independent`` sampler with
   ``samples`` per pixel, seeded with the render section's ``seed``: the same seed, variant, size and
   sample count give the same image. (The two renderers' sample patterns differ: foamlab's are
@@ -737,6 +738,13 @@ def scene_dict(mi, scene, state, params, *, max_depth: int, foam=None) -> dict:
                      "pixel_format": "rgb", "component_format": "float32", "rfilter": {"type": "box"}},
         },
     }
+    aperture = float(cam.get("aperture_radius", 0.0))
+    if aperture > 0:  # the thin lens (foamlab/render/camera.py): Mitsuba's own, the same model
+        focus = cam.get("focus_distance")
+        if focus is None:
+            f = look - pos
+            focus = float(np.linalg.norm(f))  # the look-at point lies on the view axis
+        d["sensor"].update(type="thinlens", aperture_radius=aperture, focus_distance=float(focus))
     d.update(object_shapes(mi, scene, float(state.time), pos, centre, size, params.glass_ior))
     d.update(foam_shapes(foam, params.ior, mi) if foam is not None else {})
     d.update(emitters(mi, params, centre, size))

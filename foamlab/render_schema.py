@@ -36,7 +36,10 @@ DEFAULT_ENVIRONMENT = {"kind": "sky", "zenith": [0.06, 0.09, 0.16], "horizon": [
 SCHEMA_DOC = {
     "mode": ("paper", "'paper' (the §5 local shading) or 'path' (light transport along the same "
                       "§5 reconstruction: foamlab/render/path.py)"),
-    "camera": (None, "an object {position, look_at, up, fov}; leave it out to frame the foam"),
+    "camera": (None, "an object {position, look_at, up, fov, aperture_radius, focus_distance}; leave "
+                     "position and look_at out to frame the foam; aperture_radius > 0 (scene units, "
+                     "default 0: a pinhole) gives a thin lens with depth of field, in focus at "
+                     "focus_distance along the view (default: the distance to look_at)"),
     "width": (800, f"an integer from 1 to {MAX_SIZE}"),
     "height": (630, f"an integer from 1 to {MAX_SIZE}"),
     "samples": (1, f"samples per pixel, an integer from 1 to {MAX_SAMPLES} (stratified, jittered)"),
@@ -137,11 +140,20 @@ def _obj(d, path, allowed):
 
 
 def _camera(d, path):
-    _obj(d, path, ("position", "look_at", "up", "fov"))
+    _obj(d, path, ("position", "look_at", "up", "fov", "aperture_radius", "focus_distance"))
     out = {"fov": 40.0}
     if "fov" in d:
         out["fov"] = _num(d["fov"], path + ".fov", 0, 180, True, True,
                           "a vertical field of view in degrees, > 0 and < 180")
+    # the thin lens (foamlab/render/camera.py): kept only when given, so that a pinhole camera's
+    # dictionary is what it was
+    if "aperture_radius" in d:
+        out["aperture_radius"] = _num(d["aperture_radius"], path + ".aperture_radius", 0, 1e6,
+                                      what="the lens radius in scene units, from 0 (a pinhole) to 1e6")
+    if "focus_distance" in d:
+        out["focus_distance"] = _num(d["focus_distance"], path + ".focus_distance", 0, 1e9, True,
+                                     what="the distance of the plane in focus along the view, in "
+                                          "scene units, > 0 and <= 1e9")
     if "up" in d:
         out["up"] = _vec3(d["up"], path + ".up", nonzero=True)
     has_p, has_l = "position" in d, "look_at" in d

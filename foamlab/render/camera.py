@@ -1,8 +1,19 @@
-"""A pinhole camera: position, look-at point, up, vertical field of view; rays through pixels.
+"""The camera: position, look-at point, up, vertical field of view, and an optional thin lens.
 
 Pixel ``(x, y)`` (x right, y down, the image's row-major order) at sub-pixel offset ``(u, v)`` in
 [0, 1) looks along ``normalise(f + a tan(fov/2) (2 (x + u)/W - 1) r + tan(fov/2) (1 - 2 (y + v)/H) u')``
 with ``f`` the unit forward direction, ``r = f x up`` normalised, ``u' = r x f``, ``a = W / H``.
+
+**Depth of field** (``aperture_radius`` > 0, :func:`lens_ray`): a thin lens of that radius at the
+camera's position, in the plane of ``r`` and ``u'``, focused on the plane ``focus_distance`` in front
+of it along ``f`` (default: the distance to the look-at point). The pinhole ray through a pixel
+point meets that plane at ``P``; the lens ray starts at a point ``L`` of the lens disk drawn
+uniformly (Shirley and Chiu's concentric map, 1997) and goes towards ``P``. So every point of the
+focus plane is sharp and a point at distance ``z`` along ``f`` is spread over a disk of radius
+``A |z - F| / z`` in the focus plane (``A`` the aperture radius, ``F`` the focus distance), as in
+pbrt's and Mitsuba's ``thinlens`` cameras (the reference, foamlab/reference.py, uses Mitsuba's).
+With ``aperture_radius`` 0 the camera is the pinhole above, and the image is what it was, bit for
+bit.
 """
 
 from __future__ import annotations
@@ -16,7 +27,8 @@ from ..scene import Box, Convex, Prism, Sphere
 
 
 def camera_array(cam: dict, width: int, height: int) -> np.ndarray:
-    """(14,) float64: position, forward, right, true up, tan(fov/2), aspect."""
+    """(16,) float64: position, forward, right, true up, tan(fov/2), aspect, the lens radius (0: a
+    pinhole) and the focus distance along forward."""
     pos = np.asarray(cam["position"], float)
     f = np.asarray(cam["look_at"], float) - pos
     f /= np.linalg.norm(f)
@@ -24,7 +36,12 @@ def camera_array(cam: dict, width: int, height: int) -> np.ndarray:
     r = np.cross(f, up)
     r /= np.linalg.norm(r)
     u = np.cross(r, f)
-    return np.concatenate([pos, f, r, u, [math.tan(math.radians(cam["fov"]) / 2), width / height]])
+    aperture = float(cam.get("aperture_radius", 0.0))
+    focus = cam.get("focus_distance")
+    if focus is None:  # on the look-at point
+        focus = float(np.dot(np.asarray(cam["look_at"], float) - pos, f))
+    return np.concatenate([pos, f, r, u, [math.tan(math.radians(cam["fov"]) / 2), width / height,
+                                          aperture, float(focus)]])
 
 
 @njit(cache=True, _nrt=False)
@@ -38,6 +55,43 @@ def camera_ray(cam, px, py, width, height):
     dz = cam[5] + a * cam[8] + b * cam[11]
     n = math.sqrt(dx * dx + dy * dy + dz * dz)
     return dx / n, dy / n, dz / n
+
+
+@njit(cache=True, _nrt=False)
+def concentric_disk(u1, u2):
+    """A point of the unit disk from two uniform numbers, uniform in area (Shirley and Chiu 1997,
+    "A low distortion map between disk and square")."""
+    a = 2.0 * u1 - 1.0
+    b = 2.0 * u2 - 1.0
+    if a == 0.0 and b == 0.0:
+        return 0.0, 0.0
+    if abs(a) > abs(b):
+        r, phi = a, 0.25 * math.pi * (b / a)
+    else:
+        r, phi = b, 0.5 * math.pi - 0.25 * math.pi * (a / b)
+    return r * math.cos(phi), r * math.sin(phi)
+
+
+@njit(cache=True, _nrt=False)
+def lens_ray(cam, px, py, width, height, u1, u2):
+    """Origin and unit direction ``(ox, oy, oz, dx, dy, dz)`` of the ray through image point (px,
+    py) and lens point ``(u1, u2)`` in [0, 1)^2 (module docstring; the pinhole ray when the lens
+    radius ``cam[14]`` is 0)."""
+    dx, dy, dz = camera_ray(cam, px, py, width, height)
+    lr = cam[14]
+    if lr <= 0.0:
+        return cam[0], cam[1], cam[2], dx, dy, dz
+    s = cam[15] / (dx * cam[3] + dy * cam[4] + dz * cam[5])  # the focus plane along the pinhole ray
+    fx, fy, fz = cam[0] + s * dx, cam[1] + s * dy, cam[2] + s * dz
+    a, b = concentric_disk(u1, u2)
+    a *= lr
+    b *= lr
+    ox = cam[0] + a * cam[6] + b * cam[9]
+    oy = cam[1] + a * cam[7] + b * cam[10]
+    oz = cam[2] + a * cam[8] + b * cam[11]
+    ex, ey, ez = fx - ox, fy - oy, fz - oz
+    n = math.sqrt(ex * ex + ey * ey + ez * ez)
+    return ox, oy, oz, ex / n, ey / n, ez / n
 
 
 def scene_up(scene) -> np.ndarray:

@@ -85,8 +85,10 @@ def resolve(scene, state, *, width=None, height=None, samples=None, camera=None,
     if "position" not in cam:
         from .camera import auto_frame
 
+        lens = {k: cam[k] for k in ("aperture_radius", "focus_distance") if k in cam}
         cam = auto_frame(scene, state, cam["fov"], v["width"] / v["height"], cam.get("up"),
                          periodic_view=v["periodic_view"])
+        cam.update(lens)  # a framed camera keeps its lens (focus by default on the look-at point)
     v["camera"] = cam
     if v["plateau_width"] is None:
         v["plateau_width"] = default_plateau_width(state.radii)

@@ -506,7 +506,6 @@ def render_rows_path(row0, nrows, x0, width, height, sa, sb, s0, s1, seed, cam, 
                      envd, prm, out, mbox):
     """Rows ``row0 .. row0 + nrows``, columns ``x0 .. x0 + out.shape[1]`` of a path-mode image:
     samples ``s0 .. s1`` added in order to the sums in ``out`` (as renderer.render_rows, ``mbox`` too)."""
-    ox, oy, oz = cam[0], cam[1], cam[2]
     for kk in prange(nrows):
         k = scattered(kk, nrows)  # out's row; rows of unequal cost spread over the threads
         y = row0 + k
@@ -522,7 +521,7 @@ def render_rows_path(row0, nrows, x0, width, height, sa, sb, s0, s1, seed, cam, 
             g = out[k, i, 1]
             b = out[k, i, 2]
             for s in range(s0, s1):
-                dx, dy, dz = pixel_ray(cam, seed, pix, s, sa, sb, x, y, width, height)
+                ox, oy, oz, dx, dy, dz = pixel_ray(cam, seed, pix, s, sa, sb, x, y, width, height)
                 key[0] = seed
                 key[1] = pix
                 key[2] = _PATH_STREAM + s * (1 << 24)

@@ -128,7 +128,6 @@ def render_rows(row0, nrows, x0, width, height, sa, sb, s0, s1, seed, cam, geo, 
     ``out`` (the caller divides by ``sa sb`` at the end: in batches or at once, the same sums in the
     same order, so a progressive render ends on the one-shot image bit for bit); rows in parallel,
     each thread walking with its own row of ``mbox`` (shading.mailboxes)."""
-    ox, oy, oz = cam[0], cam[1], cam[2]
     no_rec = np.bool_(False)  # a plain bool, as from Python: walk_ray compiles once (see _emit)
     for kk in prange(nrows):
         k = scattered(kk, nrows)  # out's row; rows of unequal cost spread over the threads
@@ -143,7 +142,7 @@ def render_rows(row0, nrows, x0, width, height, sa, sb, s0, s1, seed, cam, geo, 
             g = out[k, i, 1]
             b = out[k, i, 2]
             for s in range(s0, s1):
-                dx, dy, dz = pixel_ray(cam, seed, pix, s, sa, sb, x, y, width, height)
+                ox, oy, oz, dx, dy, dz = pixel_ray(cam, seed, pix, s, sa, sb, x, y, width, height)
                 walk_ray(ox, oy, oz, dx, dy, dz, 0.0, np.inf, geo, grid, objs, lights, env, prm, work, rec, no_rec,
                          None)
                 r += acc[0]

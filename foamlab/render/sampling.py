@@ -12,7 +12,7 @@ import math
 import numpy as np
 from numba import njit
 
-from .camera import camera_ray
+from .camera import camera_ray, lens_ray
 
 _M1 = np.uint64(0xBF58476D1CE4E5B9)
 _M2 = np.uint64(0x94D049BB133111EB)
@@ -58,13 +58,70 @@ def cosine_hemisphere(u1, u2, nx, ny, nz):
     return (a * t1x + b * t2x + c * nx, a * t1y + b * t2y + c * ny, a * t1z + b * t2z + c * nz, c)
 
 
+_MASK32 = np.uint64(0xFFFFFFFF)
+
+
+@njit(cache=True, _nrt=False)
+def permute(i, n, p):
+    """Element ``i`` of a random permutation of ``0 .. n - 1`` chosen by the 32-bit key ``p``
+    (Kensler 2013, "Correlated multi-jittered sampling", its ``permute``: a hash that is a bijection
+    on the next power of two, cycle-walked into ``[0, n)``)."""
+    m = _MASK32
+    w = np.uint64(n - 1)
+    w |= w >> np.uint64(1)
+    w |= w >> np.uint64(2)
+    w |= w >> np.uint64(4)
+    w |= w >> np.uint64(8)
+    w |= w >> np.uint64(16)
+    x = np.uint64(i)
+    p = p & m
+    while True:
+        x ^= p
+        x = (x * np.uint64(0xE170893D)) & m
+        x ^= p >> np.uint64(16)
+        x ^= (x & w) >> np.uint64(4)
+        x ^= p >> np.uint64(8)
+        x = (x * np.uint64(0x0929EB3F)) & m
+        x ^= p >> np.uint64(23)
+        x ^= (x & w) >> np.uint64(1)
+        x = (x * (np.uint64(1) | (p >> np.uint64(27)))) & m
+        x = (x * np.uint64(0x6935FA69)) & m
+        x ^= (x & w) >> np.uint64(11)
+        x = (x * np.uint64(0x74DCB303)) & m
+        x ^= (x & w) >> np.uint64(2)
+        x = (x * np.uint64(0x9E501CC3)) & m
+        x ^= (x & w) >> np.uint64(2)
+        x = (x * np.uint64(0xC860A3DF)) & m
+        x &= w
+        x ^= x >> np.uint64(5)
+        if x < np.uint64(n):
+            break
+    return int((x + p) % np.uint64(n))
+
+
+_LENS = 1 << 38  # counters of the lens numbers (the pixel jitter uses 2s, 2s+1; path.py starts above)
+
+
 @njit(cache=True, _nrt=False)
 def pixel_ray(cam, seed, pix, s, sa, sb, x, y, width, height):
-    """The unit direction of sample ``s`` of pixel (x, y) (index ``pix``): one uniformly jittered
-    point in stratum ``(s % sa, s // sa)`` of the pixel's ``sa x sb`` grid."""
+    """Origin and unit direction ``(ox, oy, oz, dx, dy, dz)`` of sample ``s`` of pixel (x, y)
+    (index ``pix``): one uniformly jittered point in stratum ``(s % sa, s // sa)`` of the pixel's
+    ``sa x sb`` grid. With a thin lens (camera.py, lens radius ``cam[14]`` > 0) the lens point is
+    stratified the same way over the pixel's samples, the lens strata in a per-pixel random order
+    (:func:`permute`: paired with the pixel's strata by a shift instead, the lens's x stratum would
+    follow the pixel's and an edge out of focus came out a few hundredths off its profile) and
+    jittered; without a lens no lens number is drawn and the ray is the pinhole's."""
     u = (s % sa + hash_uniform(seed, pix, 2 * s)) / sa
     v = (s // sa + hash_uniform(seed, pix, 2 * s + 1)) / sb
-    return camera_ray(cam, x + u, y + v, width, height)
+    if cam[14] <= 0.0:
+        dx, dy, dz = camera_ray(cam, x + u, y + v, width, height)
+        return cam[0], cam[1], cam[2], dx, dy, dz
+    spp = sa * sb
+    key = np.uint64(int(hash_uniform(seed, pix, _LENS - 1) * 4294967296.0))
+    t = permute(s, spp, key)
+    lu = (t % sa + hash_uniform(seed, pix, _LENS + 2 * s)) / sa
+    lv = (t // sa + hash_uniform(seed, pix, _LENS + 2 * s + 1)) / sb
+    return lens_ray(cam, x + u, y + v, width, height, lu, lv)
 
 
 @njit(cache=True, _nrt=False)
