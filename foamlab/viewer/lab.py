@@ -324,12 +324,39 @@ class FoamLab:
         validate_render(merged)  # PresetError: the field and what is allowed
         return merged
 
+    def render_lens(self, look: dict | None = None) -> dict:
+        """The camera's lens from the Render folder's Aperture and Focus (foamlab/render/camera.py):
+        ``{}`` for a pinhole, else ``aperture_radius`` and, unless Focus is auto, ``focus_distance``;
+        validated with the preset's rules (PresetError naming ``render.camera.<key>``)."""
+        from ..render_schema import _camera
+
+        look = look or {k: h.value for k, h in self.panel.render_look.items()}
+        out = {}
+        for key, field, auto in (("aperture", "aperture_radius", "0"), ("focus", "focus_distance", "auto")):
+            text = str(look[key]).strip()
+            if text.lower() == auto:
+                continue
+            try:
+                out[field] = float(text)
+            except ValueError:
+                out[field] = text  # the schema names the field and what it allows
+        out = _camera(out, "render.camera")
+        out.pop("fov", None)
+        return out if out.get("aperture_radius", 0.0) > 0 else {}
+
+    def _with_lens(self, cam: dict) -> dict:
+        """``cam`` with the Render folder's lens (a pinhole: without lens keys)."""
+        out = {k: v for k, v in cam.items() if k not in ("aperture_radius", "focus_distance")}
+        out.update(self.render_lens())
+        return out
+
     def check_render_look(self, key: str, value, client=None) -> bool:
         """A look control changed: refuse a bad value (a notification) and put the control back."""
         look = {k: h.value for k, h in self.panel.render_look.items()}
         look[key] = value
         try:
             self.render_overrides(look)
+            self.render_lens(look)
         except PresetError as e:
             self._refuse(f"Render {key} refused", str(e), client)
             good = self._look_good[key]
@@ -352,10 +379,10 @@ class FoamLab:
             size[key] = int(h.value)
         try:
             render = self.render_overrides()
+            camera = self._with_lens(self._camera_for(client, size["width"], size["height"]))
         except PresetError as e:
             self._refuse("Render refused", str(e), client)
             return False
-        camera = self._camera_for(client, size["width"], size["height"])
         job = RenderJob(self._base_scene.replace(render=render), frame.state, camera, size["width"],
                         size["height"], size["samples"], client_id=getattr(client, "client_id", None))
         if not self._render.submit(job):
@@ -478,7 +505,10 @@ class FoamLab:
         render = dict(base.render)
         cam = self._camera_for(client, None, None, for_preset=True)
         if cam is not None:
-            render["camera"] = cam
+            try:
+                render["camera"] = self._with_lens(cam)
+            except PresetError:  # a refused lens field went back to its last good value
+                render["camera"] = cam
         for key in ("width", "height", "samples"):
             render[key] = int(self._render_good[key])
         return base.replace(name=name, render=render)

@@ -95,13 +95,18 @@ ENVIRONMENTS = ("preset", "studio", "sky", "grey")
 
 def render_look(scene) -> dict:
     """The Render folder's look controls for ``scene``: its mode, "preset" for its environment,
-    its exposure as text, whether it has interference colours."""
+    its exposure as text, whether it has interference colours, and its camera's lens as text (the
+    aperture radius, "0" for a pinhole; the focus distance, "auto" for the look-at point's)."""
     r = scene.render if isinstance(scene.render, dict) else {}
     mode = r.get("mode", "paper")
     ex = r.get("exposure", "auto")
+    cam = r.get("camera") if isinstance(r.get("camera"), dict) else {}
+    focus = cam.get("focus_distance")
     return {"mode": mode if mode in RENDER_MODES else "paper", "environment": "preset",
             "exposure": "auto" if ex == "auto" else f"{float(ex):g}",
-            "interference": r.get("film_thickness") is not None}
+            "interference": r.get("film_thickness") is not None,
+            "aperture": f"{float(cam.get('aperture_radius', 0.0)):g}",
+            "focus": "auto" if focus is None else f"{float(focus):g}"}
 
 
 def _loop_label(scene) -> str:
@@ -252,8 +257,16 @@ class Panel:
                                                         initial_value=look["interference"],
                                                         hint="thin-film colours (the preset's film "
                                                         "thickness, or 150-700 nm top to bottom)")
+            self.render_aperture = gui.add_text("Aperture", initial_value=look["aperture"],
+                                                hint="depth of field: the lens radius in scene units "
+                                                "(0: a pinhole, all sharp); what lies off the focus "
+                                                "distance blurs")
+            self.render_focus = gui.add_text("Focus", initial_value=look["focus"],
+                                             hint="the distance in focus along the view, or auto: the "
+                                             "point the view turns about")
             self.render_look = {"mode": self.render_mode, "environment": self.render_environment,
-                                "exposure": self.render_exposure, "interference": self.render_interference}
+                                "exposure": self.render_exposure, "interference": self.render_interference,
+                                "aperture": self.render_aperture, "focus": self.render_focus}
             for key, h in self.render_look.items():
                 def look_changed(event, key=key):
                     if not own():

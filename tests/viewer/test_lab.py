@@ -463,3 +463,36 @@ def test_the_other_presets_keep_their_foam_in_the_default_view(name, seconds):
     st = Simulator(sc, seed=0).advance(seconds)
     inside = preset_in_view(sc, st.positions)
     assert len(inside) > 100 and inside.mean() > 0.95, (name, len(inside), inside.mean())
+
+
+def test_render_lens_controls_validate_reach_the_render_and_the_export(make_lab):
+    """Aperture and Focus in the Render folder (the thin lens, foamlab/render/camera.py): bad text
+    is refused with a notice naming render.camera.<field> and the field goes back; good values reach
+    the render's camera and an exported preset; aperture 0 is a pinhole again (no lens keys)."""
+    lab = make_lab()
+    p = lab.panel
+    assert p.render_aperture.value == "0" and p.render_focus.value == "auto"
+    assert lab.render_lens() == {}
+    for field, bad, path in (("aperture", "-1", "render.camera.aperture_radius"),
+                             ("aperture", "wide", "render.camera.aperture_radius"),
+                             ("focus", "0", "render.camera.focus_distance")):
+        n = sum(path in body for _, body in lab.messages)
+        getattr(p, "render_" + field).value = bad
+        wait_until(lambda: sum(path in body for _, body in lab.messages) == n + 1, what="the refusal")
+        good = "0" if field == "aperture" else "auto"
+        wait_until(lambda: getattr(p, "render_" + field).value == good, what="the field to go back")
+    p.render_aperture.value = "0.4"
+    lab.sync()
+    assert lab.render_lens() == {"aperture_radius": 0.4}  # focus auto: on the look-at point
+    p.render_focus.value = "12.5"
+    lab.sync()
+    assert lab.request_render()
+    wait_until(lambda: lab.render_result is not None, timeout=180, what="the render")
+    cam = lab.render_result.job.camera
+    assert cam["aperture_radius"] == 0.4 and cam["focus_distance"] == 12.5 and "position" in cam
+    exported = lab.export_scene("lens").render["camera"]
+    assert exported["aperture_radius"] == 0.4 and exported["focus_distance"] == 12.5
+    p.render_aperture.value = "0"
+    lab.sync()
+    exported = lab.export_scene("pinhole").render["camera"]
+    assert "aperture_radius" not in exported and "focus_distance" not in exported
