@@ -121,6 +121,24 @@ def test_render_denoise_flag_overrides_the_preset(small_preset, tmp_path):
     assert len(lines) == 1 and "--denoise" in lines[0] and "auto" in lines[0], r.stderr
 
 
+def test_render_lens_flags_reach_the_camera_and_bad_ones_are_refused(small_preset, tmp_path):
+    """--aperture and --focus set the camera's thin lens (recorded in the PNG's metadata); a
+    negative radius or a zero focus is refused in one line naming the flag, before any work."""
+    from foamlab.render.image import read_png_metadata
+
+    out = tmp_path / "dof.png"
+    r = run("render", str(small_preset), "--out", str(out), "--width", "24", "--height", "18",
+            "--samples", "2", "--aperture", "0.3", "--focus", "9", "--quiet")
+    assert r.returncode == 0, r.stderr
+    cam = read_png_metadata(out)["render"]["camera"]
+    assert cam["aperture_radius"] == 0.3 and cam["focus_distance"] == 9.0
+    for flag, bad in (("--aperture", "-1"), ("--focus", "0"), ("--aperture", "wide")):
+        r = run("render", str(small_preset), "--out", str(out), flag, bad)
+        assert r.returncode == 2
+        lines = [l for l in r.stderr.splitlines() if l.strip()]
+        assert len(lines) == 1 and flag in lines[0], r.stderr
+
+
 @pytest.mark.parametrize("where", ["missing-folder/x.npz", "readonly/x.npz"])
 def test_simulate_checks_its_out_folder_before_it_simulates(small_preset, tmp_path, where):
     """An --out in a folder that does not exist (or cannot be written) is refused in one line before

@@ -1,7 +1,10 @@
 """``python -m foamlab render PRESET [--state FILE.npz --frame K | --seconds S] --out IMAGE.png
 [--width W --height H --samples S --seed N] [--mode paper|path] [--denoise auto|true|false]
-[--exposure STOPS|auto] [--exr] [--reference [--max-depth N] [--variant V] [--border-width
-matched|D]]``: render one frame to a PNG with its metadata.
+[--aperture R [--focus D]] [--exposure STOPS|auto] [--exr] [--reference [--max-depth N] [--variant V]
+[--border-width matched|D]]``: render one frame to a PNG with its metadata.
+
+``--aperture`` and ``--focus`` set the camera's thin lens (``render.camera.aperture_radius`` and
+``focus_distance``, foamlab/render/camera.py): depth of field, in both modes and the reference.
 
 ``--denoise`` overrides the preset's ``render.denoise`` (path mode's images through Open Image
 Denoise, foamlab/render/denoise.py): ``false`` keeps the raw Monte Carlo image, e.g. for a
@@ -54,6 +57,12 @@ def _parser() -> Parser:
                    help="paper: the §5 shader; path: light transport along the same reconstruction "
                         "(default: the preset's render.mode, paper)")
     add_denoise_flag(p, "path mode's image")
+    p.add_argument("--aperture", metavar="R",
+                   help="depth of field: the camera's lens radius in scene units, >= 0 (0: a pinhole; "
+                        "default: the preset's render.camera.aperture_radius, 0)")
+    p.add_argument("--focus", metavar="D",
+                   help="with a lens: the distance in focus along the view, > 0 (default: the "
+                        "preset's render.camera.focus_distance, else the look-at point's)")
     p.add_argument("--exposure", metavar="STOPS|auto",
                    help="stops from -20 to 20, or auto (default: the preset's render.exposure, auto)")
     p.add_argument("--exr", action="store_true",
@@ -134,10 +143,14 @@ def run(argv: list[str]) -> int:
             raise UsageError(f"--max-depth: must be a positive integer, got {args.max_depth}")
         args.border_width = _border_width_arg(args.border_width)
         exposure = _exposure_arg(args.exposure)
+        lens = _lens_args(args.aperture, args.focus)
         check_writable_file(args.out, "--out")
         if not args.out.lower().endswith(".png"):
             raise UsageError(f"--out: must name a .png file, got {args.out}")
         scene = Scene.load(args.preset)
+        if lens:
+            r = dict(scene.render or {})
+            scene = scene.replace(render={**r, "camera": {**(r.get("camera") or {}), **lens}})
         # a fresh install compiles the shader in a child process while the foam is simulated here
         child = _warm_child(args, scene)
         try:
@@ -211,6 +224,24 @@ def _exposure_arg(text):
     if not (math.isfinite(x) and -20.0 <= x <= 20.0):
         raise UsageError(f'--exposure: must be a number of stops from -20 to 20, or "auto", got {text!r}')
     return x
+
+
+def _lens_args(aperture, focus) -> dict:
+    """``--aperture`` and ``--focus`` as ``render.camera`` keys (only those given)."""
+    out = {}
+    for flag, text, key, lo_open in (("--aperture", aperture, "aperture_radius", False),
+                                     ("--focus", focus, "focus_distance", True)):
+        if text is None:
+            continue
+        try:
+            x = float(text)
+        except ValueError:
+            x = math.nan
+        if not (math.isfinite(x) and (x > 0 if lo_open else x >= 0) and x <= 1e6):
+            what = "> 0" if lo_open else ">= 0"
+            raise UsageError(f"{flag}: must be a distance in scene units, {what} and at most 1e6, got {text!r}")
+        out[key] = x
+    return out
 
 
 def exr_path(png_path) -> str:
