@@ -185,3 +185,21 @@ def test_generated_pages_show_repository_paths_not_this_machines():
              os.path.join(REPO, "out", "look-cache"), "--x", "/elsewhere/file", REPO + "-other/y"]
     assert shown_command(words) == ("bench look --out docs --ref-cache " + os.path.join("out", "look-cache")
                                     + " --x /elsewhere/file " + REPO + "-other/y")
+
+
+def test_render_time_limit_records_its_passes_and_refuses_bad_limits(small_preset, tmp_path):
+    from foamlab.render.image import read_png_metadata
+
+    out = tmp_path / "t.png"
+    r = run("render", str(small_preset), "--out", str(out), "--width", "16", "--height", "12",
+            "--samples", "2", "--time-limit", "0.5", "--quiet")
+    assert r.returncode == 0, r.stderr
+    meta = read_png_metadata(out)
+    assert meta["passes"] >= 1 and meta["samples_done"] == 2 * meta["passes"] and meta["time_limit"] == 0.5
+    for bad in ("0", "-3", "nan"):
+        r = run("render", str(small_preset), "--out", str(out), "--time-limit", bad)
+        assert r.returncode == 2
+        lines = [l for l in r.stderr.splitlines() if l.strip()]
+        assert len(lines) == 1 and "--time-limit" in lines[0], r.stderr
+    r = run("render", str(small_preset), "--out", str(out), "--time-limit", "2", "--reference")
+    assert r.returncode == 2 and "--time-limit" in r.stderr

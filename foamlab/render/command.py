@@ -1,7 +1,12 @@
 """``python -m foamlab render PRESET [--state FILE.npz --frame K | --seconds S] --out IMAGE.png
-[--width W --height H --samples S --seed N] [--mode paper|path] [--denoise auto|true|false]
+[--width W --height H --samples S --seed N] [--time-limit S] [--mode paper|path] [--denoise auto|true|false]
 [--aperture R [--focus D]] [--exposure STOPS|auto] [--exr] [--reference [--max-depth N] [--variant V]
 [--border-width matched|D]]``: render one frame to a PNG with its metadata.
+
+``--time-limit S`` renders passes of ``--samples`` each, with the seeds ``seed, seed + 1, ...``,
+for as long as the next is expected to end within ``S`` seconds (at least one) and averages them
+(foamlab/render/renderer.py ``time_limited``); the PNG's metadata records ``passes`` and
+``samples_done``.
 
 ``--aperture`` and ``--focus`` set the camera's thin lens (``render.camera.aperture_radius`` and
 ``focus_distance``, foamlab/render/camera.py): depth of field, in both modes and the reference.
@@ -52,6 +57,9 @@ def _parser() -> Parser:
     p.add_argument("--width", type=int, metavar="W")
     p.add_argument("--height", type=int, metavar="H")
     p.add_argument("--samples", type=int, metavar="S", help="samples per pixel")
+    p.add_argument("--time-limit", type=float, metavar="SECONDS",
+                   help="render passes of --samples each (new seeds) for as long as they fit in "
+                        "SECONDS, at least one, and average them (the denoiser runs after)")
     p.add_argument("--seed", type=int, metavar="N", help="sampling seed (default: the preset's, 0)")
     p.add_argument("--mode", choices=("paper", "path"),
                    help="paper: the §5 shader; path: light transport along the same reconstruction "
@@ -144,6 +152,12 @@ def run(argv: list[str]) -> int:
         args.border_width = _border_width_arg(args.border_width)
         exposure = _exposure_arg(args.exposure)
         lens = _lens_args(args.aperture, args.focus)
+        if args.time_limit is not None:
+            if not (math.isfinite(args.time_limit) and 0 < args.time_limit <= 86400):
+                raise UsageError(f"--time-limit: must be a number of seconds > 0 and at most 86400, "
+                                 f"got {args.time_limit}")
+            if args.reference:
+                raise UsageError("--time-limit: not with --reference (Mitsuba takes --samples)")
         check_writable_file(args.out, "--out")
         if not args.out.lower().endswith(".png"):
             raise UsageError(f"--out: must name a .png file, got {args.out}")
@@ -189,17 +203,24 @@ def run(argv: list[str]) -> int:
                 bar.refresh()
 
         t0 = time.perf_counter()
+        passes = 1
         try:
-            img = renderer.render_frame(frame, progress=progress)
+            if args.time_limit is not None:
+                img, passes = renderer.time_limited(frame, args.time_limit, progress=progress)
+            else:
+                img = renderer.render_frame(frame, progress=progress)
         finally:
             if bar is not None:
                 bar.close()
         dt = time.perf_counter() - t0
         meta = {"scene": scene.to_dict(), "render": params.to_dict(), "state_time": state.time,
                 "bubbles": int(state.count), "seconds": dt}
+        if args.time_limit is not None:  # passes of `samples` with seeds seed, seed + 1, ...
+            meta.update(time_limit=args.time_limit, passes=passes, samples_done=passes * params.samples)
         stops = _write(args, img, meta, params)
         if not args.quiet:
-            print(f"{args.out}: {params.width}x{params.height}, {params.samples} spp, "
+            print(f"{args.out}: {params.width}x{params.height}, {passes * params.samples} spp"
+                  + (f" ({passes} passes in the {args.time_limit:g}-s limit)" if args.time_limit else "") + ", "
                   f"{state.count} bubbles, exposure {_stops(stops, params)}, {dt:.2f} s"
                   + (f"; linear image in {exr_path(args.out)}" if args.exr else ""), file=sys.stderr)
         return 0

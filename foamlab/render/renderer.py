@@ -164,18 +164,20 @@ def _cancelled(cancel) -> bool:
 
 
 def render(scene, state, *, width=None, height=None, samples=None, camera=None, progress=None,
-           cancel=None, params: dict | None = None, preview=None) -> np.ndarray:
+           cancel=None, params: dict | None = None, preview=None,
+           time_limit: float | None = None) -> np.ndarray:
     """Render ``state`` of ``scene`` with the §5 foam shader: linear RGB floats (H, W, 3), already
     multiplied by ``2^exposure``. ``width``, ``height``, ``samples``, ``camera`` (a dict like the
     preset's ``render.camera``) override the preset; ``params`` overrides other render keys.
     ``progress(fraction)`` is called as rows finish; ``cancel`` (a callable, or an object with
     ``is_set()``) is polled between bands of rows and stops the render with :class:`RenderCancelled`;
-    ``preview(image, samples_done)`` makes the render progressive (:func:`render_frame`).
+    ``preview(image, samples_done)`` makes the render progressive; ``time_limit`` (seconds) renders
+    passes of ``samples`` for as long as that allows (:func:`render_frame`).
     """
     p = resolve(scene, state, width=width, height=height, samples=samples, camera=camera,
                 overrides=params)
     frame = prepare(scene, state, p)
-    return render_frame(frame, progress=progress, cancel=cancel, preview=preview)
+    return render_frame(frame, progress=progress, cancel=cancel, preview=preview, time_limit=time_limit)
 
 
 PREVIEW_EVERY_S = 1.0  # a progressive render's batches: about this long each, after a first sample
@@ -190,9 +192,16 @@ def sample_batches(seconds_per_sample=None) -> int:
 
 
 def render_frame(frame: Frame, progress=None, cancel=None, band: int | None = None,
-                 window=None, preview=None) -> np.ndarray:
+                 window=None, preview=None, time_limit: float | None = None) -> np.ndarray:
     """The frame's image (H, W, 3); ``window = (x0, y0, w, h)`` renders only those pixels (each
     pixel's samples depend only on the seed and its index, so they equal the full image's).
+
+    ``time_limit`` (seconds): render passes of ``samples`` each, pass ``j`` with seed ``seed + j``
+    (each a whole stratified set, so the mean of any number of them is an unbiased image), for as
+    long as the next pass is expected to end within the limit (the mean time of the passes so far),
+    at least one; the image is their mean and :func:`time_limited` runs it and says how many passes
+    it took (the same seed and number of passes give the same image). The denoiser, when on, runs
+    after the limit. ``progress`` then reports the time used; ``preview`` is not used.
 
     ``preview(image, samples_done)``: progressive. The samples go in batches, one sample first,
     then about :data:`PREVIEW_EVERY_S` of them a batch; after each batch but the last ``preview``
@@ -200,6 +209,9 @@ def render_frame(frame: Frame, progress=None, cancel=None, band: int | None = No
     half the size comes first (``samples_done = 0``), as its full-size sample takes seconds. Each
     pixel's sums are carried from batch to batch in the one-shot order, so the final image is the
     one-shot render's, bit for bit."""
+    if time_limit is not None:
+        return time_limited(frame, time_limit, progress=progress, cancel=cancel, band=band,
+                            window=window)[0]
     p = frame.params
     W, H = p.width, p.height
     x0, y0, w, h = (0, 0, W, H) if window is None else (int(v) for v in window)
@@ -254,6 +266,33 @@ def render_frame(frame: Frame, progress=None, cancel=None, band: int | None = No
 
         img = denoise(img)
     return apply_exposure(img, p.exposure)
+
+
+def time_limited(frame: Frame, seconds: float, progress=None, cancel=None, band: int | None = None,
+                 window=None) -> tuple[np.ndarray, int]:
+    """:func:`render_frame` with ``time_limit = seconds``: (image, passes)."""
+    if isinstance(seconds, bool) or not isinstance(seconds, (int, float)) or not (
+            math.isfinite(seconds) and seconds > 0):
+        raise PresetError("time_limit", f"must be a number of seconds > 0, got {seconds!r}")
+    p = frame.params
+    raw = replace(frame, params=replace(p, exposure=0.0, denoise=False))
+    total, passes, t0 = None, 0, time.perf_counter()
+    while True:
+        one = replace(raw, params=replace(raw.params, seed=p.seed + passes))
+        img = render_frame(one, cancel=cancel, band=band, window=window)
+        total = img if total is None else total + img
+        passes += 1
+        used = time.perf_counter() - t0
+        if progress is not None:
+            progress(min(1.0, used / seconds))
+        if used + used / passes > seconds:
+            break
+    img = total * (1.0 / passes)
+    if p.denoised():
+        from .denoise import denoise
+
+        img = denoise(img)
+    return apply_exposure(img, p.exposure), passes
 
 
 @dataclass
