@@ -276,6 +276,7 @@ def time_limited(frame: Frame, seconds: float, progress=None, cancel=None, band:
         raise PresetError("time_limit", f"must be a number of seconds > 0, got {seconds!r}")
     p = frame.params
     raw = replace(frame, params=replace(p, exposure=0.0, denoise=False))
+    render_frame(raw, window=(0, 0, 1, 1))  # loads the kernels (numba's cache) before the clock starts
     total, passes, t0 = None, 0, time.perf_counter()
     while True:
         one = replace(raw, params=replace(raw.params, seed=p.seed + passes))

@@ -44,7 +44,9 @@ def test_passes_stop_when_the_next_would_end_past_the_limit(frame, monkeypatch):
     would end at 4), 4.0 s four, and a limit shorter than a pass still renders one."""
     clock = [0.0]
 
-    def one_second_pass(f, **kw):
+    def one_second_pass(f, window=None, **kw):
+        if window is not None:  # the one-pixel call that loads the kernels: before the clock starts
+            return np.ones((1, 1, 3))
         clock[0] += 1.0
         return np.ones((f.params.height, f.params.width, 3))
 
