@@ -62,7 +62,10 @@ class Simulator:
         self._lock = threading.Lock()
         self._buffers: dict = {}
         self._obj_bound = 0.0  # the last evaluation's max lam^o_i / D_i (forces.object_forces)
-        self._v_last = np.zeros((0, 3))  # the last velocity solve: the next one's start
+        # the last velocity solve, the next one's start: at first the state's own velocities (a
+        # state from a running foam carries the mean velocities of its last step, a close start for
+        # the first solve; a fresh packing's are zero, the same start as none)
+        self._v_last = self._vel.copy() if len(self._vel) == len(self._rad) else np.zeros((0, 3))
         self._evaluating = False  # evaluate() is running (its rhs reports every count)
         # internal order -> the caller's: bubble k of the arrays is number _rank[k] in the
         # caller's order (the initial state's, newborns appended); None while they agree
