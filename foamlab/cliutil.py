@@ -65,3 +65,43 @@ def add_denoise_flag(p: argparse.ArgumentParser, what: str) -> None:
 def denoise_setting(text: str | None):
     """``--denoise``'s text as ``render.denoise``'s value (``"auto"``, True, False), or None."""
     return None if text is None else DENOISE_CHOICES[text]
+
+
+def add_lens_flags(p: argparse.ArgumentParser) -> None:
+    """``--aperture R`` and ``--focus D``: the camera's thin lens (``render.camera.aperture_radius``
+    and ``focus_distance``, foamlab/render/camera.py); :func:`lens_settings` checks them."""
+    p.add_argument("--aperture", metavar="R",
+                   help="depth of field: the camera's lens radius in scene units, >= 0 (0: a pinhole; "
+                        "default: the preset's render.camera.aperture_radius, 0)")
+    p.add_argument("--focus", metavar="D",
+                   help="with a lens: the distance in focus along the view, > 0 (default: the "
+                        "preset's render.camera.focus_distance, else the look-at point's)")
+
+
+def lens_settings(aperture: str | None, focus: str | None) -> dict:
+    """``--aperture`` and ``--focus`` as ``render.camera`` keys (only those given); UsageError
+    naming the flag for a value that is not a distance in range."""
+    import math
+
+    out = {}
+    for flag, text, key, lo_open in (("--aperture", aperture, "aperture_radius", False),
+                                     ("--focus", focus, "focus_distance", True)):
+        if text is None:
+            continue
+        try:
+            x = float(text)
+        except ValueError:
+            x = math.nan
+        if not (math.isfinite(x) and (x > 0 if lo_open else x >= 0) and x <= 1e6):
+            what = "> 0" if lo_open else ">= 0"
+            raise UsageError(f"{flag}: must be a distance in scene units, {what} and at most 1e6, got {text!r}")
+        out[key] = x
+    return out
+
+
+def with_lens(scene, lens: dict):
+    """``scene`` with ``lens`` (:func:`lens_settings`) in its ``render.camera``."""
+    if not lens:
+        return scene
+    r = dict(scene.render or {})
+    return scene.replace(render={**r, "camera": {**(r.get("camera") or {}), **lens}})

@@ -169,6 +169,17 @@ def test_denoise_flag_reaches_every_frame(tiny, tmp_path):
     assert all(m["render"]["mode"] == "path" for m in metas)
 
 
+def test_lens_flags_reach_every_frame(tiny, tmp_path):
+    """--aperture and --focus put the thin lens into every frame's camera (and so into the frames'
+    keys: a rerun without them renders the frames again)."""
+    out = tmp_path / "dof.mp4"
+    assert animate(tiny, "--seconds", 0.08, "--out", out, "--serial", "--quiet", "--aperture", "0.2",
+                   "--focus", "6") == 0
+    folder = tmp_path / "dof_frames"
+    cams = [read_png_metadata(folder / n)["render"]["camera"] for n in frames_of(folder)]
+    assert len(cams) == 2 and all(c["aperture_radius"] == 0.2 and c["focus_distance"] == 6.0 for c in cams)
+
+
 # --------------------------------------------------------------------------- bad arguments
 
 @pytest.mark.parametrize("args, word", [
@@ -184,6 +195,8 @@ def test_denoise_flag_reaches_every_frame(tiny, tmp_path):
     (["--workers", "2", "--scheduler", "tcp://127.0.0.1:1"], "--scheduler"),
     (["--accuracy", "perfect"], "--accuracy"),
     (["--denoise", "maybe"], "--denoise"),
+    (["--aperture", "-0.5"], "--aperture"),
+    (["--focus", "0"], "--focus"),
 ])
 def test_bad_arguments_one_line_and_exit_2(tiny, tmp_path, monkeypatch, capsys, args, word):
     monkeypatch.chdir(tmp_path)

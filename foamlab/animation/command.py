@@ -29,7 +29,8 @@ import time
 
 import numpy as np
 
-from ..cliutil import Parser, UsageError, add_denoise_flag, check_writable_folder, denoise_setting
+from ..cliutil import (Parser, UsageError, add_denoise_flag, add_lens_flags, check_writable_folder,
+                       denoise_setting, lens_settings, with_lens)
 from .frames import check_fps
 
 PROG = "foamlab animate"
@@ -48,6 +49,7 @@ def _parser() -> Parser:
     p.add_argument("--accuracy", choices=["draft", "balanced", "accurate"])
     p.add_argument("--mode", choices=["paper", "path"], help="render mode (default: the preset's)")
     add_denoise_flag(p, "path mode's frames")
+    add_lens_flags(p)
     p.add_argument("--seed", type=int, default=0, help="the simulation's seed (default 0)")
     p.add_argument("--frames", metavar="DIR", help="folder for the PNG frames (default: beside the "
                                                    "video, FILE_frames/)")
@@ -98,6 +100,7 @@ def check_args(a):
             raise UsageError(f"--{name}: must be a positive integer, got {v}")
     if a.seed < 0:
         raise UsageError(f"--seed: must be an integer >= 0, got {a.seed}")
+    lens_settings(a.aperture, a.focus)
     if not a.out.lower().endswith(".mp4"):
         raise UsageError(f"--out: must name a .mp4 file, got {a.out}")
     check_writable_folder(os.path.dirname(os.path.abspath(a.out)), "--out")
@@ -154,7 +157,7 @@ def _make_farm(a):
 def _animate(a, folder) -> int:
     from ..scene import Scene
 
-    scene = Scene.load(a.preset)
+    scene = with_lens(Scene.load(a.preset), lens_settings(a.aperture, a.focus))
     if a.accuracy:
         scene = scene.replace(accuracy=a.accuracy)
     if a.start:

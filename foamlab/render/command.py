@@ -40,7 +40,8 @@ import os
 import sys
 import time
 
-from ..cliutil import Parser, UsageError, add_denoise_flag, check_writable_file, denoise_setting
+from ..cliutil import (Parser, UsageError, add_denoise_flag, add_lens_flags, check_writable_file,
+                       denoise_setting, lens_settings, with_lens)
 from . import warm
 
 PROG = "foamlab render"
@@ -65,12 +66,7 @@ def _parser() -> Parser:
                    help="paper: the §5 shader; path: light transport along the same reconstruction "
                         "(default: the preset's render.mode, paper)")
     add_denoise_flag(p, "path mode's image")
-    p.add_argument("--aperture", metavar="R",
-                   help="depth of field: the camera's lens radius in scene units, >= 0 (0: a pinhole; "
-                        "default: the preset's render.camera.aperture_radius, 0)")
-    p.add_argument("--focus", metavar="D",
-                   help="with a lens: the distance in focus along the view, > 0 (default: the "
-                        "preset's render.camera.focus_distance, else the look-at point's)")
+    add_lens_flags(p)
     p.add_argument("--exposure", metavar="STOPS|auto",
                    help="stops from -20 to 20, or auto (default: the preset's render.exposure, auto)")
     p.add_argument("--exr", action="store_true",
@@ -151,7 +147,7 @@ def run(argv: list[str]) -> int:
             raise UsageError(f"--max-depth: must be a positive integer, got {args.max_depth}")
         args.border_width = _border_width_arg(args.border_width)
         exposure = _exposure_arg(args.exposure)
-        lens = _lens_args(args.aperture, args.focus)
+        lens = lens_settings(args.aperture, args.focus)
         if args.time_limit is not None:
             if not (math.isfinite(args.time_limit) and 0 < args.time_limit <= 86400):
                 raise UsageError(f"--time-limit: must be a number of seconds > 0 and at most 86400, "
@@ -161,10 +157,7 @@ def run(argv: list[str]) -> int:
         check_writable_file(args.out, "--out")
         if not args.out.lower().endswith(".png"):
             raise UsageError(f"--out: must name a .png file, got {args.out}")
-        scene = Scene.load(args.preset)
-        if lens:
-            r = dict(scene.render or {})
-            scene = scene.replace(render={**r, "camera": {**(r.get("camera") or {}), **lens}})
+        scene = with_lens(Scene.load(args.preset), lens)
         # a fresh install compiles the shader in a child process while the foam is simulated here
         child = _warm_child(args, scene)
         try:
@@ -245,24 +238,6 @@ def _exposure_arg(text):
     if not (math.isfinite(x) and -20.0 <= x <= 20.0):
         raise UsageError(f'--exposure: must be a number of stops from -20 to 20, or "auto", got {text!r}')
     return x
-
-
-def _lens_args(aperture, focus) -> dict:
-    """``--aperture`` and ``--focus`` as ``render.camera`` keys (only those given)."""
-    out = {}
-    for flag, text, key, lo_open in (("--aperture", aperture, "aperture_radius", False),
-                                     ("--focus", focus, "focus_distance", True)):
-        if text is None:
-            continue
-        try:
-            x = float(text)
-        except ValueError:
-            x = math.nan
-        if not (math.isfinite(x) and (x > 0 if lo_open else x >= 0) and x <= 1e6):
-            what = "> 0" if lo_open else ">= 0"
-            raise UsageError(f"{flag}: must be a distance in scene units, {what} and at most 1e6, got {text!r}")
-        out[key] = x
-    return out
 
 
 def exr_path(png_path) -> str:
