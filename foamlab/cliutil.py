@@ -4,6 +4,7 @@ status 2, never a traceback or a usage dump."""
 from __future__ import annotations
 
 import argparse
+import math
 import os
 
 
@@ -81,8 +82,6 @@ def add_lens_flags(p: argparse.ArgumentParser) -> None:
 def lens_settings(aperture: str | None, focus: str | None) -> dict:
     """``--aperture`` and ``--focus`` as ``render.camera`` keys (only those given); UsageError
     naming the flag for a value that is not a distance in range."""
-    import math
-
     out = {}
     for flag, text, key, lo_open in (("--aperture", aperture, "aperture_radius", False),
                                      ("--focus", focus, "focus_distance", True)):

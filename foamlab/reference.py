@@ -738,13 +738,11 @@ def scene_dict(mi, scene, state, params, *, max_depth: int, foam=None) -> dict:
                      "pixel_format": "rgb", "component_format": "float32", "rfilter": {"type": "box"}},
         },
     }
-    aperture = float(cam.get("aperture_radius", 0.0))
+    from .render.camera import lens
+
+    aperture, focus = lens(cam)
     if aperture > 0:  # the thin lens (foamlab/render/camera.py): Mitsuba's own, the same model
-        focus = cam.get("focus_distance")
-        if focus is None:
-            f = look - pos
-            focus = float(np.linalg.norm(f))  # the look-at point lies on the view axis
-        d["sensor"].update(type="thinlens", aperture_radius=aperture, focus_distance=float(focus))
+        d["sensor"].update(type="thinlens", aperture_radius=aperture, focus_distance=focus)
     d.update(object_shapes(mi, scene, float(state.time), pos, centre, size, params.glass_ior))
     d.update(foam_shapes(foam, params.ior, mi) if foam is not None else {})
     d.update(emitters(mi, params, centre, size))

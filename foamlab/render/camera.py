@@ -36,12 +36,18 @@ def camera_array(cam: dict, width: int, height: int) -> np.ndarray:
     r = np.cross(f, up)
     r /= np.linalg.norm(r)
     u = np.cross(r, f)
-    aperture = float(cam.get("aperture_radius", 0.0))
-    focus = cam.get("focus_distance")
-    if focus is None:  # on the look-at point
-        focus = float(np.dot(np.asarray(cam["look_at"], float) - pos, f))
+    aperture, focus = lens(cam)
     return np.concatenate([pos, f, r, u, [math.tan(math.radians(cam["fov"]) / 2), width / height,
-                                          aperture, float(focus)]])
+                                          aperture, focus]])
+
+
+def lens(cam: dict) -> tuple[float, float]:
+    """The resolved camera's thin lens: (aperture radius, 0 for a pinhole; focus distance along the
+    view, by default the look-at point's, which lies on the view's axis)."""
+    focus = cam.get("focus_distance")
+    if focus is None:
+        focus = np.linalg.norm(np.subtract(cam["look_at"], cam["position"]))
+    return float(cam.get("aperture_radius", 0.0)), float(focus)
 
 
 @njit(cache=True, _nrt=False)
