@@ -205,7 +205,7 @@ class AccuracySettings(_Strict):
     """Manual accuracy: start from ``level`` and override any field (see foamlab/sim/accuracy.py)."""
 
     level: Literal["draft", "balanced", "accurate"] = "balanced"
-    integrator: Optional[Literal["euler", "heun", "ralston", "rk23", "rk45"]] = None
+    integrator: Optional[Literal["euler", "heun", "ralston", "ab2", "rk23", "rk45"]] = None
     dt: Optional[Positive] = None
     tol: Optional[Positive] = None
     solver: Optional[Literal["jacobi", "cg", "chebyshev"]] = None
@@ -411,7 +411,7 @@ _CHOICES = {
     "appearance": ("opaque", "glass", "liquid", "hidden"),
     "accuracy": ("draft", "balanced", "accurate", "or an object of settings"),
     "level": ("draft", "balanced", "accurate"),
-    "integrator": ("euler", "heun", "ralston", "rk23", "rk45"),
+    "integrator": ("euler", "heun", "ralston", "ab2", "rk23", "rk45"),
     "solver": ("jacobi", "cg", "chebyshev"),
 }
 

@@ -1,6 +1,6 @@
 """Time integration of ``dp/dt = v(t, p)`` (§4.4): one stepping interface, the error control once.
 
-Every method is an explicit Runge–Kutta tableau; :func:`advance` runs any of them:
+Every method but ``ab2`` is an explicit Runge–Kutta tableau; :func:`advance` runs all of them:
 
 - ``euler`` (order 1), ``heun`` and ``ralston`` (order 2) take fixed steps: ``dt``, shortened to
   ``cfl`` times the stability limit the force kernels estimate (``2 / max lam_i``), then split
@@ -9,6 +9,15 @@ Every method is an explicit Runge–Kutta tableau; :func:`advance` runs any of t
   second stage at ``2/3 h``, weights ``1/4, 3/4``; it has Heun's stability polynomial ``1 + z +
   z^2 / 2`` (every two-stage second-order method has), so the same stable step, and the same two
   evaluations a step;
+- ``ab2``, the two-step Adams–Bashforth method (order 2, fixed steps): ``y_{n+1} = y_n + h ((1 + w/2)
+  k_n - (w/2) k_{n-1})`` with ``w = h_n / h_{n-1}`` (the variable-step form, Hairer, Norsett and
+  Wanner I, III.5), ``k_n`` the velocities at the step's start and ``k_{n-1}`` the last step's. One
+  evaluation a step, as Euler's, for second order: a massless foam's every evaluation is a velocity
+  solve, so the method that reuses the last one is the cheap way to second order
+  (docs/performance.md: at the accuracy of 2b's reference 12 evaluations where Ralston takes 16).
+  A step without a usable last evaluation (the first, and after events, reordering or new
+  parameters changed the unknowns) is Euler's. Its stable interval on the negative real axis is
+  ``h lam <= 1``, half Euler's, so its steps are capped at ``cfl`` times half the stability limit;
 - ``rk23`` (Bogacki–Shampine 3(2)) and ``rk45`` (Dormand–Prince 5(4)) are embedded pairs with error
   control: a step is accepted when ``max_i |err_i| / (tol r_i) <= 1``.
 
@@ -67,12 +76,17 @@ RK45 = Tableau(
 
 TABLEAUS = {t.name: t for t in (EULER, HEUN, RALSTON, RK23, RK45)}
 ADAPTIVE = ("rk23", "rk45")
+MULTISTEP = ("ab2",)
+INTEGRATORS = ("euler", "heun", "ralston", "ab2", "rk23", "rk45")
+ORDER = {**{name: tab.order for name, tab in TABLEAUS.items()}, "ab2": 2}
+# each fixed-step method's stable step on the negative real axis, over Euler's (2 / lam)
+STABLE_FRACTION = {"euler": 1.0, "heun": 1.0, "ralston": 1.0, "ab2": 0.5}
 
 
 @dataclass
 class StepControl:
     integrator: str
-    dt: float          # fixed step (euler, heun, ralston) or first trial step (rk23, rk45)
+    dt: float          # fixed step (euler, heun, ralston, ab2) or first trial step (rk23, rk45)
     tol: float         # error tolerance as a fraction of each radius (rk23, rk45)
     max_move: float    # largest move in one step, as a fraction of the bubble's radius
     cfl: float         # fixed steps: at most cfl * the estimated stability limit (0: off)
@@ -169,6 +183,27 @@ def rk_step(f, t, y, h, k1, tab: Tableau, rows=None):
     return y_new, err, (stages[-1] if tab.fsal else None), v_mean
 
 
+def ab2_step(y, h, k, k_last, h_last, rows=None, rows_last=None):
+    """One variable-step Adams–Bashforth 2 step: ``(y_new, v)`` with ``v = (1 + w/2) k - (w/2)
+    k_last``, ``w = h / h_last``, and ``y_new = y + h v``. ``rows``: bubbles that keep the velocity
+    ``k`` gives them (subcycled ones: ``k`` holds their mean velocity over the step);
+    ``rows_last``: those subcycled in the last step, which step with ``k`` too (Euler's step): their
+    last evaluation belongs to a motion too stiff for the whole step, and extrapolating from it
+    would throw them back and forth."""
+    w = h / h_last
+    prev = k_last
+    for take in (rows, rows_last):
+        if take is not None and len(take):
+            if prev is k_last:
+                prev = k_last.copy()
+            prev[take] = k[take]  # (1 + w/2) k - (w/2) k = k
+    y_new = np.empty_like(y)
+    v = np.empty_like(y)
+    _combine(y_new, y, h, np.array([1.0 + 0.5 * w, -0.5 * w]), (k.reshape(-1), prev.reshape(-1)),
+             v.reshape(-1))
+    return y_new, v
+
+
 @kernel
 def _moved_kernel(y_new, y, r):
     m = 0.0
@@ -214,9 +249,14 @@ def advance(system, duration: float, ctl: StepControl, stats: dict):
     them out (foamlab/sim/subcycle.py). Optionally ``max_rate``: ``max_i |v_i| / r_i`` of the
     last ``rhs`` (``inf`` when a value is not finite), which saves a pass over the velocities.
     An ``accept`` that takes a fourth argument is given the step's mean velocity
-    (``sum_j b_j k_j``, which ``(y_new - y) / h`` equals but for rounding)."""
-    tab = TABLEAUS[ctl.integrator]
+    (``sum_j b_j k_j``, which ``(y_new - y) / h`` equals but for rounding). ``ab2`` keeps each
+    step's first evaluation in ``system.ab_last`` (``(k, h, version, subcycled rows)``, set before
+    ``accept``, which may reorder ``k`` with the unknowns and stamp the new version; a later
+    version drops it) from one step and one call to the next."""
+    multistep = ctl.integrator in MULTISTEP
+    tab = EULER if multistep else TABLEAUS[ctl.integrator]
     adaptive = ctl.integrator in ADAPTIVE
+    stable = STABLE_FRACTION.get(ctl.integrator, 1.0)
     t_end = system.t + duration
     eps = 1e-12 * max(1.0, abs(t_end))
     h_next = getattr(system, "h_next", None) or ctl.dt
@@ -245,14 +285,14 @@ def advance(system, duration: float, ctl: StepControl, stats: dict):
         else:
             h_fix = ctl.dt
             if ctl.cfl > 0 and system.stable_dt < math.inf:
-                h_fix = min(h_fix, ctl.cfl * system.stable_dt)
+                h_fix = min(h_fix, ctl.cfl * stable * system.stable_dt)
             h = remaining / math.ceil(remaining / h_fix - 1e-9) if h_fix < remaining else remaining
             if rejects:
                 h = min(h, h_next)
         kh, vh, rows = k1, vr, None
         for _cap in range(4):
             if lone is not None:  # lone bubbles the step is too long for take substeps
-                rows = lone[0][lone[1] * h > 2.0 * ctl.cfl]
+                rows = lone[0][lone[1] * h > 2.0 * stable * ctl.cfl]
                 if len(rows):
                     kh = k1.copy()
                     system.subcycle(t, y, h, rows, kh)
@@ -263,10 +303,16 @@ def advance(system, duration: float, ctl: StepControl, stats: dict):
                 break
             h = 0.9 * ctl.max_move / vh  # 0.9: later stages may move a little further
             stats["capped_steps"] += 1
-        y_new, err, k_last, v_mean = rk_step(system.rhs, t, y, h, kh, tab, rows)
+        last = getattr(system, "ab_last", None) if multistep else None
+        if last is not None and last[2] == system.version and len(last[0]) == len(k1):
+            y_new, v_mean = ab2_step(y, h, kh, last[0], last[1], rows, last[3])
+            k_last, err = None, None
+            moved = _moved(y_new, y, r)
+        else:
+            y_new, err, k_last, v_mean = rk_step(system.rhs, t, y, h, kh, tab, rows)
+            # one stage: the move is h |k1| (k1 was checked finite); else measure it
+            moved = h * vh if len(tab.c) == 1 else _moved(y_new, y, r)
         reason = None
-        # one stage: the move is h |k1| (k1 was checked finite); else measure it
-        moved = h * vh if len(tab.c) == 1 else _moved(y_new, y, r)
         if moved == np.inf or (err is not None and _ratio(err, r) == np.inf):
             reason, shrink = "non-finite", 0.25
         else:
@@ -295,6 +341,8 @@ def advance(system, duration: float, ctl: StepControl, stats: dict):
         if not adaptive:
             h_next = ctl.dt
         stats["steps"] += 1
+        if multistep:  # this step's first evaluation for the next step; accept keeps it valid
+            system.ab_last = (k1, h, system.version, rows)  # (or changes the version: dropped)
         version = system.version
         if takes_mean:
             system.accept(t + h, y_new, h, v_mean)

@@ -74,6 +74,7 @@ class Simulator:
         self._pending: dict = {}
         self.version = 0
         self.h_next = None
+        self.ab_last = None  # ab2's last evaluation (foamlab/sim/integrators.py advance)
         self.stats = {"steps": 0, "rejected_steps": 0, "capped_steps": 0, "neighbour_rebuilds": 0,
                       "phase_seconds": {p: 0.0 for p in PHASES}, "solver_iterations": 0,
                       "residual": 0.0, "stable_dt": math.inf, "ruptured": 0, "born": 0,
@@ -472,6 +473,7 @@ class Simulator:
             if kept:
                 self.stats["kept_inside"] += int(kept)
                 self.version += 1  # the last stage was evaluated before the correction
+                self._restamp_history()  # ab2's last evaluation was taken before the step: valid
         self._vel = v if v is not None and not kept else step_velocity(y, self._pos, h)
         self._pos = y
         self.t = t
@@ -544,6 +546,19 @@ class Simulator:
         self._nl.invalidate()
         self.version += 1
         self.stats["reorders"] += 1
+        if self.ab_last is not None and len(self.ab_last[0]) == n:  # ab2's history, reordered too
+            k, h, _v, rows = self.ab_last
+            if rows is not None and len(rows):
+                where = np.empty(n, np.int64)
+                where[perm] = np.arange(n)
+                rows = np.sort(where[rows])
+            self.ab_last = (k[perm], h, self.version, rows)
+
+    def _restamp_history(self) -> None:
+        """The last step's first evaluation (``ab2``, foamlab/sim/integrators.py) stays the foam's
+        own after a change that leaves the unknowns as they are (a centre put back on a surface)."""
+        if self.ab_last is not None and len(self.ab_last[0]) == len(self._rad):
+            self.ab_last = self.ab_last[:2] + (self.version,) + self.ab_last[3:]
 
     def _publish(self) -> None:
         self._snapshot = (self._pos, self._rad, self._vel, self._ids, self.t, self._rank)

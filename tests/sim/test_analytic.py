@@ -26,7 +26,7 @@ def test_two_bubble_equilibrium(k_a, level):
         assert d <= 2 * r * (1 + 2e-4)  # without attraction they end just touching (to tol)
 
 
-@pytest.mark.parametrize("integrator", ["euler", "heun", "ralston", "rk23", "rk45"])
+@pytest.mark.parametrize("integrator", ["euler", "heun", "ralston", "ab2", "rk23", "rk45"])
 def test_lone_bubble_terminal_velocity(integrator):
     """A lone massless bubble moves at F_g / k_air (§4.3, §4.4)."""
     g = np.array([0.3, -0.2, -1.0])

@@ -350,7 +350,7 @@ def test_empty_foam_without_sources():
 
 # ----------------------------------------------------------------------------- lone bubbles
 
-@pytest.mark.parametrize("integrator", ["euler", "heun", "rk23", "rk45"])
+@pytest.mark.parametrize("integrator", ["euler", "heun", "ab2", "rk23", "rk45"])
 def test_single_bubble_falls_at_terminal_speed(integrator):
     """A lone bubble (§4.3, §4.4): ``v = F_g / k_air`` exactly, so after T it is ``g T / k_air``
     further; every integrator is exact on a constant velocity."""

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from foamlab import FoamState, SimulationError, Simulator
-from foamlab.sim.integrators import RK23, RK45, TABLEAUS, rk_step
+from foamlab.sim.integrators import RK23, RK45, TABLEAUS, StepControl, advance, rk_step
 
 from .helpers import random_foam, scene
 
@@ -19,7 +19,7 @@ def test_embedded_pairs_are_consistent(tab):
     assert sum(tab.b_err) == pytest.approx(0.0, abs=1e-15)
 
 
-@pytest.mark.parametrize("name", ["euler", "heun", "ralston"])
+@pytest.mark.parametrize("name", ["euler", "heun", "ralston", "ab2"])
 def test_fixed_step_order_on_a_smooth_problem(name):
     """A bubble held against a plane by attraction, never leaving contact, relaxes linearly:
     s' = (k_r (1 - s) - k_a (2 s - 1)) / k_air (r = 1). Fixed steps converge at the textbook order."""
@@ -33,7 +33,8 @@ def test_fixed_step_order_on_a_smooth_problem(name):
         sim.advance(0.4)
         lam, s_eq = 2.0, 0.75
         errs.append(abs(sim.state.positions[0, 2] - (s_eq + (0.9 - s_eq) * np.exp(-lam * 0.4))))
-    assert np.log2(errs[0] / errs[1]) == pytest.approx({"euler": 1, "heun": 2, "ralston": 2}[name], abs=0.2)
+    assert np.log2(errs[0] / errs[1]) == pytest.approx({"euler": 1, "heun": 2, "ralston": 2, "ab2": 2}[name],
+                                                       abs=0.2)
 
 
 def test_ralston_is_its_own_second_order_method():
@@ -77,6 +78,110 @@ def test_tableau_order_on_a_linear_system(name):
     assert np.log2(errs[0] / errs[1]) == pytest.approx(tab.order, abs=0.3)
 
 
+class Linear:
+    """``y' = A y (+ t c)`` as the system :func:`advance` steps (no stability limit); ``version``
+    can be bumped by a test, as events do."""
+
+    def __init__(self, A, y0, c=None):
+        self.A, self.c = A, c
+        self.t, self.y, self.radii = 0.0, y0.copy(), np.ones(len(y0))
+        self.stable_dt, self.version, self.calls = np.inf, 0, 0
+
+    def rhs(self, t, y):
+        self.calls += 1
+        return y @ self.A.T + (0.0 if self.c is None else t * self.c)
+
+    def accept(self, t, y, h):
+        self.t, self.y = t, y
+
+
+def _ab2_plain(f, y, t, steps):
+    """The textbook variable-step Adams-Bashforth 2 (Hairer, Norsett, Wanner I, III.5), its first
+    step Euler's: ``y += h ((1 + w/2) f_n - (w/2) f_{n-1})``, ``w = h_n / h_{n-1}``."""
+    k_last, h_last = None, None
+    for h in steps:
+        k = f(t, y)
+        if k_last is None:
+            y = y + h * k
+        else:
+            w = h / h_last
+            y = y + h * ((1 + w / 2) * k - (w / 2) * k_last)
+        k_last, h_last, t = k, h, t + h
+    return y
+
+
+A_ROT = np.array([[-0.5, 2.0, 0.0], [-2.0, -0.5, 0.0], [0.0, 0.0, -1.0]])
+
+
+def test_ab2_is_the_variable_step_adams_bashforth_method():
+    """Two calls of advance (steps of 0.35 / 4 then 0.65 / 7: uneven), one evaluation a step,
+    against the plain method written out; the history carries over from one call to the next."""
+    y0 = np.array([[1.0, 0.5, -0.3], [0.2, -1.0, 0.4]])
+    c = np.array([0.1, 0.0, -0.2])
+    sys_ = Linear(A_ROT, y0, c)
+    ctl = StepControl("ab2", 0.1, 0.0, 10.0, 0.0)
+    stats = {"steps": 0, "rejected_steps": 0, "capped_steps": 0}
+    advance(sys_, 0.35, ctl, stats)
+    advance(sys_, 0.65, ctl, stats)
+    assert stats["steps"] == 11 and sys_.calls == 11
+    want = _ab2_plain(lambda t, y: y @ A_ROT.T + t * c, y0, 0.0, [0.35 / 4] * 4 + [0.65 / 7] * 7)
+    np.testing.assert_allclose(sys_.y, want, rtol=1e-13, atol=1e-15)
+    # Euler's first step is not what made it: without history every step is Euler's
+    euler = y0.copy()
+    for k in range(11):
+        h = 0.35 / 4 if k < 4 else 0.65 / 7
+        euler = euler + h * (euler @ A_ROT.T + (0.35 / 4 * min(k, 4) + 0.65 / 7 * max(k - 4, 0)) * c)
+    assert np.abs(sys_.y - euler).max() > 1e-3
+
+
+def test_ab2_starts_again_with_euler_when_the_unknowns_change():
+    """A changed ``version`` (events, reordering, new parameters) drops the last evaluation: the
+    next step is Euler's, then Adams-Bashforth again."""
+    y0 = np.array([[1.0, 0.5, -0.3]])
+    sys_ = Linear(A_ROT, y0)
+    ctl = StepControl("ab2", 0.1, 0.0, 10.0, 0.0)
+    stats = {"steps": 0, "rejected_steps": 0, "capped_steps": 0}
+    advance(sys_, 0.3, ctl, stats)
+    sys_.version += 1
+    advance(sys_, 0.3, ctl, stats)
+    f = lambda t, y: y @ A_ROT.T
+    want = _ab2_plain(f, _ab2_plain(f, y0, 0.0, [0.1] * 3), 0.3, [0.1] * 3)
+    np.testing.assert_allclose(sys_.y, want, rtol=1e-13)
+    kept = _ab2_plain(f, y0, 0.0, [0.1] * 6)
+    assert np.abs(sys_.y - kept).max() > 1e-4
+
+
+def test_ab2_global_error_is_second_order():
+    """On the linear system of the tableau test: halving the step quarters the error."""
+    y0 = np.array([[1.0, 0.5, -0.3]])
+    w, V = np.linalg.eig(A_ROT)
+    exact = (V @ np.diag(np.exp(w)) @ np.linalg.inv(V)).real @ y0[0]
+    errs = []
+    for dt in (0.05, 0.025):
+        sys_ = Linear(A_ROT, y0)
+        advance(sys_, 1.0, StepControl("ab2", dt, 0.0, 10.0, 0.0),
+                {"steps": 0, "rejected_steps": 0, "capped_steps": 0})
+        errs.append(np.abs(sys_.y[0] - exact).max())
+    assert np.log2(errs[0] / errs[1]) == pytest.approx(2.0, abs=0.2)
+
+
+def test_ab2_takes_half_the_stable_step():
+    """Its stable interval is h lam <= 1 where Euler's is 2: with a stability limit the steps are
+    cfl times half of it."""
+    class Stiff(Linear):
+        def rhs(self, t, y):
+            self.stable_dt = 2.0 / 40.0  # lam = 40
+            return super().rhs(t, y)
+
+    A = -40.0 * np.eye(3)
+    for name, expect in (("euler", 13), ("ab2", 25)):  # 0.5 s in steps of 0.8 x 0.05, 0.8 x 0.025
+        sys_ = Stiff(A, np.ones((1, 3)))
+        stats = {"steps": 0, "rejected_steps": 0, "capped_steps": 0}
+        advance(sys_, 0.5, StepControl(name, 1.0, 0.0, 10.0, 0.8), stats)
+        assert stats["steps"] == expect, name
+        assert np.all(np.abs(sys_.y) < 1.0)  # decayed, not blown up
+
+
 class Faulty(Simulator):
     """Returns NaN from every stage after the third accepted step."""
 
@@ -88,7 +193,7 @@ class Faulty(Simulator):
 
 
 def test_non_finite_steps_are_rejected_then_reported_and_the_state_kept():
-    sim = Faulty(scene({"k_v": 1.0}, accuracy={"level": "balanced", "integrator": "heun"}),
+    sim = Faulty(scene({"k_v": 1.0}, accuracy={"level": "balanced", "integrator": "heun", "dt": 0.02}),
                  state=random_foam(50, seed=1))
     sim.advance(0.02 * 3)
     good = sim.state
