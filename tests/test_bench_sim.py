@@ -50,7 +50,7 @@ def test_errors_order_as_the_methods_promise(equal_accuracy):
     assert e["euler 0.01, CG 1e-2"] > e["euler 0.01, CG 1e-3"]
 
 
-@pytest.mark.parametrize("level, dt", [("draft", 0.04), ("balanced", 0.02)])
+@pytest.mark.parametrize("level, dt", [("draft", 0.04), ("balanced", 1 / 60)])
 def test_a_timed_repeat_takes_the_asked_number_of_the_levels_own_steps(level, dt):
     """Section 1 times each level over the same number of its own steps (not the same simulated
     time), so that a repeat at every level holds neighbour builds in proportion."""
@@ -104,7 +104,8 @@ def test_reference_warm_start_needs_fewer_iterations_and_cold_equals_step():
 
 def test_large_foam_glass_holds_its_bubbles_and_reports_frames():
     """Section 10's scene: every bubble starts inside the glass and stays in it; the table has a
-    row per start with two steps a frame (balanced: Heun at dt 0.02, 1/25 s a frame)."""
+    row per start with three steps a frame (balanced: Adams-Bashforth 2 at dt 1/60, 1/25 s a
+    frame)."""
     import numpy as np
 
     from foamlab import Simulator
@@ -122,7 +123,7 @@ def test_large_foam_glass_holds_its_bubbles_and_reports_frames():
     rep = bench.Report(None)
     bench.section_large(rep, 1, (300,), settle_s=0.1)
     table = rep.parts[-1]
-    assert table.count("| 300 |") == 2 and "| 2 |" in table
+    assert table.count("| 300 |") == 2 and "| 3 |" in table
 
 
 @pytest.mark.parametrize("dynamics, same", [("overdamped", True), ("inertial", False)])

@@ -3,8 +3,16 @@
 | level    | integrator | step                    | velocity solver           | skin   | max move |
 |----------|------------|-------------------------|---------------------------|--------|----------|
 | draft    | euler      | dt 1/25 s, cfl 0.9      | CG to 1e-2, warm          | 0.5 r  | 0.3 r    |
-| balanced | heun       | dt 1/50 s, cfl 0.8      | CG to 3e-3                | 0.5 r  | 0.25 r   |
+| balanced | ab2        | dt 1/60 s, cfl 0.8      | CG to 3e-3                | 0.5 r  | 0.25 r   |
 | accurate | rk23       | tol 1e-4 r (adaptive)   | CG to 1e-7                | 0.4 r  | 0.05 r   |
+
+``balanced`` steps with the two-step Adams–Bashforth method (foamlab/sim/integrators.py): second
+order from one velocity solve a step. Until 2026-12-18 it was Heun's method at dt 1/50 s; on
+``bench sim``'s foam (N = 10,000, 0.2 s from the relaxed foam and from the fresh packing) Adams–
+Bashforth at 1/60 s has Heun's error (5.2e-4 against 5.5e-4, 6.6e-4 against 6.4e-4) from 12
+solves instead of 20; on the accuracy study's stiffer scenes, whose steps the stability limit
+sets (Adams–Bashforth's is half Euler's and Heun's), it takes about as many solves (55 against 62,
+43 against 46, 132 against 134) for about the same error (docs/performance.md).
 
 The solver tolerances are the loosest that leave a level's error where it was: measured on the
 accuracy study's three scenes (slide, jammed, dry; 0.3 s against rk45 at tol 1e-8), balanced with
@@ -54,7 +62,7 @@ class Accuracy:
 
 LEVELS = {
     "draft": Accuracy("draft", "euler", 0.04, 1e-2, "cg", 1e-2, 4, 200, 0.5, 0.3, 0.9),
-    "balanced": Accuracy("balanced", "heun", 0.02, 1e-3, "cg", 3e-3, 8, 500, 0.5, 0.25, 0.8),
+    "balanced": Accuracy("balanced", "ab2", 1 / 60, 1e-3, "cg", 3e-3, 8, 500, 0.5, 0.25, 0.8),
     "accurate": Accuracy("accurate", "rk23", 0.002, 1e-4, "cg", 1e-7, 20, 2000, 0.4, 0.05, 0.5, False),
 }
 
