@@ -55,13 +55,13 @@ import numpy as np
 
 from ..cliutil import Parser, UsageError, check_writable_folder
 from ..scene import Scene
-from ..sim.integrators import ADAPTIVE, TABLEAUS
+from ..sim.integrators import ADAPTIVE, INTEGRATORS, ORDER
 from . import REPO
 
 # Sweeps leave the integrator alone: largest move cap, no CFL shortening, exact-ish velocities.
 BASE = {"level": "accurate", "solver": "cg", "solver_tol": 1e-12, "cg_max_iter": 100_000,
         "skin": 0.6, "max_move": 1.0, "cfl": 0.0, "jacobi_sweeps": 20}
-TEXTBOOK = {name: tab.order for name, tab in TABLEAUS.items()}  # each method's order
+TEXTBOOK = {name: ORDER[name] for name in INTEGRATORS}  # each method's order
 
 FULL = dict(
     seconds=0.3, repeats=3,
@@ -143,7 +143,7 @@ def stiffness_variants() -> list[tuple[str, str, Scene]]:
 def settings(cfg) -> list[tuple[str, str, dict]]:
     """``(method, setting label, accuracy dict)`` for every run of the simulation study."""
     out = []
-    for integ in (name for name in TABLEAUS if name not in ADAPTIVE):  # the fixed steps
+    for integ in (name for name in INTEGRATORS if name not in ADAPTIVE):  # the fixed steps
         for dt in cfg["dts"]:
             out.append((integ, f"dt={dt:g}", {**BASE, "integrator": integ, "dt": dt}))
     for integ in ADAPTIVE:
@@ -621,8 +621,8 @@ def write_charts(out, results, refs, render_rows) -> bool:
     os.makedirs(os.path.join(out, "img"), exist_ok=True)
     names = list(refs)
     fig, axes = plt.subplots(1, len(names), figsize=(5.2 * len(names), 4.6), squeeze=False)
-    markers = {"euler": "o", "heun": "s", "ralston": "X", "rk23": "^", "rk45": "v", "jacobi": "D", "cg": "P",
-               "chebyshev": "h", "skin": "x", "level": "*"}
+    markers = {"euler": "o", "heun": "s", "ralston": "X", "ab2": "P", "rk23": "^", "rk45": "v",
+               "jacobi": "D", "cg": "p", "chebyshev": "h", "skin": "x", "level": "*"}
     for ax, name in zip(axes[0], names):
         rows = [r for r in results if r["scene"] == name and math.isfinite(r["rms_err"])
                 and r["rms_err"] > 0]
