@@ -15,8 +15,10 @@ Every method but ``ab2`` is an explicit Runge–Kutta tableau; :func:`advance` r
   evaluation a step, as Euler's, for second order: a massless foam's every evaluation is a velocity
   solve, so the method that reuses the last one is the cheap way to second order
   (docs/performance.md: at the accuracy of 2b's reference 12 evaluations where Ralston takes 16).
-  A step without a usable last evaluation (the first, and after events, reordering or new
-  parameters changed the unknowns) is Euler's. Its stable interval on the negative real axis is
+  A step without a last evaluation (the first, and after new parameters) is Ralston's, so that
+  the start is second order too (an Euler start had 1.1 x the error over 0.2 s of bench sim's
+  fresh packing; docs/performance.md); rupture, sources and reordering carry the last evaluation
+  over (foamlab/sim/simulator.py). Its stable interval on the negative real axis is
   ``h lam <= 1``, half Euler's, so its steps are capped at ``cfl`` times half the stability limit;
 - ``rk23`` (Bogacki–Shampine 3(2)) and ``rk45`` (Dormand–Prince 5(4)) are embedded pairs with error
   control: a step is accepted when ``max_i |err_i| / (tol r_i) <= 1``.
@@ -308,10 +310,11 @@ def advance(system, duration: float, ctl: StepControl, stats: dict):
             y_new, v_mean = ab2_step(y, h, kh, last[0], last[1], rows, last[3])
             k_last, err = None, None
             moved = _moved(y_new, y, r)
-        else:
-            y_new, err, k_last, v_mean = rk_step(system.rhs, t, y, h, kh, tab, rows)
+        else:  # ab2 without a last evaluation starts with Ralston's step: second order throughout
+            step_tab = RALSTON if multistep else tab
+            y_new, err, k_last, v_mean = rk_step(system.rhs, t, y, h, kh, step_tab, rows)
             # one stage: the move is h |k1| (k1 was checked finite); else measure it
-            moved = h * vh if len(tab.c) == 1 else _moved(y_new, y, r)
+            moved = h * vh if len(step_tab.c) == 1 else _moved(y_new, y, r)
         reason = None
         if moved == np.inf or (err is not None and _ratio(err, r) == np.inf):
             reason, shrink = "non-finite", 0.25

@@ -501,6 +501,7 @@ class Simulator:
                 self._vel, self._ids = self._vel[keep], self._ids[keep]
                 if len(self._v_last) == len(keep):
                     self._v_last = self._v_last[keep]
+                self._carry_history(keep=keep)
                 changed = True
         if "sources" in self._effects:
             p, r = events.new_bubbles(self.rng, f.sources, 1.0, h)
@@ -518,10 +519,12 @@ class Simulator:
                 self._ids = np.concatenate([self._ids, ids])
                 if len(self._v_last) == len(self._rad) - m:
                     self._v_last = np.concatenate([self._v_last, np.zeros((m, 3))])
+                self._carry_history(born=m)
                 changed = True
         if changed:
             self._nl.invalidate()
             self.version += 1
+            self._restamp_history()
 
     def _maybe_reorder(self) -> None:
         """Renew the spatial order of the arrays (see REORDER_MIN) if the current one is scattered:
@@ -543,16 +546,37 @@ class Simulator:
         if len(self._v_last) == n:
             self._v_last = self._v_last[perm]
         self._rank = (np.arange(n) if self._rank is None else self._rank)[perm]
+        self._carry_history(perm=perm)
         self._nl.invalidate()
         self.version += 1
+        self._restamp_history()
         self.stats["reorders"] += 1
-        if self.ab_last is not None and len(self.ab_last[0]) == n:  # ab2's history, reordered too
-            k, h, _v, rows = self.ab_last
-            if rows is not None and len(rows):
-                where = np.empty(n, np.int64)
-                where[perm] = np.arange(n)
-                rows = np.sort(where[rows])
-            self.ab_last = (k[perm], h, self.version, rows)
+
+    def _carry_history(self, keep=None, born: int = 0, perm=None) -> None:
+        """Keep ab2's last evaluation (foamlab/sim/integrators.py) the foam's own as its bubbles
+        change: ruptured ones' rows dropped (``keep``, a mask), ``born`` newborns appended (they
+        have none: they step with Euler's step, as subcycled bubbles do after a substepped step),
+        or the rows reordered (``perm``). A rupture or a newborn changes its neighbours' velocities
+        at once, as a contact that begins or ends does: the method steps over such jumps anyway.
+        Call before the version changes; :meth:`_restamp_history` after."""
+        last = self.ab_last
+        n_old = len(self._rad) + (0 if keep is None else int((~keep).sum())) - born
+        if last is None or last[2] != self.version or len(last[0]) != n_old:
+            self.ab_last = None
+            return
+        k, h, v, rows = last
+        rows = np.zeros(0, np.int64) if rows is None else np.asarray(rows, np.int64)
+        if keep is not None:
+            new_index = np.cumsum(keep) - 1
+            k, rows = k[keep], new_index[rows[keep[rows]]]
+        if born:
+            rows = np.concatenate([rows, np.arange(len(k), len(k) + born)])
+            k = np.concatenate([k, np.zeros((born, 3))])
+        if perm is not None:
+            where = np.empty(len(perm), np.int64)
+            where[perm] = np.arange(len(perm))
+            k, rows = k[perm], np.sort(where[rows])
+        self.ab_last = (k, h, v, rows)
 
     def _restamp_history(self) -> None:
         """The last step's first evaluation (``ab2``, foamlab/sim/integrators.py) stays the foam's

@@ -96,13 +96,14 @@ class Linear:
 
 
 def _ab2_plain(f, y, t, steps):
-    """The textbook variable-step Adams-Bashforth 2 (Hairer, Norsett, Wanner I, III.5), its first
-    step Euler's: ``y += h ((1 + w/2) f_n - (w/2) f_{n-1})``, ``w = h_n / h_{n-1}``."""
+    """The textbook variable-step Adams-Bashforth 2 (Hairer, Norsett, Wanner I, III.5), started by
+    Ralston's step (second stage at 2/3 h, weights 1/4, 3/4): ``y += h ((1 + w/2) f_n - (w/2)
+    f_{n-1})``, ``w = h_n / h_{n-1}``."""
     k_last, h_last = None, None
     for h in steps:
         k = f(t, y)
         if k_last is None:
-            y = y + h * k
+            y = y + h * (0.25 * k + 0.75 * f(t + 2 * h / 3, y + 2 * h / 3 * k))
         else:
             w = h / h_last
             y = y + h * ((1 + w / 2) * k - (w / 2) * k_last)
@@ -123,20 +124,22 @@ def test_ab2_is_the_variable_step_adams_bashforth_method():
     stats = {"steps": 0, "rejected_steps": 0, "capped_steps": 0}
     advance(sys_, 0.35, ctl, stats)
     advance(sys_, 0.65, ctl, stats)
-    assert stats["steps"] == 11 and sys_.calls == 11
+    assert stats["steps"] == 11 and sys_.calls == 12  # the starting step takes two
     want = _ab2_plain(lambda t, y: y @ A_ROT.T + t * c, y0, 0.0, [0.35 / 4] * 4 + [0.65 / 7] * 7)
     np.testing.assert_allclose(sys_.y, want, rtol=1e-13, atol=1e-15)
-    # Euler's first step is not what made it: without history every step is Euler's
-    euler = y0.copy()
-    for k in range(11):
-        h = 0.35 / 4 if k < 4 else 0.65 / 7
-        euler = euler + h * (euler @ A_ROT.T + (0.35 / 4 * min(k, 4) + 0.65 / 7 * max(k - 4, 0)) * c)
-    assert np.abs(sys_.y - euler).max() > 1e-3
+    # not Ralston's method throughout (a method without history)
+    from foamlab.sim.integrators import RALSTON
+    f = lambda t, y: y @ A_ROT.T + t * c
+    y, t = y0.copy(), 0.0
+    for h in [0.35 / 4] * 4 + [0.65 / 7] * 7:
+        y, _, _, _ = rk_step(f, t, y, h, f(t, y), RALSTON)
+        t += h
+    assert np.abs(sys_.y - y).max() > 1e-4
 
 
-def test_ab2_starts_again_with_euler_when_the_unknowns_change():
-    """A changed ``version`` (events, reordering, new parameters) drops the last evaluation: the
-    next step is Euler's, then Adams-Bashforth again."""
+def test_ab2_starts_again_when_the_unknowns_change():
+    """A changed ``version`` that the system did not carry the history over (new parameters)
+    drops the last evaluation: the next step is the starting one, then Adams-Bashforth again."""
     y0 = np.array([[1.0, 0.5, -0.3]])
     sys_ = Linear(A_ROT, y0)
     ctl = StepControl("ab2", 0.1, 0.0, 10.0, 0.0)
