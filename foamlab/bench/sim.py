@@ -400,10 +400,10 @@ EQUAL_RUNS = (  # (label, accuracy): the levels, the reference's own step, and s
     ("ralston 0.02, CG 3e-3", {"level": "balanced", "integrator": "ralston", "dt": 0.02}),
     ("ralston 0.025, CG 1e-3", {"level": "balanced", "integrator": "ralston", "dt": 0.025, "solver_tol": 1e-3}),
     ("ralston 0.025, CG 3e-3", {"level": "balanced", "integrator": "ralston", "dt": 0.025}),
-    # Adams-Bashforth 2: second order from one evaluation a step (foamlab/sim/integrators.py)
+    # Adams-Bashforth 2: second order from one evaluation a step (foamlab/sim/integrators.py);
+    # at 1/60 s and CG 3e-3 it is the balanced level, above
     ("ab2 1/70, CG 3e-3", {"level": "balanced", "integrator": "ab2", "dt": 1 / 70}),
     ("ab2 1/60, CG 1e-3", {"level": "balanced", "integrator": "ab2", "dt": 1 / 60, "solver_tol": 1e-3}),
-    ("ab2 1/60, CG 3e-3", {"level": "balanced", "integrator": "ab2", "dt": 1 / 60}),
     ("ab2 0.02, CG 1e-3", {"level": "balanced", "integrator": "ab2", "dt": 0.02, "solver_tol": 1e-3}),
 )
 
