@@ -460,19 +460,69 @@ def _fold_images(start, index, owner, n, half):
     return new_start, out
 
 
+@nb.njit(cache=True)
+def _cell_keys(pos, lo, h, dims):
+    """Each centre's cell (side ``h`` from ``lo``, x fastest) as one number."""
+    n = len(pos)
+    key = np.empty(n, np.int64)
+    for i in range(n):
+        c0 = min(int(np.floor((pos[i, 0] - lo[0]) / h)), dims[0] - 1)
+        c1 = min(int(np.floor((pos[i, 1] - lo[1]) / h)), dims[1] - 1)
+        c2 = min(int(np.floor((pos[i, 2] - lo[2]) / h)), dims[2] - 1)
+        key[i] = c0 + dims[0] * (c1 + dims[1] * c2)
+    return key
+
+
+@nb.njit(cache=True)
+def _counting_order(key, cells):
+    """The stable sort of ``key`` (values in ``[0, cells)``) by counting: ``np.argsort(key,
+    kind="stable")``, in O(n + cells)."""
+    start = np.zeros(cells + 1, np.int64)
+    for k in key:
+        start[k + 1] += 1
+    for c in range(cells):
+        start[c + 1] += start[c]
+    perm = np.empty(len(key), np.int64)
+    for i in range(len(key)):
+        perm[start[key[i]]] = i
+        start[key[i]] += 1
+    return perm
+
+
 def spatial_order(pos, h: float) -> np.ndarray:
     """A permutation that puts the bubbles in the order of the cells (side ``h``, x fastest)
     holding their centres, as the uniform grid scans them: neighbours then lie close together in
-    memory (LAMMPS sorts its atoms by bin for the same reason)."""
+    memory (LAMMPS sorts its atoms by bin for the same reason). A counting sort where the grid
+    has at most 8 cells a bubble (a stable argsort otherwise: the same permutation)."""
     n = len(pos)
     if n == 0:
         return np.zeros(0, np.int64)
     lo, hi, _, _ = _bounds(pos, np.zeros(n))
     dims = np.floor((hi - lo) / h).astype(np.int64) + 1
-    c = np.floor((pos - lo) / h).astype(np.int64)
-    np.minimum(c, dims - 1, out=c)
-    key = c[:, 0] + dims[0] * (c[:, 1] + dims[1] * c[:, 2])
+    key = _cell_keys(np.ascontiguousarray(pos, dtype=np.float64), lo, float(h), dims)
+    cells = int(np.prod(dims.astype(float)))
+    if cells <= 8 * n:
+        return _counting_order(key, cells)
     return np.argsort(key, kind="stable")
+
+
+@nb.njit(cache=True)
+def order_scatter(pos, perm):
+    """Mean distance between bubbles adjacent in the arrays, in their order (``perm`` empty) or
+    in the order ``perm``: about 1.5 spacings in the cell order, 2 in a lattice's, half the
+    foam's size in a random order."""
+    n = len(pos)
+    if n < 2:
+        return 0.0
+    s = 0.0
+    ordered = len(perm) > 0
+    for k in range(n - 1):
+        a, b = (perm[k], perm[k + 1]) if ordered else (k, k + 1)
+        dx = pos[b, 0] - pos[a, 0]
+        dy = pos[b, 1] - pos[a, 1]
+        dz = pos[b, 2] - pos[a, 2]
+        s += np.sqrt(dx * dx + dy * dy + dz * dz)
+    return s / (n - 1)
 
 
 class NeighbourList:

@@ -25,7 +25,7 @@ from . import events, forces, subcycle as _subcycle, velocity
 from ._jit import runs
 from .allocator import keep_freed_memory
 from .integrators import ADAPTIVE, StepControl, advance, step_velocity
-from .neighbours import NeighbourList, spatial_order
+from .neighbours import NeighbourList, order_scatter, spatial_order
 from ..geometry.periodic import NOT_PERIODIC, PeriodicBox
 from ..geometry.surfaces import compile_surfaces
 
@@ -539,7 +539,8 @@ class Simulator:
         perm = spatial_order(where, 2.0 * float(self._rad.max()) + self._nl.skin)
         # only a clearly scattered order is worth it: a lattice-like one (a packing's own) steps
         # as fast as the cell order or faster, and costs a rebuild to change
-        if _scatter(where) <= REORDER_GAIN * _scatter(where[perm]):
+        where = np.ascontiguousarray(where, dtype=np.float64)
+        if order_scatter(where, _NO_ORDER) <= REORDER_GAIN * order_scatter(where, perm):
             return
         self._pos, self._rad, self._ids = self._pos[perm], self._rad[perm], self._ids[perm]
         self._vel = self._vel[perm]
@@ -590,10 +591,7 @@ class Simulator:
         self.stats["time"] = self.t
 
 
-def _scatter(pos: np.ndarray) -> float:
-    """Mean distance between bubbles adjacent in the arrays: about 1.5 spacings in the cell
-    order, 2 in a lattice's, half the foam's size in a random order."""
-    return float(np.sqrt((np.diff(pos, axis=0) ** 2).sum(axis=1)).mean()) if len(pos) > 1 else 0.0
+_NO_ORDER = np.zeros(0, np.int64)
 
 
 def _unsort(a: np.ndarray, rank) -> np.ndarray:

@@ -85,3 +85,23 @@ def test_same_seed_same_foam_with_reordering(reorder_from):
     b = run(shuffled_foam(), rupture_rate=1.0).state
     for f in ("positions", "radii", "velocities", "ids"):
         np.testing.assert_array_equal(getattr(a, f), getattr(b, f))
+
+
+@pytest.mark.parametrize("n, side", [(1, 5.0), (2_000, 30.0), (50, 1e4)])
+def test_spatial_order_is_the_stable_sort_by_cell(n, side):
+    """The counting sort (a dense grid) and the argsort (a sparse one, ``side`` 1e4: far more
+    cells than bubbles) both give numpy's stable argsort of the cell keys; the order's scatter is
+    the mean distance between neighbours in the arrays."""
+    from foamlab.sim.neighbours import order_scatter, spatial_order
+
+    rng = np.random.default_rng(n)
+    pos, h = rng.uniform(0.0, side, (n, 3)), 2.9
+    lo = pos.min(axis=0)
+    dims = np.floor((pos.max(axis=0) - lo) / h).astype(np.int64) + 1
+    c = np.minimum(np.floor((pos - lo) / h).astype(np.int64), dims - 1)
+    want = np.argsort(c[:, 0] + dims[0] * (c[:, 1] + dims[1] * c[:, 2]), kind="stable")
+    perm = spatial_order(pos, h)
+    np.testing.assert_array_equal(perm, want)
+    assert order_scatter(pos, perm) == pytest.approx(locality(pos[perm]) if n > 1 else 0.0, rel=1e-12)
+    assert order_scatter(pos, np.zeros(0, np.int64)) == pytest.approx(locality(pos) if n > 1 else 0.0,
+                                                                      rel=1e-12)
