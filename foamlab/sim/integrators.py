@@ -193,16 +193,14 @@ def ab2_step(y, h, k, k_last, h_last, rows=None, rows_last=None):
     last evaluation belongs to a motion too stiff for the whole step, and extrapolating from it
     would throw them back and forth."""
     w = h / h_last
-    prev = k_last
-    for take in (rows, rows_last):
-        if take is not None and len(take):
-            if prev is k_last:
-                prev = k_last.copy()
-            prev[take] = k[take]  # (1 + w/2) k - (w/2) k = k
     y_new = np.empty_like(y)
     v = np.empty_like(y)
-    _combine(y_new, y, h, np.array([1.0 + 0.5 * w, -0.5 * w]), (k.reshape(-1), prev.reshape(-1)),
+    _combine(y_new, y, h, np.array([1.0 + 0.5 * w, -0.5 * w]), (k.reshape(-1), k_last.reshape(-1)),
              v.reshape(-1))
+    for take in (rows, rows_last):  # a few rows: put right after the pass, not copied before it
+        if take is not None and len(take):
+            v[take] = k[take]
+            y_new[take] = y[take] + h * k[take]
     return y_new, v
 
 
