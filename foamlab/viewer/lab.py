@@ -132,6 +132,10 @@ class FoamLab:
         self.view.set_camera(scene, clients=False)
         self.server.on_client_connect(self._client_connected)
 
+        @self.server.scene.on_click(modifier="cmd/ctrl")  # Ctrl+click: focus there (plain drags orbit)
+        def _focus_click(event) -> None:
+            self.focus_at(event.ray_origin, event.ray_direction, event.client)
+
         self._ui_thread = threading.Thread(target=self._ui_loop, name="foamlab-ui", daemon=True)
         self._ui_thread.start()
         self.cpu = CpuShare()  # renders and error estimates first, the simulation steps aside
@@ -349,6 +353,44 @@ class FoamLab:
         out = {k: v for k, v in cam.items() if k not in ("aperture_radius", "focus_distance")}
         out.update(self.render_lens())
         return out
+
+    def focus_at(self, origin, direction, client=None) -> float | None:
+        """Ctrl+click in the scene: Focus becomes the distance along ``client``'s view to the first
+        surface the click's ray meets in the newest frame (a film, a Plateau border or an object,
+        as the renderer's walk finds them: foamlab/render/renderer.py ``shading_points``), looking
+        through glass panes (a container's wall: its pane if nothing is behind it). Returns it, or
+        None (a notification says why) when the ray meets nothing in front of the camera."""
+        from ..render import shading_points
+
+        frame = self._frame
+        if frame is None:
+            self._refuse("Focus not set", "the simulation has not produced a frame yet", client)
+            return None
+        try:
+            points = shading_points(self._base_scene, frame.state, origin, direction, max_points=8)
+        except PresetError as e:
+            self._refuse("Focus not set", str(e), client)
+            return None
+        seen = [p for p in points if p.kind != "background" and p.t > 0]
+        hit = next((p for p in seen if p.rule != 6), seen[0] if seen else None)  # 6: a glass pane
+        cam = client_camera(client, self._base_scene)
+        view = np.subtract(cam["look_at"], cam["position"])
+        view = view / np.linalg.norm(view)
+        f = float(np.dot(np.subtract(hit.position, cam["position"]), view)) if hit is not None else 0.0
+        if not f > 0:
+            self._refuse("Focus not set", "the click met no bubble or object in front of the camera",
+                         client)
+            return None
+        text = f"{f:.4g}"
+        self._look_good["focus"] = text
+
+        def show():
+            self.panel.render_focus.value = text
+
+        self._post(show)
+        self._tell("Focus", f"{text} along the view, at the {hit.kind.replace('_', ' ')} the click met "
+                   "(Aperture sets how much the rest blurs)", client)
+        return f
 
     def check_render_look(self, key: str, value, client=None) -> bool:
         """A look control changed: refuse a bad value (a notification) and put the control back."""

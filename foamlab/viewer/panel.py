@@ -263,7 +263,8 @@ class Panel:
                                                 "distance blurs")
             self.render_focus = gui.add_text("Focus", initial_value=look["focus"],
                                              hint="the distance in focus along the view, or auto: the "
-                                             "point the view turns about")
+                                             "point the view turns about; Ctrl+click a bubble in the "
+                                             "scene to focus on it")
             self.render_look = {"mode": self.render_mode, "environment": self.render_environment,
                                 "exposure": self.render_exposure, "interference": self.render_interference,
                                 "aperture": self.render_aperture, "focus": self.render_focus}

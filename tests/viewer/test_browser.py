@@ -178,3 +178,44 @@ def test_browser_reload_keeps_the_simulation_and_the_panel(make_lab):
                            what="the simulation to go on")
         assert frame.generation == 1  # not restarted by the reload
         assert lab.simulator.scene.foam.k_r == 2.5 and lab.simulator.scene.accuracy == "accurate"
+
+
+def test_browser_ctrl_click_sets_focus_and_a_drag_still_orbits(make_lab):
+    """Ctrl+click on the foam sets the Render folder's Focus (the lab's scene click callback,
+    filtered on the modifier); a plain drag afterwards still turns the view (the callback leaves
+    the orbit controls alone)."""
+    import numpy as np
+
+    lab = make_lab()
+    with browser() as ctx:
+        page = ctx.new_page()
+        page.goto(lab.url)
+        page.get_by_role("button", name="Render").wait_for(timeout=60_000)
+        client = wait_until(lambda: next(iter(lab.server.get_clients().values()), None), what="the client")
+        wait_until(lambda: foam_in_view(lab, client), timeout=60, what="the foam in view")
+        canvas = page.locator("canvas").first
+        box = canvas.bounding_box()
+        cx, cy = box["x"] + box["width"] / 2, box["y"] + box["height"] / 2
+        assert lab.panel.render_focus.value == "auto"
+        page.mouse.move(cx, cy)
+        page.keyboard.down("Control")
+        page.mouse.down()
+        page.mouse.up()
+        page.keyboard.up("Control")
+        wait_until(lambda: lab.panel.render_focus.value != "auto", timeout=60, what="Focus from the click")
+        focus = float(lab.panel.render_focus.value)
+        look = np.linalg.norm(np.subtract(client.camera.look_at, client.camera.position))
+        assert 0 < focus < 2 * look  # on the foam, about where the view turns
+        before = np.array(client.camera.position, float)
+        page.mouse.move(cx, cy)
+        page.mouse.down()
+        for k in range(1, 11):
+            page.mouse.move(cx + 15 * k, cy + 3 * k)
+        page.mouse.up()
+        wait_until(lambda: np.linalg.norm(np.array(client.camera.position, float) - before) > 1e-3 * look,
+                   timeout=60, what="the drag to turn the view")
+        page.mouse.move(cx, cy)  # a plain click sets no focus either (the Ctrl filter)
+        page.mouse.down()
+        page.mouse.up()
+        time.sleep(5)
+        assert lab.panel.render_focus.value == f"{focus:.4g}"  # neither the drag nor the click

@@ -496,3 +496,51 @@ def test_render_lens_controls_validate_reach_the_render_and_the_export(make_lab)
     lab.sync()
     exported = lab.export_scene("pinhole").render["camera"]
     assert "aperture_radius" not in exported and "focus_distance" not in exported
+
+
+def _first_sphere_hit(origin, d, pos, rad):
+    """The nearest positive ray parameter at which ``origin + t d`` (unit ``d``) meets a sphere."""
+    oc = origin - pos
+    b = oc @ d
+    disc = b * b - (np.einsum("ij,ij->i", oc, oc) - rad * rad)
+    ok = disc >= 0
+    s = np.sqrt(np.where(ok, disc, 0.0))
+    t = np.where(ok, np.where(-b - s > 0, -b - s, -b + s), np.inf)
+    t = np.where(t > 0, t, np.inf)
+    return float(t.min())
+
+
+def test_ctrl_click_focuses_on_the_first_surface_along_the_ray(make_lab):
+    """A Ctrl+click's ray (here handed to focus_at as viser would) sets Focus to the distance
+    along the view of the first bubble it meets: a plain ray-sphere intersection over the frame's
+    bubbles, projected on the view, seen through the container's glass wall; a ray that meets
+    nothing is refused and Focus stays."""
+    from foamlab.render import shading_points
+    from foamlab.viewer.cameras import client_camera
+
+    lab = make_lab()
+    lab.panel.pause.value = True  # the frame the click meets is the one measured here
+    wait_until(lambda: not lab.sim.playing, what="pause")
+    wait_until(lambda: lab.wait_for_frame(lab.wait_for_frame().seq, timeout=0.3) is None,
+               what="the simulation to go quiet")
+    st = lab.wait_for_frame().state
+    cam = client_camera(None, lab._base_scene)
+    o = np.asarray(cam["position"], float)
+    view = np.subtract(cam["look_at"], o)
+    view /= np.linalg.norm(view)
+    # towards a bubble off the axis, so that the distance along the view differs from the ray's
+    target = st.positions[np.argmax(np.linalg.norm(st.positions - st.positions.mean(axis=0), axis=1))]
+    d = (target - o) / np.linalg.norm(target - o)
+    t = _first_sphere_hit(o, d, st.positions, st.radii)
+    assert shading_points(lab._base_scene, st, o, d, max_points=1)[0].rule == 6  # the wall first
+    f = lab.focus_at(o, d)
+    assert f == pytest.approx(t * float(d @ view), rel=1e-6)
+    assert float(d @ view) < 0.9999  # the projection matters here
+    wait_until(lambda: lab.panel.render_focus.value == f"{f:.4g}", what="the Focus field")
+    lab.sync()
+    assert lab.render_lens({"aperture": "0.3", "focus": lab.panel.render_focus.value})[
+        "focus_distance"] == pytest.approx(f, rel=1e-3)
+    n = len(lab.messages)
+    assert lab.focus_at(o, -view) is None  # away from the foam: nothing there
+    assert "met no bubble" in lab.messages[n][1]
+    assert lab.panel.render_focus.value == f"{f:.4g}"
