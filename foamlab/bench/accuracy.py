@@ -453,8 +453,8 @@ def write_csv(path, results, render_rows):
 EXPLANATION = """\
 ### Why the measured orders are below the textbook orders
 
-The textbook order p of a Runge-Kutta method (error ~ h^p) assumes a right-hand side `v(t, p)` that
-is smooth (p times continuously differentiable) along the solution. The §4 velocities are not:
+The textbook order p of a Runge-Kutta or Adams-Bashforth method (error ~ h^p) assumes a right-hand
+side `v(t, p)` that is smooth (p times continuously differentiable) along the solution. The §4 velocities are not:
 
 - **Repulsion has a kink** (§4.1): `F^r = k_r (1 - d/R) u` is continuous at contact (`d = R`) but its
   derivative jumps from `-k_r/R` to 0, so `v` is only Lipschitz (C^0) wherever a pair touches or
@@ -468,7 +468,7 @@ is smooth (p times continuously differentiable) along the solution. The §4 velo
 A step that crosses a discontinuity of `v` makes a local error O(h) instead of O(h^(p+1)), one that
 crosses a kink O(h^2). In a foam of hundreds of bubbles there is a contact event in almost every step,
 so the global error of every method is bounded by roughly first to second order, whatever its
-tableau. The adaptive pairs (`rk23`, `rk45`) notice the events as large error estimates and reject and
+tableau or history. The adaptive pairs (`rk23`, `rk45`) notice the events as large error estimates and reject and
 shorten steps there (see the `rejected` column: often more rejected steps than accepted ones at tight
 tolerances), which buys accuracy at a cost that grows much faster than the textbook order promises.
 Higher order therefore does not pay here: at equal wall time the cheap low-order methods with small
