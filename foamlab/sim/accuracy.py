@@ -9,7 +9,7 @@
 ``balanced`` steps with the two-step Adams–Bashforth method (foamlab/sim/integrators.py): second
 order from one velocity solve a step. Until 2026-12-18 it was Heun's method at dt 1/50 s; on
 ``bench sim``'s foam (N = 10,000, 0.2 s from the relaxed foam and from the fresh packing) Adams–
-Bashforth at 1/60 s has Heun's error (5.2e-4 against 5.5e-4, 6.6e-4 against 6.4e-4) from 12
+Bashforth at 1/60 s has Heun's error (5.5e-4 against 5.5e-4, 6.0e-4 against 6.4e-4) from 13
 solves instead of 20; on the accuracy study's stiffer scenes, whose steps the stability limit
 sets (Adams–Bashforth's is half Euler's and Heun's), it takes about as many solves (55 against 62,
 43 against 46, 132 against 134) for about the same error (docs/performance.md).

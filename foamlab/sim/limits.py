@@ -32,7 +32,7 @@ def step_bytes(n: int, listed: int, contacts: int, evaluations: float, iteration
     """Bytes one step must move, by pass (a dict: ``contacts``, ``forces``, ``objects``, ``solver``,
     ``integrator``, ``neighbours``): ``n`` bubbles, ``listed`` entries of the (full) Verlet list,
     ``contacts`` entries of the contact graph (both directions), ``evaluations`` velocity
-    evaluations a step (1 Euler, 2 Heun, more for the adaptive pairs), ``iterations`` CG iterations
+    evaluations a step (1 Euler and Adams–Bashforth, 2 Heun, more for the adaptive pairs), ``iterations`` CG iterations
     an evaluation, ``rebuilds`` neighbour builds a step."""
     e = float(evaluations)
     out = {}

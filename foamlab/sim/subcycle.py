@@ -13,9 +13,10 @@ against a surface over its drag, ``mu_i = lam_i / D_i``, can be twenty times the
 against at most 150 for the other 3,000, and set an explicit step of a fortieth of the one the
 foam needs (docs/model.md, "What cohesion costs in steps").
 
-With a fixed-step integrator (``euler``, ``heun``, ``ralston``; the accuracy's ``subcycle``) the step is
-therefore chosen for the bubbles that have neighbours or touch nothing, and each lone bubble whose
-``mu_i h`` exceeds the stable ``2 cfl`` (foamlab/sim/integrators.py), and each that is close to a
+With a fixed-step integrator (``euler``, ``heun``, ``ralston``, ``ab2``; the accuracy's
+``subcycle``) the step is therefore chosen for the bubbles that have neighbours or touch nothing,
+and each lone bubble whose ``mu_i h`` exceeds the stable ``2 cfl`` (``cfl`` for ``ab2``,
+foamlab/sim/integrators.py), and each that is close to a
 surface but not yet touching it (it may land within the step), is advanced over the step by Heun
 substeps of its own, each at most ``2 cfl / mu`` and ``0.9 max_move r / |v|`` long, against
 the same surfaces (a moving surface where its constant velocity puts it at each substep). In every
