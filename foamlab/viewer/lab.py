@@ -881,6 +881,12 @@ def gravity_text(scene, state) -> str:
             f"(foam {gn.height:.3g} high)")
 
 
+def step_text(dt: float) -> str:
+    """A step as it reads best: ``1/60`` for a whole fraction of a second, else ``0.0025``."""
+    k = round(1.0 / dt) if dt > 0 else 0
+    return f"1/{k}" if k > 1 and abs(1.0 / dt - k) < 1e-9 * k else f"{dt:g}"
+
+
 def cost_text(frame, scene) -> str:
     """The live cost of the accuracy (markdown): the newest frame's ms, steps, rejected and capped
     steps, the velocity solve's iterations and residual, and the totals."""
@@ -893,7 +899,7 @@ def cost_text(frame, scene) -> str:
     except Exception:  # noqa: BLE001
         acc = None
     head = (f"**{acc.level}**: {acc.integrator}, "
-            + (f"dt {acc.dt:g} s" if acc.integrator not in ADAPTIVE else f"tol {acc.tol:g} r")
+            + (f"dt {step_text(acc.dt)} s" if acc.integrator not in ADAPTIVE else f"tol {acc.tol:g} r")
             if acc else "")
     lines = [head,
              f"ms/frame **{frame.wall_ms:.1f}** · steps/frame **{frame.steps}** · "

@@ -544,3 +544,11 @@ def test_ctrl_click_focuses_on_the_first_surface_along_the_ray(make_lab):
     assert lab.focus_at(o, -view) is None  # away from the foam: nothing there
     assert "met no bubble" in lab.messages[n][1]
     assert lab.panel.render_focus.value == f"{f:.4g}"
+
+
+@pytest.mark.parametrize("dt, text", [(1 / 60, "1/60"), (0.04, "1/25"), (0.0025, "1/400"),
+                                      (0.03, "0.03"), (1.0, "1"), (0.0123, "0.0123")])
+def test_the_cost_line_writes_a_step_as_a_fraction_of_a_second_where_it_is_one(dt, text):
+    from foamlab.viewer.lab import step_text
+
+    assert step_text(dt) == text
