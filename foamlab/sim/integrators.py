@@ -14,7 +14,7 @@ Every method but ``ab2`` is an explicit Runge–Kutta tableau; :func:`advance` r
   Wanner I, III.5), ``k_n`` the velocities at the step's start and ``k_{n-1}`` the last step's. One
   evaluation a step, as Euler's, for second order: a massless foam's every evaluation is a velocity
   solve, so the method that reuses the last one is the cheap way to second order
-  (docs/performance.md: at the accuracy of 2b's reference 12 evaluations where Ralston takes 16).
+  (docs/performance.md: at the accuracy of 2b's reference 13 evaluations where Ralston takes 16).
   A step without a last evaluation (the first, and after new parameters) is Ralston's, so that
   the start is second order too (an Euler start had 1.1 x the error over 0.2 s of bench sim's
   fresh packing; docs/performance.md); rupture, sources and reordering carry the last evaluation
