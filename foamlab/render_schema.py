@@ -75,6 +75,16 @@ SCHEMA_DOC = {
                               "panes a path passes reflect is estimated by a shadow ray from one of them: "
                               "less noise, foamlab/render/path.py) or false (only by the path's own "
                               "reflections)"),
+    "radiance_cache": (None, "path mode: null (every sample follows one path: unbiased) or {directions, "
+                             "spacing, rest, exact} (true: the defaults 64, 2, 0.03, 0.02): the camera ray's "
+                             "films and borders composited as in §5 and the light they reflect and scatter "
+                             "read from a cache of path-traced radiance on a grid of probes (directions: "
+                             "paths a probe, an integer from 4 to 4096; spacing: the probes' spacing in mean "
+                             "bubble radii, a number from 0.25 to 64; rest: the camera ray's transmittance "
+                             "below which the cache gives the light beyond, 0 to 1; exact: the share of the "
+                             "camera's ray, transmittance times reflectance, from 0 to 1, from which a "
+                             "film's mirror image is walked rather than read from the cache): a "
+                             "converged-looking frame in a few samples, biased (foamlab/render/cache.py)"),
     "plateau_color": ([1.0, 1.0, 1.0], "path mode: the fraction of each colour a Plateau border passes "
                                        "on when it scatters light (the liquid's absorption), 3 numbers "
                                        "from 0 to 1"),
@@ -137,6 +147,23 @@ def _obj(d, path, allowed):
         if k not in allowed:
             raise PresetError(f"{path}.{k}", f"unknown field; allowed: {', '.join(allowed)}")
     return d
+
+
+RADIANCE_CACHE = {"directions": 64, "spacing": 2.0, "rest": 0.03, "exact": 0.02}
+MAX_PROBES = 4_000_000  # the cache's probes at most (foamlab/render/cache.py): 864 bytes each
+
+
+def _radiance_cache(d, path):
+    """``render.radiance_cache``: None, or the cache's settings with the defaults filled in."""
+    if d is None or d is False:
+        return None
+    if d is True:
+        return dict(RADIANCE_CACHE)
+    _obj(d, path, tuple(RADIANCE_CACHE))
+    return {"directions": _int(d.get("directions", 64), f"{path}.directions", 4, 4096),
+            "spacing": _num(d.get("spacing", 2.0), f"{path}.spacing", 0.25, 64),
+            "rest": _num(d.get("rest", 0.03), f"{path}.rest", 0, 1),
+            "exact": _num(d.get("exact", 0.02), f"{path}.exact", 0, 1)}
 
 
 def _camera(d, path):
@@ -317,6 +344,7 @@ def validate_render(d: Any, path: str = "render") -> dict:
     if not isinstance(fn, bool):
         raise PresetError(p("film_next_event"), f"must be true or false, got {fn!r}")
     out["film_next_event"] = fn
+    out["radiance_cache"] = _radiance_cache(d.get("radiance_cache"), p("radiance_cache"))
     pc = _vec3(d.get("plateau_color", [1.0, 1.0, 1.0]), p("plateau_color"), lo=0.0)
     for i, x in enumerate(pc):
         if x > 1.0:

@@ -22,11 +22,18 @@ auto-framed one):
 Writes ``path.md`` and ``img/path-convergence.png`` (FLIP and time against samples; needs the
 ``chart`` extra, matplotlib; without it the table only) into ``--out`` (default ``docs/``;
 ``--quick`` a temporary folder), atomically.
+
+``--radiance-cache``: the same study of path mode with ``render.radiance_cache`` on (its default
+settings; foamlab/render/cache.py), into ``path-cache.md`` and ``img/path-cache-convergence.png``;
+the set-up ``a`` then includes the cache's build. Being biased, that estimator converges to an image
+of its own: the study also scores its converged image against plain path mode's (as many samples,
+seed 1), the distance its speed costs.
 """
 
 from __future__ import annotations
 
 import datetime
+import json
 import math
 import os
 import statistics
@@ -51,6 +58,12 @@ NOTE = ("The converged image is itself a Monte Carlo estimate: FLIP against it i
         "next event (render key film_next_event, on by default) estimates that light by a shadow ray and "
         "takes 0.41 x the variance of the path's own reflections alone here: docs/render.md, \"Where path "
         "mode's noise comes from\").\n")
+CACHE_NOTE = ("With the radiance cache the camera ray's films and borders are composited as the paper's §5 "
+              "composites them and only the pixel's antialiasing, the films' exact mirror images and the "
+              "objects' bounces vary from sample to sample; the light of the foam's multiple scattering comes "
+              "from the cache, built once a frame from the frame's seed (docs/render.md, \"The radiance "
+              "cache\"). Its converged image is therefore its own: FLIP against it measures the noise, the "
+              "comparison with plain path mode above the bias.\n")
 TARGET_S = 10.0  # the issue's budget for a converged-looking 800x630 frame on this machine
 
 
@@ -71,8 +84,11 @@ def parse(argv):
     ap.add_argument("--ref-samples", type=int, help="samples of the converged image")
     ap.add_argument("--repeats", type=int)
     ap.add_argument("--target", type=float, help="the FLIP that counts as converged-looking")
+    ap.add_argument("--radiance-cache", action="store_true",
+                    help="study path mode with render.radiance_cache on (writes path-cache.md)")
     a = ap.parse_args(argv)
     cfg = dict(QUICK if a.quick else FULL)
+    cfg["cache"] = bool(a.radiance_cache)
     for key in ("width", "height", "ref_samples", "repeats"):
         v = getattr(a, key)
         if v is not None:
@@ -170,7 +186,11 @@ def _run(cfg, out, argv) -> int:
     sim = Simulator(scene, seed=0)
     state = sim.advance(cfg["seconds"]) if cfg["seconds"] > 0 else sim.state
     W, H = cfg["width"], cfg["height"]
-    base = resolve(scene, state, width=W, height=H, overrides={"exposure": 0.0})
+    over = {"exposure": 0.0}
+    if cfg["cache"]:
+        over["radiance_cache"] = True
+    base = resolve(scene, state, width=W, height=H, overrides=over)
+    stem = "path-cache" if cfg["cache"] else "path"
 
     def frame_for(spp, mode="path", seed=0):
         return scene, state, dataclasses.replace(base, samples=spp, mode=mode, seed=seed, denoise=False)
@@ -199,6 +219,25 @@ def _run(cfg, out, argv) -> int:
     floor, floor_p95, _ = flip_stats(ref_s, to_srgb(floor_img * gain, base.tonemap))
     floor = float(floor)
     print(f"  floor: another {cfg['ref_samples']}-spp image (seed 2) against it: FLIP {floor:.3f}", flush=True)
+    t_cache, n_probes, bias = math.nan, 0, ""
+    if cfg["cache"]:  # the cache's build, and its converged image against plain path mode's
+        fr = prepare(*frame_for(1))
+        t_cache, n_probes = fr.cache.seconds, fr.cache.probes
+        scene_, state_, plain = frame_for(cfg["ref_samples"], seed=1)
+        t0 = time.perf_counter()
+        plain_img = render_frame(prepare(scene_, state_, dataclasses.replace(plain, radiance_cache=None)),
+                                 window=win)
+        t_plain = time.perf_counter() - t0
+        b_flip, b_p95, _ = flip_stats(to_srgb(plain_img * gain, base.tonemap), ref_s)
+        b_rms = float(np.sqrt(np.mean((plain_img - ref) ** 2)))
+        lum = float(np.mean(ref) / max(float(np.mean(plain_img)), 1e-12))
+        bias = (f"**Against plain path mode.** The cache's converged image against plain path mode's own "
+                f"{cfg['ref_samples']}-sample image on the same window ({t_plain:.0f} s): FLIP {float(b_flip):.3f} "
+                f"(p95 {float(b_p95):.3f}), RMS {b_rms:.4f}, mean brightness {lum:.3f} x plain path mode's (the "
+                f"same exposure). That is the estimator's bias (the cache's blur of the light borders scatter, "
+                f"its probes' noise, fixed for the frame) plus the plain image's own noise (its floor against "
+                f"itself, docs/path.md, is about 0.055).")
+        print("  " + bias, flush=True)
     t_dn = math.nan
     if can_denoise:  # the denoiser's cost on a full frame
         full_img = render_frame(prepare(*frame_for(1)))
@@ -221,11 +260,14 @@ def _run(cfg, out, argv) -> int:
     when = datetime.datetime.now().strftime("%Y-%m-%d %H:%M")
     per_px = b_path / (W * H)
     lines = [
-        "# Path mode: what samples cost and buy\n",
+        ("# Path mode with the radiance cache: what samples cost and buy\n" if cfg["cache"]
+         else "# Path mode: what samples cost and buy\n"),
         f"Generated by `python -m foamlab {shown_command(['bench', 'path', *argv])}` on {when} in "
         f"{time.perf_counter() - t_start:.0f} s; {machine()}.\n",
         f"- scene: `presets/{cfg['preset']}.json` after {cfg['seconds']:g} simulated seconds "
-        f"({state.count} bubbles), {W}x{H}, the preset's render settings, `mode: path`\n"
+        f"({state.count} bubbles), {W}x{H}, the preset's render settings, `mode: path`"
+        + (f", `radiance_cache: {json.dumps(base.radiance_cache)}` (its build {t_cache:.2f} s, "
+           f"{n_probes:,} probes, in the set-up `a` below)" if cfg["cache"] else "") + "\n"
         f"- cost, from full-frame renders at 1 and 4 samples per pixel (median of {cfg['repeats']} warm "
         f"runs, `prepare` included): path mode `{a_path:.2f} s + {b_path:.2f} s x samples` "
         f"({per_px * 1e6:.2f} µs per sample per pixel); paper mode `{a_paper:.2f} s + {b_paper:.3f} s x "
@@ -281,13 +323,15 @@ def _run(cfg, out, argv) -> int:
                    if floor > cfg["target"] else
                    f"the target of {cfg['target']:g} lies above it, so samples can reach it."))
     lines.append(verdict + "\n")
-    lines.append(NOTE)
-    chart = _chart(os.path.join(out, "img", "path-convergence.png"), rows, cfg, a_path, b_path)
+    lines.append(CACHE_NOTE if cfg["cache"] else NOTE)
+    if cfg["cache"]:
+        lines.append(bias + "\n")
+    chart = _chart(os.path.join(out, "img", f"{stem}-convergence.png"), rows, cfg, a_path, b_path)
     if chart:
-        lines.append("![FLIP and full-frame time against samples per pixel](img/path-convergence.png)\n")
-    atomic_write_bytes(os.path.join(out, "path.md"), "\n".join(lines).encode())
+        lines.append(f"![FLIP and full-frame time against samples per pixel](img/{stem}-convergence.png)\n")
+    atomic_write_bytes(os.path.join(out, f"{stem}.md"), "\n".join(lines).encode())
     print(verdict)
-    print(f"wrote {os.path.join(out, 'path.md')}" + (" and img/path-convergence.png" if chart else ""))
+    print(f"wrote {os.path.join(out, stem + '.md')}" + (f" and img/{stem}-convergence.png" if chart else ""))
     return 0
 
 
@@ -316,7 +360,7 @@ def _chart(path, rows, cfg, a, b) -> bool:
     lines = ax.get_legend_handles_labels()
     l2 = ax2.get_legend_handles_labels()
     ax.legend(lines[0] + l2[0], lines[1] + l2[1], fontsize=8, loc="lower left")
-    ax.set_title(f"path mode, {cfg['preset']}", fontsize=10)
+    ax.set_title(f"path mode{' with the radiance cache' if cfg.get('cache') else ''}, {cfg['preset']}", fontsize=10)
     fig.tight_layout()
     import io
 

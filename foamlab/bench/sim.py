@@ -365,8 +365,9 @@ def section_reference(rep: Report, sizes, repeats):
              "with the same method (euler, CG 1e-6, dt 0.01). The warm reference's steps and "
              "foamlab's repeats are timed in turn (a reference step, then one repeat of each "
              "foamlab run; section 1's repeats), ratio = the median over the repeats of warm "
-             "reference ms / foamlab ms (larger: foamlab faster); a balanced step (Heun) evaluates "
-             "the velocities twice."]
+             "reference ms / foamlab ms (larger: foamlab faster); a balanced step (Adams-Bashforth "
+             "2) evaluates the velocities once, as a draft step does, and its first step twice "
+             "(the Ralston start)."]
     if EFFECTS_N in sizes:
         notes.append(f"Targets at N = {EFFECTS_N:,}: a draft step >= 25x, equal accuracy >= 20x (section 2b): "
                      + ", ".join(

@@ -45,6 +45,7 @@ class RenderParams:
     plateau_color: list = field(default_factory=lambda: [1.0, 1.0, 1.0])
     denoise: bool | str = "auto"
     film_next_event: bool = True  # path mode: the films' next event (foamlab/render/path.py)
+    radiance_cache: dict | None = None  # path mode: the cached estimator's settings (render/cache.py)
     periodic_view: str | dict = "tile"  # a periodic scene's picture (foamlab/geometry/tile.py)
     extra: dict = field(default_factory=dict)
 

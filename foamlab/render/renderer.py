@@ -50,6 +50,7 @@ class Frame:
     film_nm: np.ndarray  # per flattened sphere (empty: incoherent films)
     film_rgb: np.ndarray  # the colour table (thickness x cos x 3)
     envd: tuple | None = None  # path mode: the environment's sampling tables (path.env_distribution)
+    cache: object = None  # path mode with render.radiance_cache: its cache.RadianceCache
 
     def kernel_args(self):
         g = self.geometry
@@ -108,7 +109,12 @@ def prepare(scene, state, params: RenderParams) -> Frame:
         envd = env_distribution(env)
         if params.film_next_event:  # its roulette's scale (path.py); 0 switches it off
             prm[P_NEE_THETA] = max(0.25 * float(env_mean_luminance(env)), 1e-12)
-    return Frame(params, geo, grid, objs, lights, env, prm, cam, film_nm, film_rgb, envd)
+    frame = Frame(params, geo, grid, objs, lights, env, prm, cam, film_nm, film_rgb, envd)
+    if params.mode == "path" and params.radiance_cache is not None:  # foamlab/render/cache.py
+        from .cache import build
+
+        frame.cache = build(frame, params.radiance_cache)
+    return frame
 
 
 # ------------------------------------------------------------------------------------ sampling
@@ -231,8 +237,13 @@ def render_frame(frame: Frame, progress=None, cancel=None, band: int | None = No
 
         hw, hh = W // 2, H // 2
         small = np.zeros((hh, hw, 3))
-        render_rows_path(0, hh, 0, hw, hh, 1, 1, 0, 1, p.seed, frame.cam, *args[:5], frame.envd, args[5],
-                         small, mbox)
+        if frame.cache is not None:
+            from . import cache as rc
+
+            rc.render_rows(frame.cache, frame, 0, hh, 0, hw, hh, 1, 1, 0, 1, p.seed, small, mbox)
+        else:
+            render_rows_path(0, hh, 0, hw, hh, 1, 1, 0, 1, p.seed, frame.cam, *args[:5], frame.envd, args[5],
+                             small, mbox)
         if _cancelled(cancel):
             raise RenderCancelled("render cancelled")
         big = np.repeat(np.repeat(small, 2, axis=0), 2, axis=1)  # an odd last row or column: repeated
@@ -247,7 +258,11 @@ def render_frame(frame: Frame, progress=None, cancel=None, band: int | None = No
                 raise RenderCancelled("render cancelled")
             n = min(band, h - r0)
             row0 = y0 + r0
-            if p.mode == "path":
+            if p.mode == "path" and frame.cache is not None:
+                from . import cache as rc
+
+                rc.render_rows(frame.cache, frame, row0, n, x0, W, H, sa, sb, done, s1, p.seed, img[r0:r0 + n], mbox)
+            elif p.mode == "path":
                 from .path import render_rows_path
 
                 render_rows_path(row0, n, x0, W, H, sa, sb, done, s1, p.seed, frame.cam, *args[:5], frame.envd,
