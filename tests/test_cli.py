@@ -121,6 +121,24 @@ def test_render_denoise_flag_overrides_the_preset(small_preset, tmp_path):
     assert len(lines) == 1 and "--denoise" in lines[0] and "auto" in lines[0], r.stderr
 
 
+def test_render_radiance_cache_flag_records_the_cache_and_refuses_paper_mode(small_preset, tmp_path):
+    """--radiance-cache renders path mode with the cache's defaults (recorded in the PNG); with
+    --mode paper or --reference it is refused in one line."""
+    from foamlab.render.image import read_png_metadata
+
+    out = tmp_path / "c.png"
+    r = run("render", str(small_preset), "--out", str(out), "--width", "24", "--height", "18",
+            "--radiance-cache", "--denoise", "false", "--quiet")
+    assert r.returncode == 0, r.stderr
+    meta = read_png_metadata(out)["render"]
+    assert meta["mode"] == "path" and meta["radiance_cache"]["directions"] == 64
+    for extra in (["--mode", "paper"], ["--reference"]):
+        r = run("render", str(small_preset), "--out", str(out), "--radiance-cache", *extra)
+        assert r.returncode == 2
+        lines = [l for l in r.stderr.splitlines() if l.strip()]
+        assert len(lines) == 1 and "--radiance-cache" in lines[0] and extra[0] in lines[0], r.stderr
+
+
 def test_render_lens_flags_reach_the_camera_and_bad_ones_are_refused(small_preset, tmp_path):
     """--aperture and --focus set the camera's thin lens (recorded in the PNG's metadata); a
     negative radius or a zero focus is refused in one line naming the flag, before any work."""

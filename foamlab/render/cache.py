@@ -1,4 +1,4 @@
-"""Path mode's radiance cache (``render.estimator = "cache"``): the camera ray's films and borders
+"""Path mode's radiance cache (``render.radiance_cache``): the camera ray's films and borders
 composited as §5 composites them, the light they reflect and scatter taken from a cache of path-
 traced radiance.
 
@@ -11,33 +11,40 @@ diffusion term, which the paper's §7 says should become "an actual simulation o
 scattering", by that simulation, computed once a frame and cached:
 
 - **The cache.** Probes on a regular grid over the flattened spheres' bounding box (spacing
-  ``cache_spacing`` times the mean radius). At each probe ``x``, ``cache_directions`` paths of path
-  mode (:func:`foamlab.render.path.trace_path`, with every rule and next event of that mode) leave
-  along directions of a Fibonacci lattice turned at random per probe; their radiance ``L(x, w)``
-  is projected on the real spherical harmonics up to order 2 (nine coefficients a colour,
-  Ramamoorthi and Hanrahan 2001), twice: ``L_all`` (everything) and ``L_ind`` (less the
-  environment seen straight along ``w`` through the foam, which the films' own reflection below
-  takes exactly). Between probes the coefficients are interpolated trilinearly; probes inside an
-  opaque object are left out of the interpolation, and the value is clamped at 0.
+  ``spacing`` times the mean radius, padded by half a spacing). At each probe ``x``, ``directions``
+  paths of path mode (:func:`foamlab.render.path.trace_path`, every rule and next event of that
+  mode) leave along the directions of a Fibonacci lattice turned at random per probe; their
+  radiance ``L(x, w)`` is projected on the real spherical harmonics up to order 2 (nine
+  coefficients a colour; Ramamoorthi and Hanrahan 2001). Between probes the coefficients are
+  interpolated trilinearly; probes inside an opaque sphere or below a plane are left out of the
+  interpolation.
 - **A film or pane** at ``x`` with reflectance ``R`` (§5.1's, or the interference colour) adds
-  ``T R (E(m) V(x, m) + L_ind(x, m))``, ``m`` the mirror direction, ``E`` the environment and ``V``
-  the transmittance of the foam along ``m`` by a shadow walk (so the sharp highlights of the
-  studio's boxes stay sharp), where ``luma(T R E(m))`` is at least ``cache_exact`` times the
-  environment's mean luminance; a fainter film adds ``T R L_all(x, m)``. Then ``T *= 1 - R``.
+  ``T R L(x, m)``, ``m`` the mirror direction; then ``T *= 1 - R``. Where ``luma(T R) >= exact``
+  (the camera's first few films) ``L(x, m)`` is not read from the cache but walked: a walk along
+  ``m`` recorded and composited the same way, its own films reading the cache, down to a
+  transmittance of MIRROR_REST, the cache giving the rest. So the sharp mirror images of the
+  studio's boxes, and the foam's light seen in a film, stay sharp; order-2 harmonics would blur
+  them (read from the cache at once, the films' light came out 4-12 % too bright on bench path's
+  foam: the blur spreads the bright inward half of a surface film's surroundings over its dark
+  outward half).
 - **A Plateau border** adds ``T a c_p S``, ``a`` its opacity (``plateau_opacity``), ``c_p`` the
-  liquid's colour (``plateau_color``) and ``S`` the light it scatters towards the camera: the mean
-  of ``L_all`` over ``cache_phase`` directions drawn from path mode's phase function (§3.5, §5.2)
-  plus each light's next event through a shadow walk; then ``T *= 1 - a``.
-- **An opaque object** adds ``T`` times one bounce of path mode from it (its lights' next events
-  and a cosine-sampled path); the camera ray stops. **The background** adds ``T E(d)``.
-- A sample whose ray meets a glass ball or a liquid before ``T`` is small is traced by the plain
-  path estimator instead (the cache has no light inside a body).
+  liquid's colour (``plateau_color``) and ``S`` the cached light through path mode's phase
+  function (§3.5, §5.2), in closed form (:func:`sh_phase`: the harmonics are polynomials of degree
+  2, so the phase function's first two moments integrate them exactly), plus each point or
+  directional light's next event through a shadow walk; then ``T *= 1 - a``.
+- **An opaque object** (Lambertian) adds ``T`` times its lights' next events and the cache's
+  irradiance (:func:`sh_irradiance`; far from the probes the environment's own harmonics); the
+  ray stops. **The background** adds ``T E(d)``. Below a transmittance of ``rest`` the camera
+  ray's walk stops and the cache gives the light beyond its last point, ``T L(x, d)``.
+- A sample whose ray meets a glass ball or a liquid is traced by plain path mode instead (the
+  cache holds no light inside a body).
 
-The estimator is biased (the cache's harmonics blur the light the borders scatter, and a probe's
-few paths are noisy in a way that is the same for every sample of a frame): it converges to an
-image of its own, not to path mode's. What it buys is a picture whose noise is only the pixel's
-antialiasing and the first events' randomness: bench path measures both its FLIP against its own
-converged image and its distance from plain path mode's and from the Mitsuba reference.
+Nothing in the camera's part is random but the pixel's antialiasing (and the lens), so a few
+samples a pixel look converged. The estimator is biased: the harmonics blur the light that the
+borders scatter and the deeper films reflect, and each probe's few paths leave a noise that is
+the same for every sample of the frame (the cache draws on the frame's seed). It therefore
+converges to an image of its own; ``bench path --radiance-cache`` measures its noise against that
+image and its distance from plain path mode's converged image (docs/path-cache.md).
 """
 
 from __future__ import annotations
@@ -52,7 +59,7 @@ from .interference import lookup_rgb
 from .lights import environment_lookup, light_travel
 from .path import _PATH_STREAM, _first_numbers, _next, _transmittance, phase_pdf, phase_sample, trace_path
 from .sampling import cosine_hemisphere, hash_uniform, pixel_ray, scattered
-from .shading import (BACKGROUND, FILM, OBJECT, P_EPS, P_FILM_TMAX, P_GLASS_IOR, P_IOR, P_MIN_T, P_COS_POWER,
+from .shading import (BACKGROUND, FILM, MODE_SHADOW, OBJECT, T_MODE, P_EPS, P_FILM_TMAX, P_GLASS_IOR, P_IOR, P_MIN_T, P_COS_POWER,
                       P_PB_OPACITY, P_PC_R, PLATEAU_BORDER, RULE_BODY, RULE_GLASS, SEPARATING_FILM, _luma,
                       _pane_ior, film_R, make_record_nb, thread_work_nb, walk_ray)
 
@@ -105,23 +112,22 @@ def probe_grid(geo, spacing: float, objs):
 
 @njit(cache=True, parallel=True)
 def build_cache(origin, h, dims, valid, n_dir, seed, geo, grid, objs, lights, env, envd, prm, mbox, coef):
-    """``coef[p, 0]`` and ``coef[p, 1]``: the harmonics (N_SH x 3) of ``L_all`` and ``L_ind`` at
-    probe ``p`` (index ``(iz dims[1] + iy) dims[0] + ix``) from ``n_dir`` paths (module
-    docstring); invalid probes get zeros."""
+    """``coef[p]``: the harmonics (N_SH x 3) of the radiance at probe ``p`` (index ``(iz dims[1] +
+    iy) dims[0] + ix``) from ``n_dir`` paths of path mode (module docstring); invalid probes get
+    zeros."""
     nx, ny = dims[0], dims[1]
     n_probe = len(valid)
     ga = math.pi * (3.0 - math.sqrt(5.0))
     for p in prange(n_probe):
-        for a in range(2):
-            for l in range(N_SH):
-                for c in range(3):
-                    coef[p, a, l, c] = 0.0
+        for l in range(N_SH):
+            for c in range(3):
+                coef[p, l, c] = 0.0
         if not valid[p]:
             continue
         work = thread_work_nb(mbox, len(geo[1]))
         rec = make_record_nb(1)
         key = np.zeros(3, np.uint64)
-        res = np.zeros(6)
+        res = np.zeros(3)
         first = np.zeros(5)
         y = np.zeros(N_SH)
         ix = p % nx
@@ -158,15 +164,13 @@ def build_cache(origin, h, dims, valid, n_dir, seed, geo, grid, objs, lights, en
             sh9(dx, dy, dz, y)
             for l in range(N_SH):
                 for c in range(3):
-                    v = res[c]
-                    coef[p, 0, l, c] += w * y[l] * v
-                    coef[p, 1, l, c] += w * y[l] * (v - res[3 + c])
+                    coef[p, l, c] += w * y[l] * res[c]
 
 
 @njit(cache=True, _nrt=False)
-def cache_blend(coef, origin, h, dims, valid, which, px, py, pz, c):
-    """``c`` (N_SH x 3): the harmonics of the cached radiance ``which`` (0: ``L_all``, 1: ``L_ind``)
-    at p, trilinear over the valid probes of p's cell (zeros where it has none)."""
+def cache_blend(coef, origin, h, dims, valid, px, py, pz, c):
+    """``c`` (N_SH x 3): the cached radiance's harmonics at p, trilinear over the valid probes of p's
+    cell (zeros where it has none; a point outside the probes' box takes the nearest cell's)."""
     fx = min(max((px - origin[0]) / h, 0.0), dims[0] - 1.000001)
     fy = min(max((py - origin[1]) / h, 0.0), dims[1] - 1.000001)
     fz = min(max((pz - origin[2]) / h, 0.0), dims[2] - 1.000001)
@@ -185,9 +189,9 @@ def cache_blend(coef, origin, h, dims, valid, which, px, py, pz, c):
             continue
         wsum += wt
         for l in range(N_SH):
-            c[l, 0] += wt * coef[p, which, l, 0]
-            c[l, 1] += wt * coef[p, which, l, 1]
-            c[l, 2] += wt * coef[p, which, l, 2]
+            c[l, 0] += wt * coef[p, l, 0]
+            c[l, 1] += wt * coef[p, l, 1]
+            c[l, 2] += wt * coef[p, l, 2]
     if wsum > 0.0 and wsum < 1.0:
         inv = 1.0 / wsum
         for l in range(N_SH):
@@ -198,8 +202,9 @@ def cache_blend(coef, origin, h, dims, valid, which, px, py, pz, c):
 
 @njit(cache=True, _nrt=False)
 def sh_radiance(c, wx, wy, wz, y, out):
-    """``out[0:3]``: the radiance of the harmonics ``c`` (N_SH x 3) from the unit direction w,
-    clamped at 0."""
+    """``out[0:3]``: the radiance of the harmonics ``c`` (N_SH x 3) from the unit direction w (not
+    clamped: where order-2 harmonics of a sharp light ring below zero a clamp would add light that
+    is not there; the estimator clamps each sample's sum instead)."""
     sh9(wx, wy, wz, y)
     r = g = b = 0.0
     for l in range(N_SH):
@@ -211,13 +216,13 @@ def sh_radiance(c, wx, wy, wz, y, out):
     out[2] = b
 
 
-def cache_lookup(cache, which, p, w):
-    """The cached radiance ``which`` (0: ``L_all``, 1: ``L_ind``) arriving at point p from the unit
-    direction w (numpy, for tests and tools): (3,)."""
+def cache_lookup(cache, p, w):
+    """The cached radiance (3,) arriving at point p from the unit direction w (for tests and
+    tools)."""
     coef, origin, h, dims, valid = cache[:5]
     c = np.zeros((N_SH, 3))
     out = np.zeros(3)
-    cache_blend(coef, origin, float(h), dims, valid, int(which), float(p[0]), float(p[1]), float(p[2]), c)
+    cache_blend(coef, origin, float(h), dims, valid, float(p[0]), float(p[1]), float(p[2]), c)
     sh_radiance(c, float(w[0]), float(w[1]), float(w[2]), np.zeros(N_SH), out)
     return out
 
@@ -330,7 +335,7 @@ def _border_light(dx, dy, dz, k, rec_pos, rec_dir, cache, phase_m, geo, grid, ob
     y, lc, res, cb, _sec = scratch
     px, py, pz = rec_pos[k, 0], rec_pos[k, 1], rec_pos[k, 2]
     qx, qy, qz = rec_dir[k, 0], rec_dir[k, 1], rec_dir[k, 2]
-    cache_blend(coef, origin, h, dims, valid, 0, px, py, pz, cb)
+    cache_blend(coef, origin, h, dims, valid, px, py, pz, cb)
     sh_phase(cb, dx, dy, dz, qx, qy, qz, phase_m[0], phase_m[1], lc)
     sr, sg, sb = lc[0], lc[1], lc[2]
     if phase_pdf_lights(dx, dy, dz, qx, qy, qz, px, py, pz, 10.0 * prm[P_EPS], geo, grid, objs, lights, env, prm,
@@ -369,7 +374,7 @@ def _object_light(dx, dy, dz, k, rec_pos, rec_n, rec_sph, cache, geo, grid, objs
     f = min(1.0, outside(origin, h, dims, px, py, pz))
     res[0] = res[1] = res[2] = 0.0
     if f < 1.0:
-        cache_blend(coef, origin, h, dims, valid, 0, px, py, pz, cb)
+        cache_blend(coef, origin, h, dims, valid, px, py, pz, cb)
         sh_irradiance(cb, nx, ny, nz, y, res)
     if f > 0.0:
         sh_irradiance(env_c, nx, ny, nz, y, lc)
@@ -385,7 +390,7 @@ def _cached_light(cache, px, py, pz, wx, wy, wz, scratch):
     """The cache's ``L_all`` (r, g, b) arriving at p from w."""
     coef, origin, h, dims, valid, _env_c = cache
     y, lc, _res, cb, _sec = scratch
-    cache_blend(coef, origin, h, dims, valid, 0, px, py, pz, cb)
+    cache_blend(coef, origin, h, dims, valid, px, py, pz, cb)
     sh_radiance(cb, wx, wy, wz, y, lc)
     return lc[0], lc[1], lc[2]
 
@@ -429,8 +434,9 @@ def shade_records(dx, dy, dz, nrec, primary, cache, phase_m, exact, geo, grid, o
             mx, my, mz = dx - 2.0 * dn * nx, dy - 2.0 * dn * ny, dz - 2.0 * dn * nz
             done = False
             if primary and _luma(Tr * rr, Tg * rg, Tb * rb) >= exact:
+                tmp[T_MODE] = MODE_SHADOW
                 n2 = walk_ray(px, py, pz, mx, my, mz, teps, np.inf, geo, grid, objs, lights, env, prm_sec, work,
-                              rec2, np.bool_(True), None)
+                              rec2, np.bool_(True), tmp)
                 done = shade_mirror(mx, my, mz, n2, cache, phase_m, geo, grid, objs, lights, env, prm, work, rec2,
                                     rec, scratch, sec)
                 er, eg, eb = sec[0], sec[1], sec[2]
@@ -575,7 +581,7 @@ def render_rows_cached(row0, nrows, x0, width, height, sa, sb, s0, s1, seed, cam
         key = np.zeros(3, np.uint64)
         res = np.zeros(3)
         first = np.zeros(5)
-        scratch = (np.empty(N_SH), np.empty(3), np.empty(6), np.empty((N_SH, 3)), np.empty(3))
+        scratch = (np.empty(N_SH), np.empty(3), np.empty(3), np.empty((N_SH, 3)), np.empty(3))
         rec2 = make_record_nb(REC_CAP)
         for i in range(out.shape[1]):
             x = x0 + i
@@ -589,15 +595,16 @@ def render_rows_cached(row0, nrows, x0, width, height, sa, sb, s0, s1, seed, cam
                 key[1] = pix
                 key[2] = _PATH_STREAM + s * (1 << 24)
                 _first_numbers(seed, pix, s, sa, sb, first)
+                work[10][T_MODE] = MODE_SHADOW  # a recording shadow walk: the points, unshaded
                 nrec = walk_ray(ox, oy, oz, dx, dy, dz, 0.0, np.inf, geo, grid, objs, lights, env, prm_cam, work,
-                                rec, rec_on, None)
+                                rec, rec_on, work[10])
                 if not shade_records(dx, dy, dz, nrec, True, cache, phase_m, exact, geo, grid, objs, lights, env,
                                      prm, prm_sec, work, rec, rec2, rec1, scratch, res):
                     trace_path(ox, oy, oz, dx, dy, dz, geo, grid, objs, lights, env, envd, prm, work, rec1, key,
                                first, res)
-                r += res[0]
-                g += res[1]
-                b += res[2]
+                r += max(res[0], 0.0)
+                g += max(res[1], 0.0)
+                b += max(res[2], 0.0)
             out[k, i, 0] = r
             out[k, i, 1] = g
             out[k, i, 2] = b
@@ -609,7 +616,7 @@ def render_rows_cached(row0, nrows, x0, width, height, sa, sb, s0, s1, seed, cam
 class RadianceCache:
     """One frame's cache and what the camera kernel needs besides (:func:`build`)."""
 
-    arrays: tuple  # (coef (P, 2, N_SH, 3), origin (3,), h, dims (3,), valid (P,), environment's harmonics)
+    arrays: tuple  # (coef (P, N_SH, 3), origin (3,), h, dims (3,), valid (P,), the environment's harmonics)
     prm_cam: np.ndarray  # the kernel parameters of the camera ray's walk (its transmittance floor: rest)
     prm_sec: np.ndarray  # those of a film's mirror walk (floor MIRROR_REST)
     phase_m: np.ndarray  # (m1, m2): phase_moments
@@ -637,7 +644,7 @@ def build(frame, settings: dict, mbox=None) -> RadianceCache:
         raise PresetError("render.radiance_cache.spacing",
                           f"{settings['spacing']:g} mean radii gives {len(valid):,} probes over this foam; "
                           f"at most {MAX_PROBES:,}: a larger spacing")
-    coef = np.zeros((len(valid), 2, N_SH, 3))
+    coef = np.zeros((len(valid), N_SH, 3))
     args = frame.kernel_args()
     if mbox is None:
         mbox = mailboxes(frame.geometry.count)

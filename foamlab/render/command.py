@@ -65,6 +65,9 @@ def _parser() -> Parser:
     p.add_argument("--mode", choices=("paper", "path"),
                    help="paper: the §5 shader; path: light transport along the same reconstruction "
                         "(default: the preset's render.mode, paper)")
+    p.add_argument("--radiance-cache", action="store_true",
+                   help="path mode with its radiance cache (render.radiance_cache, its defaults): a "
+                        "converged-looking frame in a few samples, biased (implies --mode path)")
     add_denoise_flag(p, "path mode's image")
     add_lens_flags(p)
     p.add_argument("--exposure", metavar="STOPS|auto",
@@ -138,6 +141,9 @@ def run(argv: list[str]) -> int:
                 raise UsageError(f"--{name}: must be a positive integer, got {v}")
         if args.seed is not None and args.seed < 0:
             raise UsageError(f"--seed: must be an integer >= 0, got {args.seed}")
+        if args.radiance_cache and (args.mode == "paper" or args.reference):
+            raise UsageError("--radiance-cache: path mode's estimator, not with "
+                             + ("--reference" if args.reference else "--mode paper"))
         if not args.reference:
             for flag, v in (("--max-depth", args.max_depth), ("--variant", args.variant),
                             ("--border-width", args.border_width)):
@@ -175,6 +181,9 @@ def run(argv: list[str]) -> int:
             over["exposure"] = exposure
         if args.mode is not None:
             over["mode"] = args.mode
+        if args.radiance_cache:  # foamlab/render/cache.py
+            over["mode"] = "path"
+            over["radiance_cache"] = True
         if args.denoise is not None:
             over["denoise"] = denoise_setting(args.denoise)
         params = resolve(scene, state, width=args.width, height=args.height, samples=args.samples,

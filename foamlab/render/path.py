@@ -307,10 +307,7 @@ def _film_next_event(ox, oy, oz, dx, dy, dz, b_max, theta, geo, grid, objs, ligh
 
 @njit(cache=True, _nrt=False)
 def trace_path(ox, oy, oz, dx, dy, dz, geo, grid, objs, lights, env, envd, prm, work, rec, key, first, out):
-    """Radiance (into ``out[0:3]``) of one path from o along the unit d (module docstring); where
-    ``out`` has six entries, ``out[3:6]`` gets the part of it that is the environment seen straight
-    along d through the foam (0 where the path scattered before it left), which the radiance cache
-    (foamlab/render/cache.py) keeps apart.
+    """Radiance (into ``out[0:3]``) of one path from o along the unit d (module docstring).
     ``first``: the uniform numbers of the path's first scattering (the choice along the camera ray,
     the environment sample, the new direction), stratified over the pixel's samples by the caller."""
     tmp, acc = work[10], work[11]
@@ -333,8 +330,6 @@ def trace_path(ox, oy, oz, dx, dy, dz, geo, grid, objs, lights, env, envd, prm, 
     med = -1  # the body the path is in (-1: air)
     theta = prm[P_NEE_THETA]
     film_nee = False  # the last event was a film's or pane's reflection whose direct light was estimated
-    if len(out) >= 6:
-        out[3] = out[4] = out[5] = 0.0
     while True:
         tmp[T_MODE] = MODE_EVENT
         tmp[T_U] = first[0] if depth == 0 else _next(key)
@@ -372,10 +367,6 @@ def trace_path(ox, oy, oz, dx, dy, dz, geo, grid, objs, lights, env, envd, prm, 
             lr += w * br * tmp[8]
             lg += w * bg * tmp[9]
             lb += w * bb * tmp[10]
-            if depth == 0 and len(out) >= 6:  # the light seen straight along d (the radiance cache's)
-                out[3] = w * br * tmp[8]
-                out[4] = w * bg * tmp[9]
-                out[5] = w * bb * tmp[10]
             break
         t = tmp[T_EV_T]
         px, py, pz = ox + t * dx, oy + t * dy, oz + t * dz

@@ -563,6 +563,26 @@ def _path_point(kind, rule, t, dx, dy, dz, nx, ny, nz, qx, qy, qz, s0, s1, k_obj
 
 
 @njit(cache=True, _nrt=False)
+def _record_point(kind, rule, t, ox, oy, oz, dx, dy, dz, nx, ny, nz, qx, qy, qz, s0, s1, s2, rec, nrec):
+    """Record a shading point without shading it (``rec_rgb`` zero): a shadow-mode walk with
+    ``rec_on`` lists the points the radiance cache's estimator composites itself
+    (foamlab/render/cache.py), stopping where their transmittance falls below ``min_t``."""
+    rec_t, rec_kind, rec_rule, rec_pos, rec_n, rec_dir, rec_sph, rec_rgb = rec
+    rec_t[nrec] = t
+    rec_kind[nrec] = kind
+    rec_rule[nrec] = rule
+    if t == np.inf:
+        rec_pos[nrec, 0], rec_pos[nrec, 1], rec_pos[nrec, 2] = np.inf, np.inf, np.inf
+    else:
+        rec_pos[nrec, 0], rec_pos[nrec, 1], rec_pos[nrec, 2] = ox + t * dx, oy + t * dy, oz + t * dz
+    rec_n[nrec, 0], rec_n[nrec, 1], rec_n[nrec, 2] = nx, ny, nz
+    rec_dir[nrec, 0], rec_dir[nrec, 1], rec_dir[nrec, 2] = qx, qy, qz
+    rec_sph[nrec, 0], rec_sph[nrec, 1], rec_sph[nrec, 2] = s0, s1, s2
+    rec_rgb[nrec, 0], rec_rgb[nrec, 1], rec_rgb[nrec, 2], rec_rgb[nrec, 3] = 0.0, 0.0, 0.0, 0.0
+    return nrec + 1
+
+
+@njit(cache=True, _nrt=False)
 def _emit(kind, rule, t, ox, oy, oz, dx, dy, dz, nx, ny, nz, qx, qy, qz, s0, s1, s2, k_obj,
           objs, films, lights, env, prm, tmp, acc, rec, rec_on, nrec, pm):
     """Shade one shading point, composite it front to back (``L += T c``, ``T *= 1 - a``) and
@@ -576,6 +596,9 @@ def _emit(kind, rule, t, ox, oy, oz, dx, dy, dz, nx, ny, nz, qx, qy, qz, s0, s1,
     if pm is not None:
         _path_point(kind, rule, t, dx, dy, dz, nx, ny, nz, qx, qy, qz, s0, s1, k_obj, objs, films, env, prm,
                     tmp, acc)
+        if rec_on and nrec < len(rec[0]):  # a shadow walk that records its points (the radiance cache's)
+            nrec = _record_point(kind, rule, t, ox, oy, oz, dx, dy, dz, nx, ny, nz, qx, qy, qz, s0, s1, s2, rec,
+                                 nrec)
         return nrec
     if t == np.inf:
         px, py, pz = np.inf, np.inf, np.inf

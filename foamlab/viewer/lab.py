@@ -41,7 +41,7 @@ from ..scene import Scene
 from .cameras import DEFAULT_RENDER, camera_entry, client_camera, render_camera, scene_up
 from .console import say
 from .guard import Guard, guarding
-from .panel import ENVIRONMENTS, RENDER_LIMITS, Panel, gravity_direction, render_look
+from .panel import ENVIRONMENTS, RENDER_LIMITS, RENDER_MODES, Panel, gravity_direction, render_look
 from .pictures import exposure_of, picture8, write_snapshot
 from .presets import sanitize_preset_name, write_new
 from .estimate_control import EstimateControl, md
@@ -308,7 +308,11 @@ class FoamLab:
         p = self.panel
         look = look or {k: h.value for k, h in p.render_look.items()}
         base = self._base_scene.render if isinstance(self._base_scene.render, dict) else {}
-        out = {"mode": look["mode"]}
+        mode = look["mode"]
+        if mode not in RENDER_MODES:
+            raise PresetError("render.mode", f"must be one of {', '.join(RENDER_MODES)}, got {mode!r}")
+        out = {"mode": "path" if mode == "path + cache" else mode,  # + cache: foamlab/render/cache.py
+               "radiance_cache": (base.get("radiance_cache") or True) if mode == "path + cache" else None}
         env = look["environment"]
         if env != "preset":
             if env not in ENVIRONMENTS:

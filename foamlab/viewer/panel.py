@@ -89,7 +89,7 @@ SLIDER_HINTS = {
 }
 
 
-RENDER_MODES = ("paper", "path")
+RENDER_MODES = ("paper", "path", "path + cache")  # the last: path mode with its radiance cache
 ENVIRONMENTS = ("preset", "studio", "sky", "grey")
 
 
@@ -99,6 +99,8 @@ def render_look(scene) -> dict:
     aperture radius, "0" for a pinhole; the focus distance, "auto" for the look-at point's)."""
     r = scene.render if isinstance(scene.render, dict) else {}
     mode = r.get("mode", "paper")
+    if mode == "path" and r.get("radiance_cache") not in (None, False):
+        mode = "path + cache"
     ex = r.get("exposure", "auto")
     cam = r.get("camera") if isinstance(r.get("camera"), dict) else {}
     focus = cam.get("focus_distance")
@@ -245,7 +247,8 @@ class Panel:
             self.render_mode = gui.add_dropdown("Mode", RENDER_MODES, initial_value=look["mode"],
                                                 hint="paper: the §5 shader; path: light transport "
                                                 "along the same films and borders (slower, noisier, closer to "
-                                                "a photograph)")
+                                                "a photograph); path + cache: path mode's radiance cache, "
+                                                "clean in a few samples but biased")
             self.render_environment = gui.add_dropdown("Environment", ENVIRONMENTS,
                                                        initial_value=look["environment"],
                                                        hint="the preset's own, the procedural studio, "

@@ -147,7 +147,7 @@ def test_cache_mean_radiance_at_a_probe_is_the_paths_mean():
     for pidx in np.flatnonzero(valid)[::max(1, valid.sum() // 6)][:6]:
         ix, iy, iz = pidx % dims[0], (pidx // dims[0]) % dims[1], pidx // (dims[0] * dims[1])
         p = origin + h * np.array([ix, iy, iz])
-        cached = coef[pidx, 0, 0] / (4 * math.pi * 0.282095)
+        cached = coef[pidx, 0] / (4 * math.pi * 0.282095)
         w = rng.normal(size=(8192, 3))
         w /= np.linalg.norm(w, axis=1)[:, None]
         want = _brute(p, w, len(w), 99, *fr.kernel_args()[:5], fr.envd, fr.kernel_args()[5])
@@ -157,17 +157,17 @@ def test_cache_mean_radiance_at_a_probe_is_the_paths_mean():
 
 
 def test_lookup_interpolates_between_probes_and_skips_invalid_ones():
-    coef = np.zeros((8, 2, RC.N_SH, 3))
-    coef[:, 0, 0, :] = np.arange(8)[:, None] / 0.282095  # DC only: the radiance is the probe's index
+    coef = np.zeros((8, RC.N_SH, 3))
+    coef[:, 0, :] = np.arange(8)[:, None] / 0.282095  # DC only: the radiance is the probe's index
     valid = np.ones(8, bool)
     cache = (coef, np.zeros(3), 1.0, np.array([2, 2, 2]), valid)
     w = np.array([0, 0, 1.0])
     # probe index (iz * 2 + iy) * 2 + ix: along x the value goes 0 -> 1
-    assert RC.cache_lookup(cache, 0, np.array([0.25, 0, 0]), w)[0] == pytest.approx(0.25)
-    centre = RC.cache_lookup(cache, 0, np.array([0.5, 0.5, 0.5]), w)[0]
+    assert RC.cache_lookup(cache, np.array([0.25, 0, 0]), w)[0] == pytest.approx(0.25)
+    centre = RC.cache_lookup(cache, np.array([0.5, 0.5, 0.5]), w)[0]
     assert centre == pytest.approx(3.5)
     valid[7] = False  # the corner (1, 1, 1) left out: the mean of the other seven
-    assert RC.cache_lookup(cache, 0, np.array([0.5, 0.5, 0.5]), w)[0] == pytest.approx(3.0)
+    assert RC.cache_lookup(cache, np.array([0.5, 0.5, 0.5]), w)[0] == pytest.approx(3.0)
 
 
 def test_probes_inside_an_opaque_sphere_or_below_a_plane_are_not_valid():
@@ -263,7 +263,7 @@ def test_a_body_falls_back_to_plain_path_mode():
 def test_true_gives_the_defaults_and_null_turns_it_off():
     st = cluster()
     assert resolve(scene(radiance_cache=True), st).radiance_cache == {"directions": 64, "spacing": 2.0,
-                                                                     "rest": 0.03, "exact": 0.02}
+                                                                     "rest": 0.03, "exact": 0.03}
     assert resolve(scene(radiance_cache=None), st).radiance_cache is None
     assert resolve(scene(radiance_cache={"spacing": 3}), st).radiance_cache["spacing"] == 3.0
     # paper mode builds no cache

@@ -448,6 +448,30 @@ def test_render_look_controls_validate_and_reach_the_render(make_lab):
     assert r["mode"] == "path" and r["environment"]["kind"] == "sky" and r["exposure"] == 1.5
     assert r["film_thickness"] == lab.DEFAULT_FILMS
     assert lab.scene.render.get("mode", "paper") == "paper"  # the preset itself is untouched
+    assert r.get("radiance_cache") is None  # plain path mode
+
+
+def test_render_mode_path_with_the_cache_reaches_the_render(make_lab):
+    """The Mode dropdown's "path + cache": path mode with the radiance cache's defaults
+    (foamlab/render/cache.py) in the render's scene; "path" again turns the cache off."""
+    lab = make_lab()
+    p = lab.panel
+    p.render_mode.value = "path + cache"
+    lab.sync()
+    over = lab.render_overrides()
+    assert over["mode"] == "path" and over["radiance_cache"] is True
+    p.render_mode.value = "path"
+    lab.sync()
+    assert lab.render_overrides()["radiance_cache"] is None
+    with pytest.raises(PresetError) as e:
+        lab.render_overrides({**{k: h.value for k, h in p.render_look.items()}, "mode": "cached"})
+    assert "render.mode" in str(e.value) and "path + cache" in str(e.value)
+    p.render_mode.value = "path + cache"
+    lab.sync()
+    assert lab.request_render()
+    wait_until(lambda: lab.render_result is not None, timeout=180, what="the render")
+    r = lab.render_result.job.scene.render
+    assert r["mode"] == "path" and r["radiance_cache"] is True
 
 
 @pytest.mark.parametrize("name, seconds", [("wet", 600.0), ("dry", 120.0), ("glass", 30.0)])
