@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from foamlab import Scene
+from foamlab.errors import PresetError
 from .conftest import preset_in_view, wait_until
 
 
