@@ -76,10 +76,10 @@ SCHEMA_DOC = {
                               "less noise, foamlab/render/path.py) or false (only by the path's own "
                               "reflections)"),
     "radiance_cache": (None, "path mode: null (every sample follows one path: unbiased) or {directions, "
-                             "spacing, rest, exact} (true: the defaults 64, 2, 0.03, 0.03): the camera ray's "
+                             "spacing, rest, exact} (true: the defaults 1024, 5, 0.03, 0.03): the camera ray's "
                              "films and borders composited as in §5 and the light they reflect and scatter "
                              "read from a cache of path-traced radiance on a grid of probes (directions: "
-                             "paths a probe, an integer from 4 to 4096; spacing: the probes' spacing in mean "
+                             "paths a probe, an integer from 4 to 16384; spacing: the probes' spacing in mean "
                              "bubble radii, a number from 0.25 to 64; rest: the camera ray's transmittance "
                              "below which the cache gives the light beyond, 0 to 1; exact: the share of the "
                              "camera's ray, transmittance times reflectance, from 0 to 1, from which a "
@@ -149,7 +149,7 @@ def _obj(d, path, allowed):
     return d
 
 
-RADIANCE_CACHE = {"directions": 64, "spacing": 2.0, "rest": 0.03, "exact": 0.03}
+RADIANCE_CACHE = {"directions": 1024, "spacing": 5.0, "rest": 0.03, "exact": 0.03}
 MAX_PROBES = 4_000_000  # the cache's probes at most (foamlab/render/cache.py): 864 bytes each
 
 
@@ -160,8 +160,8 @@ def _radiance_cache(d, path):
     if d is True:
         return dict(RADIANCE_CACHE)
     _obj(d, path, tuple(RADIANCE_CACHE))
-    return {"directions": _int(d.get("directions", 64), f"{path}.directions", 4, 4096),
-            "spacing": _num(d.get("spacing", 2.0), f"{path}.spacing", 0.25, 64),
+    return {"directions": _int(d.get("directions", 1024), f"{path}.directions", 4, 16384),
+            "spacing": _num(d.get("spacing", 5.0), f"{path}.spacing", 0.25, 64),
             "rest": _num(d.get("rest", 0.03), f"{path}.rest", 0, 1),
             "exact": _num(d.get("exact", 0.03), f"{path}.exact", 0, 1)}
 

@@ -131,7 +131,7 @@ def test_render_radiance_cache_flag_records_the_cache_and_refuses_paper_mode(sma
             "--radiance-cache", "--denoise", "false", "--quiet")
     assert r.returncode == 0, r.stderr
     meta = read_png_metadata(out)["render"]
-    assert meta["mode"] == "path" and meta["radiance_cache"]["directions"] == 64
+    assert meta["mode"] == "path" and meta["radiance_cache"]["directions"] == 1024
     for extra in (["--mode", "paper"], ["--reference"]):
         r = run("render", str(small_preset), "--out", str(out), "--radiance-cache", *extra)
         assert r.returncode == 2

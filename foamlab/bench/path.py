@@ -64,6 +64,7 @@ CACHE_NOTE = ("With the radiance cache the camera ray's films and borders are co
               "from the cache, built once a frame from the frame's seed (docs/render.md, \"The radiance "
               "cache\"). Its converged image is therefore its own: FLIP against it measures the noise, the "
               "comparison with plain path mode above the bias.\n")
+PLAIN_SAMPLES = 256  # plain path mode's image that the cache's converged one is compared with
 TARGET_S = 10.0  # the issue's budget for a converged-looking 800x630 frame on this machine
 
 
@@ -223,7 +224,8 @@ def _run(cfg, out, argv) -> int:
     if cfg["cache"]:  # the cache's build, and its converged image against plain path mode's
         fr = prepare(*frame_for(1))
         t_cache, n_probes = fr.cache.seconds, fr.cache.probes
-        scene_, state_, plain = frame_for(cfg["ref_samples"], seed=1)
+        n_plain = min(cfg["ref_samples"], PLAIN_SAMPLES)
+        scene_, state_, plain = frame_for(n_plain, seed=1)
         t0 = time.perf_counter()
         plain_img = render_frame(prepare(scene_, state_, dataclasses.replace(plain, radiance_cache=None)),
                                  window=win)
@@ -232,11 +234,11 @@ def _run(cfg, out, argv) -> int:
         b_rms = float(np.sqrt(np.mean((plain_img - ref) ** 2)))
         lum = float(np.mean(ref) / max(float(np.mean(plain_img)), 1e-12))
         bias = (f"**Against plain path mode.** The cache's converged image against plain path mode's own "
-                f"{cfg['ref_samples']}-sample image on the same window ({t_plain:.0f} s): FLIP {float(b_flip):.3f} "
+                f"{n_plain}-sample image on the same window ({t_plain:.0f} s): FLIP {float(b_flip):.3f} "
                 f"(p95 {float(b_p95):.3f}), RMS {b_rms:.4f}, mean brightness {lum:.3f} x plain path mode's (the "
                 f"same exposure). That is the estimator's bias (the cache's blur of the light borders scatter, "
-                f"its probes' noise, fixed for the frame) plus the plain image's own noise (its floor against "
-                f"itself, docs/path.md, is about 0.055).")
+                f"its probes' noise, fixed for the frame) plus the plain image's own noise (at 256 samples "
+                f"plain path mode scores 0.061 against its own 1,024-sample image, docs/path.md).")
         print("  " + bias, flush=True)
     t_dn = math.nan
     if can_denoise:  # the denoiser's cost on a full frame

@@ -172,7 +172,7 @@ def test_lookup_interpolates_between_probes_and_skips_invalid_ones():
 
 def test_probes_inside_an_opaque_sphere_or_below_a_plane_are_not_valid():
     sphere = {"kind": "sphere", "center": [0.0, 0.0, 0.0], "radius": 0.6}
-    sc = scene([sphere, PLANE], radiance_cache=True)
+    sc = scene([sphere, PLANE], radiance_cache={"spacing": 1.0, "directions": 16})
     st = cluster(n=60, spread=1.6)
     fr = prepare(sc, st, resolve(sc, st))
     _coef, origin, h, dims, valid, _e = fr.cache.arrays
@@ -262,7 +262,7 @@ def test_a_body_falls_back_to_plain_path_mode():
 
 def test_true_gives_the_defaults_and_null_turns_it_off():
     st = cluster()
-    assert resolve(scene(radiance_cache=True), st).radiance_cache == {"directions": 64, "spacing": 2.0,
+    assert resolve(scene(radiance_cache=True), st).radiance_cache == {"directions": 1024, "spacing": 5.0,
                                                                      "rest": 0.03, "exact": 0.03}
     assert resolve(scene(radiance_cache=None), st).radiance_cache is None
     assert resolve(scene(radiance_cache={"spacing": 3}), st).radiance_cache["spacing"] == 3.0
@@ -274,7 +274,7 @@ def test_true_gives_the_defaults_and_null_turns_it_off():
 @pytest.mark.parametrize("value,path,words", [
     ("yes", "render.radiance_cache", "must be an object"),
     ({"size": 3}, "render.radiance_cache.size", "unknown field"),
-    ({"directions": 2}, "render.radiance_cache.directions", "from 4 to 4096"),
+    ({"directions": 2}, "render.radiance_cache.directions", "from 4 to 16384"),
     ({"directions": 8.5}, "render.radiance_cache.directions", "integer"),
     ({"spacing": 0.1}, "render.radiance_cache.spacing", ">= 0.25"),
     ({"rest": 1.5}, "render.radiance_cache.rest", "<= 1"),
