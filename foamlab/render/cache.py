@@ -55,19 +55,19 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit, prange
 
+from ..render_schema import MAX_PROBES
 from .interference import lookup_rgb
 from .lights import environment_lookup, light_travel
 from .path import _PATH_STREAM, _first_numbers, _next, _transmittance, phase_pdf, phase_sample, trace_path
 from .sampling import cosine_hemisphere, hash_uniform, pixel_ray, scattered
 from .shading import (BACKGROUND, FILM, MODE_SHADOW, OBJECT, T_MODE, P_EPS, P_FILM_TMAX, P_GLASS_IOR, P_IOR, P_MIN_T, P_COS_POWER,
-                      P_PB_OPACITY, P_PC_R, PLATEAU_BORDER, RULE_BODY, RULE_GLASS, SEPARATING_FILM, _luma,
+                      P_PB_OPACITY, P_PC_R, P_PHASE_NORM, PLATEAU_BORDER, RULE_BODY, RULE_GLASS, SEPARATING_FILM, _luma,
                       _pane_ior, film_R, make_record_nb, thread_work_nb, walk_ray)
 
 N_SH = 9  # real spherical harmonics up to order 2
 _CACHE_STREAM = 1 << 41  # counters of the cache's numbers (above path mode's)
 REC_CAP = 512  # shading points recorded along a camera ray (the walk stops recording after them)
 MIRROR_REST = 0.3  # a film's mirror walk hands over to the cache below this transmittance
-from ..render_schema import MAX_PROBES  # noqa: E402  (the probes at most)
 
 
 @njit(cache=True, _nrt=False, inline="always")
@@ -338,12 +338,33 @@ def _border_light(dx, dy, dz, k, rec_pos, rec_dir, cache, phase_m, geo, grid, ob
     cache_blend(coef, origin, h, dims, valid, px, py, pz, cb)
     sh_phase(cb, dx, dy, dz, qx, qy, qz, phase_m[0], phase_m[1], lc)
     sr, sg, sb = lc[0], lc[1], lc[2]
-    if phase_pdf_lights(dx, dy, dz, qx, qy, qz, px, py, pz, 10.0 * prm[P_EPS], geo, grid, objs, lights, env, prm,
+    if _border_lights(dx, dy, dz, qx, qy, qz, px, py, pz, 10.0 * prm[P_EPS], geo, grid, objs, lights, env, prm,
                         work, rec, res):
         sr += res[0]
         sg += res[1]
         sb += res[2]
     return sr, sg, sb
+
+
+@njit(cache=True, _nrt=False)
+def _border_lights(dx, dy, dz, qx, qy, qz, px, py, pz, teps, geo, grid, objs, lights, env, prm, work, rec, res):
+    """The point and directional lights' light that a border at p scatters along -d (their next
+    events through shadow walks, path mode's phase function) into ``res[0:3]``; False when the
+    scene has no lights."""
+    light_kind, light_vec, light_rgb = lights
+    if len(light_kind) == 0:
+        return False
+    res[0] = res[1] = res[2] = 0.0
+    for k in range(len(light_kind)):
+        lx, ly, lz, dist = light_travel(light_kind, light_vec, k, px, py, pz)
+        f = phase_pdf(dx, dy, dz, qx, qy, qz, -lx, -ly, -lz, prm[P_COS_POWER], prm[P_PHASE_NORM]) * math.pi
+        if f > 0.0:
+            tr, tg, tb = _transmittance(px, py, pz, -lx, -ly, -lz, teps, dist, geo, grid, objs, lights, env, prm,
+                                        work, rec)
+            res[0] += f * tr * light_rgb[k, 0]
+            res[1] += f * tg * light_rgb[k, 1]
+            res[2] += f * tb * light_rgb[k, 2]
+    return True
 
 
 @njit(cache=True, _nrt=False)
@@ -395,20 +416,55 @@ def _cached_light(cache, px, py, pz, wx, wy, wz, scratch):
     return lc[0], lc[1], lc[2]
 
 
+# what _point_light says of a recorded point
+GOES_ON, STOPS, BODY = 0, 1, 2
+
+
 @njit(cache=True, _nrt=False)
-def shade_records(dx, dy, dz, nrec, primary, cache, phase_m, exact, geo, grid, objs, lights, env, prm,
+def _point_light(k, kind, rule, dx, dy, dz, er, eg, eb, rr, rg, rb, recs, cache, phase_m, geo, grid, objs, lights,
+                 env, prm, work, rec, scratch):
+    """Recorded point ``k`` of a ray along d: ``(status, c (r, g, b), a (r, g, b))`` with ``c`` its
+    light towards the camera before the transmittance in front of it and ``a`` the share of the ray
+    it takes (``T *= 1 - a``). A film or pane is given its reflectance ``rr, rg, rb`` and the light
+    ``er, eg, eb`` along its mirror direction (the callers decide where that comes from); status
+    STOPS for the background and opaque objects, BODY for a glass ball or liquid (the caller hands
+    the ray to plain path mode)."""
+    _rec_t, _kind, _rule, rec_pos, rec_n, rec_dir, rec_sph, _rgb = recs
+    if kind == BACKGROUND:
+        tmp = work[10]
+        environment_lookup(env[0], env[1], env[2], env[3], dx, dy, dz, tmp[8:11])
+        return STOPS, tmp[8], tmp[9], tmp[10], 1.0, 1.0, 1.0
+    if kind == FILM or kind == SEPARATING_FILM or (kind == OBJECT and rule == RULE_GLASS):
+        return GOES_ON, rr * er, rg * eg, rb * eb, rr, rg, rb
+    if kind == PLATEAU_BORDER:
+        a = prm[P_PB_OPACITY]
+        sr, sg, sb = _border_light(dx, dy, dz, k, rec_pos, rec_dir, cache, phase_m, geo, grid, objs, lights, env,
+                                   prm, work, rec, scratch)
+        return GOES_ON, a * prm[P_PC_R] * sr, a * prm[P_PC_R + 1] * sg, a * prm[P_PC_R + 2] * sb, a, a, a
+    if kind == OBJECT and rule == RULE_BODY:
+        return BODY, 0.0, 0.0, 0.0, 1.0, 1.0, 1.0
+    sr, sg, sb = _object_light(dx, dy, dz, k, rec_pos, rec_n, rec_sph, cache, geo, grid, objs, lights, env, prm,
+                               work, rec, scratch)
+    return STOPS, sr, sg, sb, 1.0, 1.0, 1.0
+
+
+@njit(cache=True, _nrt=False)
+def _is_mirror(kind, rule):
+    """Whether a recorded point is a film or a glass pane (a mirror with a reflectance)."""
+    return kind == FILM or kind == SEPARATING_FILM or (kind == OBJECT and rule == RULE_GLASS)
+
+
+@njit(cache=True, _nrt=False)
+def shade_records(dx, dy, dz, nrec, cache, phase_m, exact, geo, grid, objs, lights, env, prm,
                   prm_sec, work, recs, rec2, rec, scratch, out):
     """``out[0:3]``: the radiance along a ray of direction d from its recorded shading points
-    ``recs`` (module docstring). On the camera ray (``primary``) a film bright enough (``luma(T R) >=
-    exact``) takes its mirror image from a walk of its own along m (transmittance floor
-    ``prm_sec``), recorded into ``rec2`` and shaded by :func:`shade_mirror`, whose films take
-    ``L_all`` from the cache; other films take it at once. Returns False where the ray meets a body
-    first (the caller traces it by path mode instead)."""
-    _rec_t, rec_kind, rec_rule, rec_pos, rec_n, rec_dir, rec_sph, _rec_rgb = recs
-    tmp = work[10]
+    ``recs``, the camera ray's, composited front to back (module docstring; each point by
+    :func:`_point_light`). A film or pane takes the cache's light along its mirror direction unless
+    it is bright enough (``luma(T R) >= exact``): then its mirror ray is walked
+    (transmittance floor ``prm_sec``), recorded into ``rec2`` and composited by :func:`shade_mirror`.
+    Below the last point the cache gives the rest of the ray. Returns False where the ray meets a body (the caller traces it by plain path mode)."""
+    _rec_t, rec_kind, rec_rule, rec_pos, rec_n, _rec_dir, rec_sph, _rec_rgb = recs
     films = geo[4], geo[5]
-    env_kind, env_cols, env_up, env_tex, _env_irr = env
-    teps = 10.0 * prm[P_EPS]
     sec = scratch[4]
     Tr = Tg = Tb = 1.0
     lr = lg = lb = 0.0
@@ -419,55 +475,37 @@ def shade_records(dx, dy, dz, nrec, primary, cache, phase_m, exact, geo, grid, o
             break
         kind = rec_kind[k]
         rule = rec_rule[k]
-        if kind == BACKGROUND:
-            environment_lookup(env_kind, env_cols, env_up, env_tex, dx, dy, dz, tmp[8:11])
-            lr += Tr * tmp[8]
-            lg += Tg * tmp[9]
-            lb += Tb * tmp[10]
-            ended = True
-            break
-        if kind == FILM or kind == SEPARATING_FILM or (kind == OBJECT and rule == RULE_GLASS):
+        rr = rg = rb = er = eg = eb = 0.0
+        if _is_mirror(kind, rule):
             px, py, pz = rec_pos[k, 0], rec_pos[k, 1], rec_pos[k, 2]
             nx, ny, nz = rec_n[k, 0], rec_n[k, 1], rec_n[k, 2]
             dn = dx * nx + dy * ny + dz * nz
             rr, rg, rb = _film_reflectance(kind, dn, k, rec_sph, films, objs, prm)
             mx, my, mz = dx - 2.0 * dn * nx, dy - 2.0 * dn * ny, dz - 2.0 * dn * nz
             done = False
-            if primary and _luma(Tr * rr, Tg * rg, Tb * rb) >= exact:
+            if _luma(Tr * rr, Tg * rg, Tb * rb) >= exact:
+                tmp = work[10]
                 tmp[T_MODE] = MODE_SHADOW
-                n2 = walk_ray(px, py, pz, mx, my, mz, teps, np.inf, geo, grid, objs, lights, env, prm_sec, work,
-                              rec2, np.bool_(True), tmp)
-                done = shade_mirror(mx, my, mz, n2, cache, phase_m, geo, grid, objs, lights, env, prm, work, rec2,
-                                    rec, scratch, sec)
+                n2 = walk_ray(px, py, pz, mx, my, mz, 10.0 * prm[P_EPS], np.inf, geo, grid, objs, lights, env,
+                              prm_sec, work, rec2, np.bool_(True), tmp)
+                done = shade_mirror(mx, my, mz, n2, cache, phase_m, geo, grid, objs, lights, env, prm, work, rec2, rec,
+                                    scratch, sec)
                 er, eg, eb = sec[0], sec[1], sec[2]
             if not done:
                 er, eg, eb = _cached_light(cache, px, py, pz, mx, my, mz, scratch)
-            lr += Tr * rr * er
-            lg += Tg * rg * eg
-            lb += Tb * rb * eb
-            Tr *= 1.0 - rr
-            Tg *= 1.0 - rg
-            Tb *= 1.0 - rb
-        elif kind == PLATEAU_BORDER:
-            a = prm[P_PB_OPACITY]
-            sr, sg, sb = _border_light(dx, dy, dz, k, rec_pos, rec_dir, cache, phase_m, geo, grid, objs, lights, env,
-                                       prm, work, rec, scratch)
-            lr += Tr * a * prm[P_PC_R] * sr
-            lg += Tg * a * prm[P_PC_R + 1] * sg
-            lb += Tb * a * prm[P_PC_R + 2] * sb
-            Tr *= 1.0 - a
-            Tg *= 1.0 - a
-            Tb *= 1.0 - a
-        elif kind == OBJECT and rule == RULE_BODY:
+        status, cr, cg, cb, ar, ag, ab = _point_light(k, kind, rule, dx, dy, dz, er, eg, eb, rr, rg, rb, recs, cache,
+                                                      phase_m, geo, grid, objs, lights, env, prm, work, rec, scratch)
+        if status == BODY:
             return False
-        else:
-            sr, sg, sb = _object_light(dx, dy, dz, k, rec_pos, rec_n, rec_sph, cache, geo, grid, objs, lights, env,
-                                       prm, work, rec, scratch)
-            lr += Tr * sr
-            lg += Tg * sg
-            lb += Tb * sb
+        lr += Tr * cr
+        lg += Tg * cg
+        lb += Tb * cb
+        if status == STOPS:
             ended = True
             break
+        Tr *= 1.0 - ar
+        Tg *= 1.0 - ag
+        Tb *= 1.0 - ab
     if not ended and nrec > 0:  # the rest of the ray, beyond its last recorded point, from the cache
         k = nrec - 1
         er, eg, eb = _cached_light(cache, rec_pos[k, 0], rec_pos[k, 1], rec_pos[k, 2], dx, dy, dz, scratch)
@@ -481,59 +519,38 @@ def shade_records(dx, dy, dz, nrec, primary, cache, phase_m, exact, geo, grid, o
 
 
 @njit(cache=True, _nrt=False)
-def shade_mirror(dx, dy, dz, nrec, cache, phase_m, geo, grid, objs, lights, env, prm, work, recs, rec, scratch,
-                 out):
-    """:func:`shade_records` for a film's mirror ray: its films take the cache's ``L_all`` (one
-    reflection is followed exactly, the rest is the cache's)."""
-    _rec_t, rec_kind, rec_rule, rec_pos, rec_n, rec_dir, rec_sph, _rec_rgb = recs
-    tmp = work[10]
+def shade_mirror(dx, dy, dz, nrec, cache, phase_m, geo, grid, objs, lights, env, prm, work, recs, rec, scratch, out):
+    """:func:`shade_records` for a film's mirror ray: every film on it takes the cache's light (its
+    own function, not shade_records calling itself: numba crashed loading that recursion from its
+    cache)."""
+    _rec_t, rec_kind, rec_rule, rec_pos, rec_n, _rec_dir, rec_sph, _rec_rgb = recs
     films = geo[4], geo[5]
-    env_kind, env_cols, env_up, env_tex, _env_irr = env
     Tr = Tg = Tb = 1.0
     lr = lg = lb = 0.0
     ended = False
     for k in range(nrec):
         kind = rec_kind[k]
         rule = rec_rule[k]
-        if kind == BACKGROUND:
-            environment_lookup(env_kind, env_cols, env_up, env_tex, dx, dy, dz, tmp[8:11])
-            lr += Tr * tmp[8]
-            lg += Tg * tmp[9]
-            lb += Tb * tmp[10]
-            ended = True
-            break
-        if kind == FILM or kind == SEPARATING_FILM or (kind == OBJECT and rule == RULE_GLASS):
+        rr = rg = rb = er = eg = eb = 0.0
+        if _is_mirror(kind, rule):
             nx, ny, nz = rec_n[k, 0], rec_n[k, 1], rec_n[k, 2]
             dn = dx * nx + dy * ny + dz * nz
             rr, rg, rb = _film_reflectance(kind, dn, k, rec_sph, films, objs, prm)
             er, eg, eb = _cached_light(cache, rec_pos[k, 0], rec_pos[k, 1], rec_pos[k, 2], dx - 2.0 * dn * nx,
                                        dy - 2.0 * dn * ny, dz - 2.0 * dn * nz, scratch)
-            lr += Tr * rr * er
-            lg += Tg * rg * eg
-            lb += Tb * rb * eb
-            Tr *= 1.0 - rr
-            Tg *= 1.0 - rg
-            Tb *= 1.0 - rb
-        elif kind == PLATEAU_BORDER:
-            a = prm[P_PB_OPACITY]
-            sr, sg, sb = _border_light(dx, dy, dz, k, rec_pos, rec_dir, cache, phase_m, geo, grid, objs, lights, env,
-                                       prm, work, rec, scratch)
-            lr += Tr * a * prm[P_PC_R] * sr
-            lg += Tg * a * prm[P_PC_R + 1] * sg
-            lb += Tb * a * prm[P_PC_R + 2] * sb
-            Tr *= 1.0 - a
-            Tg *= 1.0 - a
-            Tb *= 1.0 - a
-        elif kind == OBJECT and rule == RULE_BODY:
+        status, cr, cg, cb, ar, ag, ab = _point_light(k, kind, rule, dx, dy, dz, er, eg, eb, rr, rg, rb, recs, cache,
+                                                      phase_m, geo, grid, objs, lights, env, prm, work, rec, scratch)
+        if status == BODY:
             return False
-        else:
-            sr, sg, sb = _object_light(dx, dy, dz, k, rec_pos, rec_n, rec_sph, cache, geo, grid, objs, lights, env,
-                                       prm, work, rec, scratch)
-            lr += Tr * sr
-            lg += Tg * sg
-            lb += Tb * sb
+        lr += Tr * cr
+        lg += Tg * cg
+        lb += Tb * cb
+        if status == STOPS:
             ended = True
             break
+        Tr *= 1.0 - ar
+        Tg *= 1.0 - ag
+        Tb *= 1.0 - ab
     if not ended and nrec > 0:
         k = nrec - 1
         er, eg, eb = _cached_light(cache, rec_pos[k, 0], rec_pos[k, 1], rec_pos[k, 2], dx, dy, dz, scratch)
@@ -543,26 +560,6 @@ def shade_mirror(dx, dy, dz, nrec, cache, phase_m, geo, grid, objs, lights, env,
     out[0] = lr
     out[1] = lg
     out[2] = lb
-    return True
-
-
-@njit(cache=True, _nrt=False)
-def phase_pdf_lights(dx, dy, dz, qx, qy, qz, px, py, pz, teps, geo, grid, objs, lights, env, prm, work, rec, res):
-    """The point and directional lights' light that a border at p scatters along -d (their next
-    events through shadow walks) into ``res[0:3]``; False when the scene has no lights."""
-    light_kind, light_vec, light_rgb = lights
-    if len(light_kind) == 0:
-        return False
-    res[0] = res[1] = res[2] = 0.0
-    for k in range(len(light_kind)):
-        lx, ly, lz, dist = light_travel(light_kind, light_vec, k, px, py, pz)
-        f = phase_pdf(dx, dy, dz, qx, qy, qz, -lx, -ly, -lz, prm[P_COS_POWER], prm[12]) * math.pi
-        if f > 0.0:
-            tr, tg, tb = _transmittance(px, py, pz, -lx, -ly, -lz, teps, dist, geo, grid, objs, lights, env, prm,
-                                        work, rec)
-            res[0] += f * tr * light_rgb[k, 0]
-            res[1] += f * tg * light_rgb[k, 1]
-            res[2] += f * tb * light_rgb[k, 2]
     return True
 
 
@@ -598,7 +595,7 @@ def render_rows_cached(row0, nrows, x0, width, height, sa, sb, s0, s1, seed, cam
                 work[10][T_MODE] = MODE_SHADOW  # a recording shadow walk: the points, unshaded
                 nrec = walk_ray(ox, oy, oz, dx, dy, dz, 0.0, np.inf, geo, grid, objs, lights, env, prm_cam, work,
                                 rec, rec_on, work[10])
-                if not shade_records(dx, dy, dz, nrec, True, cache, phase_m, exact, geo, grid, objs, lights, env,
+                if not shade_records(dx, dy, dz, nrec, cache, phase_m, exact, geo, grid, objs, lights, env,
                                      prm, prm_sec, work, rec, rec2, rec1, scratch, res):
                     trace_path(ox, oy, oz, dx, dy, dz, geo, grid, objs, lights, env, envd, prm, work, rec1, key,
                                first, res)
