@@ -76,13 +76,14 @@ SCHEMA_DOC = {
                               "less noise, foamlab/render/path.py) or false (only by the path's own "
                               "reflections)"),
     "radiance_cache": (None, "path mode: null (every sample follows one path: unbiased) or {directions, "
-                             "spacing, rest, exact} (true: the defaults 1024, 5, 0.03, 0.03): the camera ray's "
-                             "films and borders composited as in §5 and the light they reflect and scatter "
-                             "read from a cache of path-traced radiance on a grid of probes (directions: "
+                             "spacing, smooth, rest, exact} (true: the defaults 1024, 5, 0.5, 0.03, 0.03): the "
+                             "camera ray's films and borders composited as in §5 and the light they reflect "
+                             "and scatter read from a cache of path-traced radiance on a grid of probes (directions: "
                              "paths a probe, an integer from 4 to 16384; spacing: the probes' spacing in mean "
-                             "bubble radii, a number from 0.25 to 64; rest: the camera ray's transmittance "
-                             "below which the cache gives the light beyond, 0 to 1; exact: the share of the "
-                             "camera's ray, transmittance times reflectance, from 0 to 1, from which a "
+                             "bubble radii, a number from 0.25 to 64; smooth: the weight of the neighbouring "
+                             "probes' mean in each probe's light, 0 (none) to 1; rest: the camera ray's "
+                             "transmittance below which the cache gives the light beyond, 0 to 1; exact: the "
+                             "share of the camera's ray, transmittance times reflectance, from 0 to 1, from which a "
                              "film's mirror image is walked rather than read from the cache): a "
                              "converged-looking frame in a few samples, biased (foamlab/render/cache.py)"),
     "plateau_color": ([1.0, 1.0, 1.0], "path mode: the fraction of each colour a Plateau border passes "
@@ -149,7 +150,7 @@ def _obj(d, path, allowed):
     return d
 
 
-RADIANCE_CACHE = {"directions": 1024, "spacing": 5.0, "rest": 0.03, "exact": 0.03}
+RADIANCE_CACHE = {"directions": 1024, "spacing": 5.0, "smooth": 0.5, "rest": 0.03, "exact": 0.03}
 MAX_PROBES = 4_000_000  # the cache's probes at most (foamlab/render/cache.py): 864 bytes each
 
 
@@ -162,6 +163,7 @@ def _radiance_cache(d, path):
     _obj(d, path, tuple(RADIANCE_CACHE))
     return {"directions": _int(d.get("directions", 1024), f"{path}.directions", 4, 16384),
             "spacing": _num(d.get("spacing", 5.0), f"{path}.spacing", 0.25, 64),
+            "smooth": _num(d.get("smooth", 0.5), f"{path}.smooth", 0, 1),
             "rest": _num(d.get("rest", 0.03), f"{path}.rest", 0, 1),
             "exact": _num(d.get("exact", 0.03), f"{path}.exact", 0, 1)}
 

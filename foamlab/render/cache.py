@@ -17,7 +17,10 @@ scattering", by that simulation, computed once a frame and cached:
   radiance ``L(x, w)`` is projected on the real spherical harmonics up to order 2 (nine
   coefficients a colour; Ramamoorthi and Hanrahan 2001). Between probes the coefficients are
   interpolated trilinearly; probes inside an opaque sphere or below a plane are left out of the
-  interpolation.
+  interpolation. Each probe's coefficients are then blended with the mean of its valid face
+  neighbours' (weight ``smooth``, :func:`smooth_probes`): a low-pass over one spacing that cuts
+  the noise of the probes' few paths (at 0.5 to 0.54 of its standard deviation, as four times the
+  paths would) for a little more spatial blur.
 - **A film or pane** at ``x`` with reflectance ``R`` (§5.1's, or the interference colour) adds
   ``T R L(x, m)``, ``m`` the mirror direction; then ``T *= 1 - R``. Where ``luma(T R) >= exact``
   (the camera's first few films) ``L(x, m)`` is not read from the cache but walked: a walk along
@@ -165,6 +168,31 @@ def build_cache(origin, h, dims, valid, n_dir, seed, geo, grid, objs, lights, en
             for l in range(N_SH):
                 for c in range(3):
                     coef[p, l, c] += w * y[l] * res[c]
+
+
+def smooth_probes(coef, dims, valid, smooth: float) -> np.ndarray:
+    """The probes' harmonics ``coef`` (P, N_SH, 3) filtered: each valid probe's become
+    ``(1 - smooth) c_p + smooth mean(c_q)`` over its valid face neighbours ``q`` (up to six; a probe
+    without any keeps its own). Invalid probes stay as they are. A field that is the same at every
+    valid probe is left unchanged; independent noise of variance s2 at interior probes keeps
+    ``((1 - smooth)^2 + smooth^2 / 6) s2``."""
+    nx, ny, nz = (int(v) for v in dims)
+    c = coef.reshape(nz, ny, nx, N_SH, 3)  # probe index (iz ny + iy) nx + ix
+    v = valid.reshape(nz, ny, nx)
+    total = np.zeros_like(c)
+    count = np.zeros(v.shape)
+    for axis in range(3):
+        for lo, hi in ((slice(1, None), slice(None, -1)), (slice(None, -1), slice(1, None))):
+            dst = [slice(None)] * 3
+            src = [slice(None)] * 3
+            dst[axis], src[axis] = lo, hi  # every probe takes its neighbour on one side along axis
+            dst, src = tuple(dst), tuple(src)
+            total[dst] += c[src] * v[src][..., None, None]
+            count[dst] += v[src]
+    keep = v & (count > 0)
+    mean = total / np.maximum(count, 1.0)[..., None, None]
+    out = np.where(keep[..., None, None], (1.0 - smooth) * c + smooth * mean, c)
+    return np.ascontiguousarray(out.reshape(coef.shape))
 
 
 @njit(cache=True, _nrt=False)
@@ -648,6 +676,7 @@ def build(frame, settings: dict, mbox=None) -> RadianceCache:
     if valid.any():
         build_cache(origin, float(h), dims, valid, int(settings["directions"]), int(p.seed), *args[:5], frame.envd,
                     args[5], mbox, coef)
+        coef = smooth_probes(coef, dims, valid, float(settings["smooth"]))
     prm_cam = frame.prm.copy()
     prm_cam[_MT] = max(float(frame.prm[_MT]), float(settings["rest"]))
     prm_sec = frame.prm.copy()

@@ -136,9 +136,10 @@ def _brute(p, w, n, seed, geo, grid, objs, lights, env, envd, prm):
 def test_cache_mean_radiance_at_a_probe_is_the_paths_mean():
     """At a probe inside the foam, the cached L_all's mean over the sphere (its DC term) against
     the mean of 8,192 independent paths in uniformly random directions (a plain Monte Carlo of the
-    same integral); with a lit floor and a sky, so the light is far from uniform."""
+    same integral); with a lit floor and a sky, so the light is far from uniform. Unsmoothed
+    (``smooth`` 0): the filter mixes in the neighbours' light, which is another integral."""
     light = {"kind": "directional", "direction": [0.3, 0.2, -1.0], "intensity": 1.0}
-    sc = scene([PLANE], lights=[light], environment={"kind": "sky"}, radiance_cache={"directions": 512})
+    sc = scene([PLANE], lights=[light], environment={"kind": "sky"}, radiance_cache={"directions": 512, "smooth": 0})
     st = cluster(n=60, spread=1.2)
     fr = prepare(sc, st, resolve(sc, st))
     coef, origin, h, dims, valid, _e = fr.cache.arrays
@@ -168,6 +169,57 @@ def test_lookup_interpolates_between_probes_and_skips_invalid_ones():
     assert centre == pytest.approx(3.5)
     valid[7] = False  # the corner (1, 1, 1) left out: the mean of the other seven
     assert RC.cache_lookup(cache, np.array([0.5, 0.5, 0.5]), w)[0] == pytest.approx(3.0)
+
+
+def _smooth_loops(coef, dims, valid, smooth):
+    """smooth_probes written plainly: probe by probe, its six face neighbours by index."""
+    nx, ny, nz = dims
+    out = coef.copy()
+    for p in range(len(valid)):
+        if not valid[p]:
+            continue
+        ix, iy, iz = p % nx, (p // nx) % ny, p // (nx * ny)
+        acc, n = np.zeros(coef.shape[1:]), 0
+        for dx, dy, dz in ((1, 0, 0), (-1, 0, 0), (0, 1, 0), (0, -1, 0), (0, 0, 1), (0, 0, -1)):
+            jx, jy, jz = ix + dx, iy + dy, iz + dz
+            if 0 <= jx < nx and 0 <= jy < ny and 0 <= jz < nz:
+                q = (jz * ny + jy) * nx + jx
+                if valid[q]:
+                    acc += coef[q]
+                    n += 1
+        if n:
+            out[p] = (1 - smooth) * coef[p] + smooth * acc / n
+    return out
+
+
+def test_smoothing_matches_a_plain_loop_over_the_neighbours():
+    rng = np.random.default_rng(3)
+    dims = np.array([3, 4, 5])
+    coef = rng.normal(size=(60, RC.N_SH, 3))
+    valid = rng.random(60) > 0.3
+    coef[~valid] = 0.0
+    for smooth in (0.0, 0.5, 1.0):
+        np.testing.assert_allclose(RC.smooth_probes(coef, dims, valid, smooth),
+                                   _smooth_loops(coef, dims, valid, smooth), rtol=0, atol=1e-12)
+
+
+def test_smoothing_keeps_a_uniform_field_and_cuts_independent_noise():
+    """A field the same at every valid probe is a fixed point; independent unit noise at interior
+    probes keeps (1 - s)^2 + s^2 / 6 of its variance (0.292 at s = 0.5)."""
+    dims = np.array([24, 24, 24])
+    n = int(np.prod(dims))
+    valid = np.ones(n, bool)
+    valid[::7] = False
+    flat = np.zeros((n, RC.N_SH, 3))
+    flat[valid] = np.arange(RC.N_SH * 3).reshape(RC.N_SH, 3)
+    np.testing.assert_allclose(RC.smooth_probes(flat, dims, valid, 0.5)[valid], flat[valid], atol=1e-12)
+    noise = np.random.default_rng(4).normal(size=(n, RC.N_SH, 3))
+    valid[:] = True
+    out = RC.smooth_probes(noise, dims, valid, 0.5)
+    idx = np.arange(n)
+    ix, iy, iz = idx % 24, (idx // 24) % 24, idx // 576
+    interior = (ix > 0) & (ix < 23) & (iy > 0) & (iy < 23) & (iz > 0) & (iz < 23)
+    assert out[interior].var() == pytest.approx(0.25 + 0.25 / 6, rel=0.03)
 
 
 def test_probes_inside_an_opaque_sphere_or_below_a_plane_are_not_valid():
@@ -263,7 +315,7 @@ def test_a_body_falls_back_to_plain_path_mode():
 def test_true_gives_the_defaults_and_null_turns_it_off():
     st = cluster()
     assert resolve(scene(radiance_cache=True), st).radiance_cache == {"directions": 1024, "spacing": 5.0,
-                                                                     "rest": 0.03, "exact": 0.03}
+                                                                     "smooth": 0.5, "rest": 0.03, "exact": 0.03}
     assert resolve(scene(radiance_cache=None), st).radiance_cache is None
     assert resolve(scene(radiance_cache={"spacing": 3}), st).radiance_cache["spacing"] == 3.0
     # paper mode builds no cache
@@ -279,6 +331,8 @@ def test_true_gives_the_defaults_and_null_turns_it_off():
     ({"spacing": 0.1}, "render.radiance_cache.spacing", ">= 0.25"),
     ({"rest": 1.5}, "render.radiance_cache.rest", "<= 1"),
     ({"exact": -1}, "render.radiance_cache.exact", ">= 0"),
+    ({"smooth": 1.5}, "render.radiance_cache.smooth", "<= 1"),
+    ({"smooth": "lots"}, "render.radiance_cache.smooth", "number"),
 ])
 def test_validation_names_the_field(value, path, words):
     with pytest.raises(PresetError) as e:
