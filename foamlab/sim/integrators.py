@@ -36,6 +36,7 @@ and their error norm is not relative to each bubble's radius.
 
 from __future__ import annotations
 
+import functools
 import inspect
 import math
 from dataclasses import dataclass
@@ -228,9 +229,19 @@ def _moved(y_new, y, r):
     return float(m) if finite else np.inf
 
 
+@functools.lru_cache(maxsize=None)
+def _parameter_count(fn) -> int:
+    """``fn``'s parameters, once a function: ``inspect.signature`` costs about 35 us, a few per cent
+    of a draft step at N = 10,000 where every call advances one step."""
+    return len(inspect.signature(fn).parameters)
+
+
 def _takes_mean(accept) -> bool:
     """Whether ``accept`` takes the step's mean velocity as a fourth argument."""
     try:
+        fn = getattr(accept, "__func__", None)
+        if fn is not None:  # a bound method: its function's parameters but self
+            return _parameter_count(fn) - 1 >= 4
         return len(inspect.signature(accept).parameters) >= 4
     except (TypeError, ValueError):
         return False

@@ -232,3 +232,30 @@ def test_advance_rejects_bad_durations(bad):
     sim = Simulator(scene({}), state=random_foam(5))
     with pytest.raises(ValueError, match="seconds"):
         sim.advance(bad)
+
+
+def test_accept_gets_the_mean_velocity_only_where_it_takes_four_arguments():
+    """advance hands ``accept`` the step's mean velocity when its signature has room for it, for
+    bound methods (whose parameter count is cached per function) and plain callables alike."""
+    from foamlab.sim.integrators import _takes_mean
+
+    class Three:
+        def accept(self, t, y, h):
+            pass
+
+    class Four:
+        def accept(self, t, y, h, v=None):
+            pass
+
+    for _ in range(2):  # the second time from the cache
+        assert not _takes_mean(Three().accept)
+        assert _takes_mean(Four().accept)
+    assert not _takes_mean(lambda t, y, h: None)
+    assert _takes_mean(lambda t, y, h, v: None)
+    assert _takes_mean(print) in (True, False)  # a builtin: no error, whatever its signature says
+    seen = []
+    lin = Linear(np.zeros((3, 3)), np.ones((2, 3)))
+    lin.accept = lambda t, y, h, v: seen.append(v is not None) or Linear.accept(lin, t, y, h)
+    stats = {"steps": 0, "rejected_steps": 0, "capped_steps": 0}
+    advance(lin, 0.05, StepControl("euler", 0.01, 0.0, 10.0, 0.0), stats)
+    assert stats["steps"] == 5 and seen == [True] * 5
