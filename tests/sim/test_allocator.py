@@ -29,8 +29,13 @@ print(allocator.keep_freed_memory(), (resource.getrusage(resource.RUSAGE_SELF).r
 def _faults_a_step(setting):
     env = dict(os.environ)
     env.pop("FOAMLAB_MALLOC", None)
+    env.pop("GLIBC_TUNABLES", None)
     if setting is not None:
         env["FOAMLAB_MALLOC"] = setting
+        # glibc's starting thresholds (128 KiB each), pinned: left free, glibc raises them as
+        # blocks are freed, by how much depending on the order of frees, and the baseline's faults
+        # a step varied from run to run (5.9 once in CI where it is usually hundreds)
+        env["GLIBC_TUNABLES"] = "glibc.malloc.mmap_threshold=131072:glibc.malloc.trim_threshold=131072"
     out = subprocess.run([sys.executable, "-c", STEPS], env=env, capture_output=True, text=True,
                          check=True, timeout=300).stdout.split()
     return out[0] == "True", float(out[1])
