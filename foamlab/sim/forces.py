@@ -180,7 +180,7 @@ def contact_forces(P, ids, c_start, n_nb, c_index, k_r, k_a, gravity, F, lam, bo
 
 @kernel
 def repulsion_owned(pos, rad, ids, nl_start, nl_index, x_start, x_a, x_b, k_r, gravity, F, lam,
-                    n_nb, box, branchless=True, tally=True):
+                    n_nb, box, tally=True):
     """``F_i = F_g + sum_j F^r_ij`` over a half list (each pair once; for pipelines that need no
     contact graph: no attraction, no viscosity), each thread writing only the rows of its own run
     (``len(x_start) - 1`` runs of ``ceil(n / runs)`` rows): a pair within a run adds to both its
@@ -190,7 +190,9 @@ def repulsion_owned(pos, rad, ids, nl_start, nl_index, x_start, x_a, x_b, k_r, g
     the step at N = 100,000 and 36 bytes a bubble a thread less memory (docs/performance.md). With
     ``tally`` also the stiffness bound ``lam_i`` and the contact count ``|NB_i|`` (else both 0:
     without a stable-step cap, surfaces, a periodic box or ``evaluate()`` nothing reads them, and
-    the pass does four updates a pair fewer)."""
+    the pass does four updates a pair fewer). Every listed pair is added, weighted by its contact
+    flag (:func:`_pair_push`), at every size: branching on the contact, as the other passes do
+    below BRANCHLESS_MIN, took 1.3-1.4 x the time here even at 300 bubbles (docs/performance.md)."""
     n = len(rad)
     chunks = len(x_start) - 1
     size = run_length(n, chunks)
@@ -201,47 +203,77 @@ def repulsion_owned(pos, rad, ids, nl_start, nl_index, x_start, x_a, x_b, k_r, g
             lam[i] = 0.0
             n_nb[i] = 0
         for i in range(lo, hi):
-            # two loops rather than one with `if tally` inside: 0.90 x the time without the tally
+            # i's own sums in registers, written once a row (0.89 x the time of adding to F[i]
+            # pair by pair); two loops rather than one with `if tally` inside: 0.90 x the time
+            # without the tally
+            xi, yi, zi, ri = pos[i, 0], pos[i, 1], pos[i, 2], rad[i]
+            fx = fy = fz = 0.0
             if tally:
+                li = 0.0
+                mi = 0
                 for k in range(nl_start[i], nl_start[i + 1]):
                     j = nl_index[k]
                     if j >= lo and j < hi:
-                        m, s = _pair_add(F, pos, rad, ids, i, j, k_r, box, branchless)
-                        lam[i] += s
+                        m, gx, gy, gz, s = _pair_push(pos, rad, ids, i, j, xi, yi, zi, ri, k_r, box)
+                        fx += gx
+                        fy += gy
+                        fz += gz
+                        F[j, 0] -= gx
+                        F[j, 1] -= gy
+                        F[j, 2] -= gz
+                        li += s
                         lam[j] += s
-                        n_nb[i] += m
+                        mi += m
                         n_nb[j] += m
+                lam[i] += li
+                n_nb[i] += mi
             else:
                 for k in range(nl_start[i], nl_start[i + 1]):
                     j = nl_index[k]
                     if j >= lo and j < hi:
-                        _pair_add(F, pos, rad, ids, i, j, k_r, box, branchless)
+                        _m, gx, gy, gz, _s = _pair_push(pos, rad, ids, i, j, xi, yi, zi, ri, k_r, box)
+                        fx += gx
+                        fy += gy
+                        fz += gz
+                        F[j, 0] -= gx
+                        F[j, 1] -= gy
+                        F[j, 2] -= gz
+            F[i, 0] += fx
+            F[i, 1] += fy
+            F[i, 2] += fz
         for q in range(x_start[c], x_start[c + 1]):  # pairs across runs: the own bubble's half
             a = x_a[q]
-            m, _d, ux, uy, uz, f, s = _contact(pos, rad, ids, a, x_b[q], k_r, box)
-            F[a, 0] += f * ux
-            F[a, 1] += f * uy
-            F[a, 2] += f * uz
+            m, gx, gy, gz, s = _pair_push(pos, rad, ids, a, x_b[q], pos[a, 0], pos[a, 1], pos[a, 2], rad[a],
+                                          k_r, box)
+            F[a, 0] += gx
+            F[a, 1] += gy
+            F[a, 2] += gz
             if tally:
                 lam[a] += s
                 n_nb[a] += m
 
 
 @nb.njit(cache=True, inline="always")
-def _pair_add(F, pos, rad, ids, i, j, k_r, box, branchless):
-    """Pair (i, j)'s repulsion added to i and, opposite, to j (skipped for a pair that does not
-    touch unless ``branchless``); returns :func:`_contact`'s contact flag and stiffness ``(m, s)``
-    (both 0 where it was skipped)."""
-    m, _d, ux, uy, uz, f, s = _contact(pos, rad, ids, i, j, k_r, box)
-    if not branchless and m == 0:
-        return 0, 0.0
-    F[i, 0] += f * ux
-    F[i, 1] += f * uy
-    F[i, 2] += f * uz
-    F[j, 0] -= f * ux
-    F[j, 1] -= f * uy
-    F[j, 2] -= f * uz
-    return m, s
+def _pair_push(pos, rad, ids, i, j, xi, yi, zi, ri, k_r, box):
+    """``(m, F^r_ij (3 components), s)`` for a listed pair, i's centre and radius given: §4.1's
+    ``F^r_ij = k_r (1/d - 1/R)(p_i - p_j)`` with ``1/d - 1/R = (R - d) / (d R)``, one division
+    where :func:`_contact` takes two for ``1/R`` and ``1/d`` and then forms the unit vector
+    (with i's sums kept in registers: 0.75 x the half-list pass's time with the tally at
+    N = 10,000, 0.86 x at 100,000; without it 0.99 x and 0.94 x: docs/performance.md); ``m`` and
+    the stiffness ``s = 2 k_r / R`` as there, weighted by ``m``. Coincident centres take
+    :func:`_contact`'s fixed direction."""
+    R = ri + rad[j]
+    dx, dy, dz, _ = min_image(xi - pos[j, 0], yi - pos[j, 1], zi - pos[j, 2], box)
+    d2 = dx * dx + dy * dy + dz * dz
+    m = 1 if d2 < R * R else 0
+    d = np.sqrt(d2)
+    if d <= 1e-12 * R:
+        ux, uy, uz = coincident_direction(ids[i], ids[j])
+        f = m * repulsion(k_r, d, 1.0 / R)
+        return m, f * ux, f * uy, f * uz, m * 2.0 * k_r / R
+    q = 1.0 / (d * R)
+    g = m * k_r * (R - d) * q
+    return m, g * dx, g * dy, g * dz, m * 2.0 * k_r * d * q
 
 
 @nb.njit(cache=True, inline="always")

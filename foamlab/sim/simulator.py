@@ -383,7 +383,7 @@ class Simulator:
         if nl.half:
             x_start, x_a, x_b = nl.cross(runs(n))
             forces.repulsion_owned(y, rad, self._ids, nl.start, nl.index, x_start, x_a, x_b, f.k_r, g,
-                                   F, lam, n_nb, box, n >= forces.BRANCHLESS_MIN, self._tally())
+                                   F, lam, n_nb, box, self._tally())
             self._phase("forces", t0)
             return n_nb, np.zeros(n + 1, np.int64), np.zeros(0, np.int32)
         c_index = np.empty(len(nl.index), np.int32)

@@ -61,7 +61,7 @@ def test_half_list_pass_with_coincident_centres_matches_the_reference(chunks):
     nl.build(p, r)
     F, lam, n_nb = np.empty((n, 3)), np.empty(n), np.empty(n, np.int32)
     forces.repulsion_owned(p, r, ids, nl.start, nl.index, *nl.cross(chunks), 1.3, NO_G, F, lam, n_nb,
-                           NOT_PERIODIC, True, True)
+                           NOT_PERIODIC, True)
     e = ref.evaluate(_scene(0.0), p, r, ids)
     assert np.array_equal(n_nb, e.n_nb)
     np.testing.assert_allclose(F, e.F_ra, rtol=0, atol=1e-11 * np.abs(e.F_ra).max())

@@ -27,7 +27,7 @@ def _pass(st, tally, chunks):
     lam = np.full(n, np.nan)
     n_nb = np.full(n, -7, np.int32)
     forces.repulsion_owned(st.positions, st.radii, st.ids, nl.start, nl.index, *nl.cross(chunks),
-                           1.3, G, F, lam, n_nb, NOT_PERIODIC, True, tally)
+                           1.3, G, F, lam, n_nb, NOT_PERIODIC, tally)
     return F, lam, n_nb
 
 
