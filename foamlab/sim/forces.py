@@ -205,7 +205,8 @@ def repulsion_owned(pos, rad, ids, nl_start, nl_index, x_start, x_a, x_b, k_r, g
         for i in range(lo, hi):
             # i's own sums in registers, written once a row (0.89 x the time of adding to F[i]
             # pair by pair); two loops rather than one with `if tally` inside: 0.90 x the time
-            # without the tally
+            # without the tally. The lines the two loops share stay written out: an inline helper
+            # returning the sums took 1.1-1.2 x the time in the serial build (300-1,500 bubbles).
             xi, yi, zi, ri = pos[i, 0], pos[i, 1], pos[i, 2], rad[i]
             fx = fy = fz = 0.0
             if tally:
