@@ -19,8 +19,8 @@ scattering", by that simulation, computed once a frame and cached:
   interpolated trilinearly; probes inside an opaque sphere or below a plane are left out of the
   interpolation. Each probe's coefficients are then blended with the mean of its valid face
   neighbours' (weight ``smooth``, :func:`smooth_probes`): a low-pass over one spacing that cuts
-  the noise of the probes' few paths (at 0.5 to 0.54 of its standard deviation, as four times the
-  paths would) for a little more spatial blur.
+  the noise of the probes' few paths (``smooth`` 0.5 leaves 0.54 of its standard deviation, as
+  3.4 times the paths would) for a little more spatial blur.
 - **A film or pane** at ``x`` with reflectance ``R`` (§5.1's, or the interference colour) adds
   ``T R L(x, m)``, ``m`` the mirror direction; then ``T *= 1 - R``. Where ``luma(T R) >= exact``
   (the camera's first few films) ``L(x, m)`` is not read from the cache but walked: a walk along
