@@ -3,6 +3,14 @@
 A parallel region costs a few microseconds to start (far more when the cores are busy), which
 dominates for a few hundred bubbles; below ``PARALLEL_MIN`` bubbles the serial build runs instead.
 Both are cached on disk (``cache=True``).
+
+The serial build is compiled without reference counting (``_nrt=False``, as the renderer's
+kernels are) unless the kernel allocates (``@kernel(allocates=True)``; a kernel that allocates
+without saying so fails to compile, naming the allocation). In a serial loop numba counted the
+references of the array arguments of an inlined helper with more than one return (every
+iteration, and not pruned): ``forces.stiffest`` over 1,000 bubbles took 27 us with them and 3.8 us
+without, and a step of ``slide`` (700 bubbles) 0.93 x the time without, the same positions bit
+for bit (docs/performance.md). The parallel build's outlined loop bodies do not pay it.
 """
 
 from __future__ import annotations
@@ -18,7 +26,7 @@ PARALLEL_MIN = int(os.environ.get("FOAMLAB_PARALLEL_MIN", "2000"))
 class Kernel:
     """``k(*args)`` runs the parallel build when ``len(args[0]) >= PARALLEL_MIN``, else the serial one."""
 
-    def __init__(self, fn, **opts):
+    def __init__(self, fn, allocates: bool = False, **opts):
         self.__doc__ = fn.__doc__
         self.__name__ = fn.__name__
         self.par = nb.njit(cache=True, parallel=True, **opts)(fn)
@@ -26,7 +34,7 @@ class Kernel:
                                   fn.__defaults__, fn.__closure__)
         twin.__qualname__ = fn.__qualname__ + "_serial"
         twin.__module__ = fn.__module__
-        self.ser = nb.njit(cache=True, **opts)(twin)
+        self.ser = nb.njit(cache=True, **(opts if allocates else dict(opts, _nrt=False)))(twin)
 
     def __call__(self, *args):
         return (self.par if len(args[0]) >= PARALLEL_MIN else self.ser)(*args)
@@ -47,8 +55,9 @@ def run_length(n, chunks):
     return max(1, (n + chunks - 1) // chunks)
 
 
-def kernel(fn=None, **opts):
-    """Decorator: a :class:`Kernel` (parallel and serial builds) of ``fn``."""
+def kernel(fn=None, allocates: bool = False, **opts):
+    """Decorator: a :class:`Kernel` (parallel and serial builds) of ``fn``; ``allocates``: the
+    kernel creates arrays (its serial build keeps numba's reference counting, see above)."""
     if fn is None:
-        return lambda f: Kernel(f, **opts)
-    return Kernel(fn, **opts)
+        return lambda f: Kernel(f, allocates, **opts)
+    return Kernel(fn, allocates, **opts)

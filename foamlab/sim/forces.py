@@ -452,7 +452,7 @@ def object_energy(pos, rad, kind, geom, coef):
     return e
 
 
-@kernel
+@kernel(allocates=True)
 def pair_virial(pos, rad, inv_r, ids, c_start, n_nb, inv_n, c_index, k_r, k_a, box):
     """``W_ab = sum over contacts, each pair once, of (p_i - p_j)_a F_ij,b`` (the minimum image in
     a periodic box; ``F_ij`` repulsion plus attraction on i from j, as :func:`contact_forces`):

@@ -145,7 +145,7 @@ def _ratio(v, r):
     return float(m) if finite else np.inf
 
 
-@kernel
+@kernel(allocates=True)
 def step_velocity(y_new, y, h):
     """``(y_new - y) / h``: the mean velocity over an accepted step."""
     v = np.empty_like(y_new)

@@ -46,7 +46,7 @@ def _key(cx, cy, cz):
     return cx + (cy << 21) + (cz << 42)
 
 
-@kernel
+@kernel(allocates=True)
 def _cell_ranges(pos, rad, half_skin, origin, inv_h, lo, hi):
     """Cell coordinates [lo, hi] of each bubble's box, and the number of cells it covers."""
     n = len(rad)
@@ -71,7 +71,7 @@ def _corner_flags(cx, cy, cz, l0, l1, l2):
     return (cx == l0) | ((cy == l1) << 1) | ((cz == l2) << 2)
 
 
-@kernel
+@kernel(allocates=True)
 def _fill_table(pos, rad, lo, hi, grid, nbk, chunks, bucket_start, e_idx, e_key, e_flags, e_pos):
     """Counting sort of (bubble, cell) entries by table slot, in ``chunks`` runs of bubbles at once
     (each with its own histogram, so that the order within a slot stays the bubble order, which
@@ -279,7 +279,7 @@ def _compact(count, out, start, index):
             index[s + k] = out[i, k]
 
 
-@kernel
+@kernel(allocates=True)
 def _mirror_counts(count, out, chunks):
     """``rc[c, j]``: how many rows of the c-th run of rows (of ``chunks``) list bubble j."""
     n = len(count)
@@ -415,7 +415,7 @@ def max_displacement_ratio(pos, ref, half_skin):
     return np.sqrt(m) / half_skin if half_skin > 0 else (np.inf if m > 0 else 0.0)
 
 
-@kernel
+@kernel(allocates=True)
 def displacement_bound(pos, ref, c, half_skin):
     """One pass: (max_i |(p_i - ref_i) - c| / (skin / 2) for a given common vector c, and the
     mean displacement). Any c gives a valid bound (see :func:`max_displacement_ratio`); the list

@@ -223,7 +223,7 @@ def _cg_impl(b, D, n_nb, c_start, c_index, k_v, x0, x, tol, max_iter):
     return it, res
 
 
-_cg = kernel(_cg_impl)
+_cg = kernel(_cg_impl, allocates=True)
 
 
 def cg(b, D, n_nb, c_start, c_index, k_v, v, tol, max_iter, start=None):
@@ -306,7 +306,7 @@ def _chebyshev_impl(b, D, n_nb, c_start, c_index, k_v, x, tol, max_iter):
     return it, res
 
 
-_chebyshev = kernel(_chebyshev_impl)
+_chebyshev = kernel(_chebyshev_impl, allocates=True)
 
 
 def chebyshev(b, D, n_nb, c_start, c_index, k_v, v, tol, max_iter):
