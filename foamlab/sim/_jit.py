@@ -7,10 +7,10 @@ Both are cached on disk (``cache=True``).
 The serial build is compiled without reference counting (``_nrt=False``, as the renderer's
 kernels are) unless the kernel allocates (``@kernel(allocates=True)``; a kernel that allocates
 without saying so fails to compile, naming the allocation). In a serial loop numba counted the
-references of the array arguments of an inlined helper with more than one return (every
-iteration, and not pruned): ``forces.stiffest`` over 1,000 bubbles took 27 us with them and 3.8 us
-without, and a step of ``slide`` (700 bubbles) 0.93 x the time without, the same positions bit
-for bit (docs/performance.md). The parallel build's outlined loop bodies do not pay it.
+references of an inlined helper's array arguments every iteration, unpruned:
+``forces.stiffest`` over 1,000 bubbles took 27 us with them and 3.8 us without, and a step of
+``slide`` (700 bubbles) 0.89 x the time without, the same positions bit for bit
+(docs/performance.md). The parallel build's outlined loop bodies do not pay it.
 """
 
 from __future__ import annotations
