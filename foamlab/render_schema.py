@@ -161,11 +161,12 @@ def _radiance_cache(d, path):
     if d is True:
         return dict(RADIANCE_CACHE)
     _obj(d, path, tuple(RADIANCE_CACHE))
-    return {"directions": _int(d.get("directions", 1024), f"{path}.directions", 4, 16384),
-            "spacing": _num(d.get("spacing", 5.0), f"{path}.spacing", 0.25, 64),
-            "smooth": _num(d.get("smooth", 0.5), f"{path}.smooth", 0, 1),
-            "rest": _num(d.get("rest", 0.03), f"{path}.rest", 0, 1),
-            "exact": _num(d.get("exact", 0.03), f"{path}.exact", 0, 1)}
+    v = dict(RADIANCE_CACHE, **d)
+    return {"directions": _int(v["directions"], f"{path}.directions", 4, 16384),
+            "spacing": _num(v["spacing"], f"{path}.spacing", 0.25, 64),
+            "smooth": _num(v["smooth"], f"{path}.smooth", 0, 1),
+            "rest": _num(v["rest"], f"{path}.rest", 0, 1),
+            "exact": _num(v["exact"], f"{path}.exact", 0, 1)}
 
 
 def _camera(d, path):

@@ -74,17 +74,26 @@ MIRROR_REST = 0.3  # a film's mirror walk hands over to the cache below this tra
 
 
 @njit(cache=True, _nrt=False, inline="always")
-def sh9(x, y, z, out):
-    """The nine real spherical harmonics ``Y_lm`` (l <= 2) of the unit direction (x, y, z)."""
+def sh9_moments(x, y, z, xx, yy, zz, xy, yz, xz, out):
+    """The nine real spherical harmonics ``Y_lm`` (l <= 2) as the polynomials of degree 2 they are,
+    of a direction's components (x, y, z) and products (xx = x x, ...): for a unit direction its
+    harmonics (:func:`sh9`), for the mean and second moments of a distribution of directions the
+    mean of its harmonics (:func:`sh_phase`)."""
     out[0] = 0.282095
     out[1] = 0.488603 * y
     out[2] = 0.488603 * z
     out[3] = 0.488603 * x
-    out[4] = 1.092548 * x * y
-    out[5] = 1.092548 * y * z
-    out[6] = 0.315392 * (3.0 * z * z - 1.0)
-    out[7] = 1.092548 * x * z
-    out[8] = 0.546274 * (x * x - y * y)
+    out[4] = 1.092548 * xy
+    out[5] = 1.092548 * yz
+    out[6] = 0.315392 * (3.0 * zz - 1.0)
+    out[7] = 1.092548 * xz
+    out[8] = 0.546274 * (xx - yy)
+
+
+@njit(cache=True, _nrt=False, inline="always")
+def sh9(x, y, z, out):
+    """The nine real spherical harmonics ``Y_lm`` (l <= 2) of the unit direction (x, y, z)."""
+    sh9_moments(x, y, z, x * x, y * y, z * z, x * y, y * z, x * z, out)
 
 
 def probe_grid(geo, spacing: float, objs):
@@ -256,7 +265,7 @@ def cache_lookup(cache, p, w):
 
 
 @njit(cache=True, _nrt=False)
-def sh_phase(c, dx, dy, dz, qx, qy, qz, m1, m2, out):
+def sh_phase(c, dx, dy, dz, qx, qy, qz, m1, m2, y, out):
     """``out[0:3]``: the light a border with principal direction q scatters from a ray along d,
     ``int p(w) L(w) dw`` with ``p`` path mode's phase function (:func:`foamlab.render.path.phase_pdf`)
     and ``L`` the harmonics ``c``, in closed form (clamped at 0). The new direction is
@@ -264,7 +273,8 @@ def sh_phase(c, dx, dy, dz, qx, qy, qz, m1, m2, out):
     so ``E[w] = m1 cos(a_in) q`` and ``E[w w^T] = C q q^T + (1 - C) / 2 (I - q q^T)`` with
     ``C = E[cos^2 a] = (1 + m2 cos(2 a_in)) / 2``, ``m1 = E[cos delta] = C_{n+1} / C_n`` and
     ``m2 = E[cos 2 delta] = 2 C_{n+2} / C_n - 1`` (:func:`phase_moments`); the harmonics up to order
-    2 are polynomials of degree 2 in w, so their mean is exact from these moments."""
+    2 are polynomials of degree 2 in w, so their mean is exact from these moments
+    (:func:`sh9_moments`, into the scratch ``y`` (N_SH,))."""
     ci = min(1.0, max(-1.0, dx * qx + dy * qy + dz * qz))
     c2 = 2.0 * ci * ci - 1.0  # cos(2 a_in)
     mean = m1 * ci
@@ -274,14 +284,11 @@ def sh_phase(c, dx, dy, dz, qx, qy, qz, m1, m2, out):
     a = C - o
     xx, yy, zz = o + a * qx * qx, o + a * qy * qy, o + a * qz * qz
     xy, yz, xz = a * qx * qy, a * qy * qz, a * qx * qz
-    y0 = 0.282095
-    y1, y2, y3 = 0.488603 * ey, 0.488603 * ez, 0.488603 * ex
-    y4, y5 = 1.092548 * xy, 1.092548 * yz
-    y6 = 0.315392 * (3.0 * zz - 1.0)
-    y7, y8 = 1.092548 * xz, 0.546274 * (xx - yy)
+    sh9_moments(ex, ey, ez, xx, yy, zz, xy, yz, xz, y)
     for k in range(3):
-        v = (c[0, k] * y0 + c[1, k] * y1 + c[2, k] * y2 + c[3, k] * y3 + c[4, k] * y4 + c[5, k] * y5
-             + c[6, k] * y6 + c[7, k] * y7 + c[8, k] * y8)
+        v = 0.0
+        for l in range(N_SH):
+            v += c[l, k] * y[l]
         out[k] = max(v, 0.0)
 
 
@@ -364,7 +371,7 @@ def _border_light(dx, dy, dz, k, rec_pos, rec_dir, cache, phase_m, geo, grid, ob
     px, py, pz = rec_pos[k, 0], rec_pos[k, 1], rec_pos[k, 2]
     qx, qy, qz = rec_dir[k, 0], rec_dir[k, 1], rec_dir[k, 2]
     cache_blend(coef, origin, h, dims, valid, px, py, pz, cb)
-    sh_phase(cb, dx, dy, dz, qx, qy, qz, phase_m[0], phase_m[1], lc)
+    sh_phase(cb, dx, dy, dz, qx, qy, qz, phase_m[0], phase_m[1], y, lc)
     sr, sg, sb = lc[0], lc[1], lc[2]
     if _border_lights(dx, dy, dz, qx, qy, qz, px, py, pz, 10.0 * prm[P_EPS], geo, grid, objs, lights, env, prm,
                         work, rec, res):

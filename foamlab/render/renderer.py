@@ -197,6 +197,24 @@ def sample_batches(seconds_per_sample=None) -> int:
     return max(1, int(PREVIEW_EVERY_S / max(seconds_per_sample, 1e-9)))
 
 
+def _rows(frame: Frame, args, row0, nrows, x0, W, H, sa, sb, s0, s1, out, mbox):
+    """Samples ``s0 .. s1`` of rows ``row0 ..`` of a ``W`` x ``H`` image added to ``out`` by the
+    frame's estimator: paper mode's §5 shader, plain path mode, or path mode with its radiance
+    cache (foamlab/render/cache.py). ``args``: ``frame.kernel_args()``."""
+    seed = frame.params.seed
+    if frame.params.mode != "path":
+        render_rows(row0, nrows, x0, W, H, sa, sb, s0, s1, seed, frame.cam, *args, out, mbox)
+    elif frame.cache is not None:
+        from . import cache as rc
+
+        rc.render_rows(frame.cache, frame, row0, nrows, x0, W, H, sa, sb, s0, s1, seed, out, mbox)
+    else:
+        from .path import render_rows_path
+
+        render_rows_path(row0, nrows, x0, W, H, sa, sb, s0, s1, seed, frame.cam, *args[:5], frame.envd, args[5],
+                         out, mbox)
+
+
 def render_frame(frame: Frame, progress=None, cancel=None, band: int | None = None,
                  window=None, preview=None, time_limit: float | None = None) -> np.ndarray:
     """The frame's image (H, W, 3); ``window = (x0, y0, w, h)`` renders only those pixels (each
@@ -233,17 +251,9 @@ def render_frame(frame: Frame, progress=None, cancel=None, band: int | None = No
     if preview is not None and p.mode == "path" and window is None and spp > 1 and W >= 2 and H >= 2:
         # path mode's first sample of a full frame takes seconds: a one-sample look at half the
         # size first (a quarter of a sample's cost), shown enlarged, as samples_done = 0
-        from .path import render_rows_path
-
         hw, hh = W // 2, H // 2
         small = np.zeros((hh, hw, 3))
-        if frame.cache is not None:
-            from . import cache as rc
-
-            rc.render_rows(frame.cache, frame, 0, hh, 0, hw, hh, 1, 1, 0, 1, p.seed, small, mbox)
-        else:
-            render_rows_path(0, hh, 0, hw, hh, 1, 1, 0, 1, p.seed, frame.cam, *args[:5], frame.envd, args[5],
-                             small, mbox)
+        _rows(frame, args, 0, hh, 0, hw, hh, 1, 1, 0, 1, small, mbox)
         if _cancelled(cancel):
             raise RenderCancelled("render cancelled")
         big = np.repeat(np.repeat(small, 2, axis=0), 2, axis=1)  # an odd last row or column: repeated
@@ -258,17 +268,7 @@ def render_frame(frame: Frame, progress=None, cancel=None, band: int | None = No
                 raise RenderCancelled("render cancelled")
             n = min(band, h - r0)
             row0 = y0 + r0
-            if p.mode == "path" and frame.cache is not None:
-                from . import cache as rc
-
-                rc.render_rows(frame.cache, frame, row0, n, x0, W, H, sa, sb, done, s1, p.seed, img[r0:r0 + n], mbox)
-            elif p.mode == "path":
-                from .path import render_rows_path
-
-                render_rows_path(row0, n, x0, W, H, sa, sb, done, s1, p.seed, frame.cam, *args[:5], frame.envd,
-                                 args[5], img[r0:r0 + n], mbox)
-            else:
-                render_rows(row0, n, x0, W, H, sa, sb, done, s1, p.seed, frame.cam, *args, img[r0:r0 + n], mbox)
+            _rows(frame, args, row0, n, x0, W, H, sa, sb, done, s1, img[r0:r0 + n], mbox)
             if progress is not None:
                 progress((done + (s1 - done) * (r0 + n) / h) / spp)
         per_sample = (time.perf_counter() - t0) / (s1 - done)

@@ -75,7 +75,7 @@ def test_closed_form_phase_integral_matches_the_phase_sampler(n):
     q /= np.linalg.norm(q)
     m = RC.phase_moments(n)
     got = np.zeros(3)
-    RC.sh_phase(c, *d, *q, m[0], m[1], got)
+    RC.sh_phase(c, *d, *q, m[0], m[1], np.zeros(RC.N_SH), got)
     want = _phase_mean(c, d, q, n, 400_000)
     np.testing.assert_allclose(got, want, atol=0.02)
     assert np.abs(got - c[0] * 0.282095).max() > 0.05  # not the mean over the sphere: the test can tell
