@@ -56,6 +56,21 @@ def min_image(dx, dy, dz, box):
     return dx, dy, dz, ky
 
 
+@nb.njit(cache=True, inline="always")
+def separation(dx, dy, dz, box, periodic):
+    """:func:`min_image`'s displacement when ``periodic``, else the plain difference (``box``
+    unread). The pair kernels built for each kind of box (foamlab/sim/_jit.py ``specialised``)
+    pass a compile-time constant, so a build for no box has no test of it in its pair loop."""
+    if periodic:
+        dx, dy, dz, _ = min_image(dx, dy, dz, box)
+    return dx, dy, dz
+
+
+def is_periodic(box: np.ndarray) -> bool:
+    """Whether a :meth:`PeriodicBox.box_array` is a periodic box (``NOT_PERIODIC`` is not)."""
+    return bool(box[7] != 0.0)
+
+
 @dataclass(frozen=True)
 class PeriodicBox:
     """The box ``[lo, hi]``, which of its axes are periodic, and the Lees-Edwards shear rate."""

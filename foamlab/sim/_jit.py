@@ -15,6 +15,7 @@ references of an inlined helper's array arguments every iteration, unpruned:
 
 from __future__ import annotations
 
+import functools
 import os
 import types
 
@@ -61,3 +62,17 @@ def kernel(fn=None, allocates: bool = False, **opts):
     if fn is None:
         return lambda f: Kernel(f, allocates, **opts)
     return Kernel(fn, allocates, **opts)
+
+
+def specialised(make, allocates: bool = False, **opts):
+    """Kernels built for each combination of compile-time flags: ``make(*flags)`` returns the
+    function to compile for those flags, holding them in its closure, so numba folds the branches
+    on them (a test the pair loop would otherwise make every pair) and caches each combination on
+    its own (numba's cache key includes a closure's values). Returns ``build(*flags)``, the
+    :class:`Kernel` of that combination, built when it is first asked for."""
+
+    @functools.lru_cache(maxsize=None)
+    def build(*flags):
+        return Kernel(make(*flags), allocates, **opts)
+
+    return build

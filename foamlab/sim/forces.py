@@ -10,9 +10,9 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
-from ._jit import kernel, run_length
+from ._jit import kernel, run_length, specialised
 
-from ..geometry.periodic import min_image
+from ..geometry.periodic import is_periodic, min_image, separation
 from ..geometry.surfaces import HALFSPACE, SPHERE, surface_distance
 
 # ---------------------------------------------------------------------------------- the terms
@@ -102,40 +102,51 @@ BRANCHLESS_MIN = 1000
 PACK = 8
 
 
-@kernel
 def find_contacts(pos, rad, inv_r, nl_start, nl_index, n_nb, inv_n, c_index, box, branchless, P):
     """The contacts ``NB_i`` (listed pairs with ``d < r_i + r_j``, §4.1): ``n_nb[i] = |NB_i|``
     (and ``inv_n[i] = 1 / |NB_i|``, 0 without contacts), their indices stored in place in the
     list's slots ``nl_start[i] .. nl_start[i] + n_nb[i]`` of ``c_index``, and each bubble's record
     ``P[i]`` (PACK). Only the squared distance is needed here; :func:`contact_forces` then works on
     the contacts alone (fewer than half the listed pairs). ``branchless``, ``box``: see
-    :func:`_contact`."""
-    for i in nb.prange(len(rad)):
-        xi, yi, zi, ri = pos[i, 0], pos[i, 1], pos[i, 2], rad[i]
-        c = nl_start[i]
-        for k in range(nl_start[i], nl_start[i + 1]):
-            j = nl_index[k]
-            R = ri + rad[j]
-            dx, dy, dz, _ = min_image(xi - pos[j, 0], yi - pos[j, 1], zi - pos[j, 2], box)
-            touch = dx * dx + dy * dy + dz * dz < R * R
-            if branchless:
-                c_index[c] = j  # written always, kept (c advances) only for a contact
-                c += 1 if touch else 0
-            elif touch:
-                c_index[c] = j
-                c += 1
-        m = c - nl_start[i]
-        n_nb[i] = m
-        w = 1.0 / m if m > 0 else 0.0
-        inv_n[i] = w
-        P[i, 0], P[i, 1], P[i, 2], P[i, 3], P[i, 4], P[i, 5] = xi, yi, zi, ri, inv_r[i], w
+    :func:`_contact`. Built for each kind of box and ``branchless`` or not (:func:`_find_pass`:
+    numba removes the tests of both from the pair loop)."""
+    _find_pass(is_periodic(box), bool(branchless))(pos, rad, inv_r, nl_start, nl_index, n_nb, inv_n,
+                                                   c_index, box, P)
+
+
+def _make_find_pass(periodic, branchless):
+    def find_contacts_pass(pos, rad, inv_r, nl_start, nl_index, n_nb, inv_n, c_index, box, P):
+        for i in nb.prange(len(rad)):
+            xi, yi, zi, ri = pos[i, 0], pos[i, 1], pos[i, 2], rad[i]
+            c = nl_start[i]
+            for k in range(nl_start[i], nl_start[i + 1]):
+                j = nl_index[k]
+                R = ri + rad[j]
+                dx, dy, dz = separation(xi - pos[j, 0], yi - pos[j, 1], zi - pos[j, 2], box, periodic)
+                touch = dx * dx + dy * dy + dz * dz < R * R
+                if branchless:
+                    c_index[c] = j  # written always, kept (c advances) only for a contact
+                    c += 1 if touch else 0
+                elif touch:
+                    c_index[c] = j
+                    c += 1
+            m = c - nl_start[i]
+            n_nb[i] = m
+            w = 1.0 / m if m > 0 else 0.0
+            inv_n[i] = w
+            P[i, 0], P[i, 1], P[i, 2], P[i, 3], P[i, 4], P[i, 5] = xi, yi, zi, ri, inv_r[i], w
+
+    return find_contacts_pass
+
+
+_find_pass = specialised(_make_find_pass)
 
 
 @nb.njit(cache=True, inline="always")
-def _contact_sum(P, ids, c_start, n_nb, c_index, i, k_r, k_a, box, gravity):
+def _contact_sum(P, ids, c_start, n_nb, c_index, i, k_r, k_a, box, gravity, periodic, attract):
     """``F_g + sum_{j in NB_i} (F^r_ij + F^a_ij)`` and the stiffness bound ``lam_i`` of bubble i
     over its contacts, from the bubbles' records ``P`` (PACK; the same arithmetic as
-    :func:`_contact`)."""
+    :func:`_contact`); the attraction only with ``attract``."""
     fx, fy, fz = gravity[0], gravity[1], gravity[2]
     l = 0.0
     xi, yi, zi, ri, iri, ini = P[i, 0], P[i, 1], P[i, 2], P[i, 3], P[i, 4], P[i, 5]
@@ -143,7 +154,7 @@ def _contact_sum(P, ids, c_start, n_nb, c_index, i, k_r, k_a, box, gravity):
         j = c_index[k]
         rj = P[j, 3]
         R = ri + rj
-        dx, dy, dz, _ = min_image(xi - P[j, 0], yi - P[j, 1], zi - P[j, 2], box)
+        dx, dy, dz = separation(xi - P[j, 0], yi - P[j, 1], zi - P[j, 2], box, periodic)
         d = np.sqrt(dx * dx + dy * dy + dz * dz)
         inv_R = 1.0 / R
         f = repulsion(k_r, d, inv_R)
@@ -153,7 +164,7 @@ def _contact_sum(P, ids, c_start, n_nb, c_index, i, k_r, k_a, box, gravity):
         else:
             inv = 1.0 / d
             ux, uy, uz = dx * inv, dy * inv, dz * inv
-        if k_a != 0.0:
+        if attract:
             inv_r_min = max(iri, P[j, 4])
             f -= attraction(k_a, ini, P[j, 5], d, max(ri, rj), inv_r_min)
             s += k_a * (ini + P[j, 5]) * inv_r_min
@@ -164,21 +175,32 @@ def _contact_sum(P, ids, c_start, n_nb, c_index, i, k_r, k_a, box, gravity):
     return fx, fy, fz, l
 
 
-@kernel
 def contact_forces(P, ids, c_start, n_nb, c_index, k_r, k_a, gravity, F, lam, box):
     """``F_i = F_g + sum_{j in NB_i} (F^r_ij + F^a_ij)`` over the contacts of
     :func:`find_contacts` (:func:`repulsion`, and :func:`attraction` when ``k_a > 0``: it needs
     every neighbour's ``|NB_j|``, hence the separate pass before), and the stiffness bound
-    ``lam_i`` (:func:`_contact_sum`)."""
-    for i in nb.prange(len(P)):
-        fx, fy, fz, l = _contact_sum(P, ids, c_start, n_nb, c_index, i, k_r, k_a, box, gravity)
-        F[i, 0] = fx
-        F[i, 1] = fy
-        F[i, 2] = fz
-        lam[i] = l
+    ``lam_i`` (:func:`_contact_sum`). Built for each kind of box and with attraction or without
+    (:func:`_forces_pass`)."""
+    _forces_pass(is_periodic(box), bool(k_a != 0.0))(P, ids, c_start, n_nb, c_index, k_r, k_a, gravity, F,
+                                               lam, box)
 
 
-@kernel
+def _make_forces_pass(periodic, attract):
+    def contact_forces_pass(P, ids, c_start, n_nb, c_index, k_r, k_a, gravity, F, lam, box):
+        for i in nb.prange(len(P)):
+            fx, fy, fz, l = _contact_sum(P, ids, c_start, n_nb, c_index, i, k_r, k_a, box, gravity,
+                                         periodic, attract)
+            F[i, 0] = fx
+            F[i, 1] = fy
+            F[i, 2] = fz
+            lam[i] = l
+
+    return contact_forces_pass
+
+
+_forces_pass = specialised(_make_forces_pass)
+
+
 def repulsion_owned(pos, rad, ids, nl_start, nl_index, x_start, x_a, x_b, k_r, gravity, F, lam,
                     n_nb, box, tally=True):
     """``F_i = F_g + sum_j F^r_ij`` over a half list (each pair once; for pipelines that need no
@@ -192,79 +214,88 @@ def repulsion_owned(pos, rad, ids, nl_start, nl_index, x_start, x_a, x_b, k_r, g
     without a stable-step cap, surfaces, a periodic box or ``evaluate()`` nothing reads them, and
     the pass does four updates a pair fewer). Every listed pair is added, weighted by its contact
     flag (:func:`_pair_push`), at every size: branching on the contact, as the other passes do
-    below BRANCHLESS_MIN, took 1.3-1.4 x the time here even at 300 bubbles (docs/performance.md)."""
-    n = len(rad)
-    chunks = len(x_start) - 1
-    size = run_length(n, chunks)
-    for c in nb.prange(chunks):
-        lo, hi = c * size, min(n, (c + 1) * size)
-        for i in range(lo, hi):
-            F[i, 0], F[i, 1], F[i, 2] = gravity[0], gravity[1], gravity[2]
-            lam[i] = 0.0
-            n_nb[i] = 0
-        for i in range(lo, hi):
-            # i's own sums in registers, written once a row (0.89 x the time of adding to F[i]
-            # pair by pair); two loops rather than one with `if tally` inside: 0.90 x the time
-            # without the tally. The lines the two loops share stay written out: an inline helper
-            # returning the sums took 1.1-1.2 x the time in the serial build (300-1,500 bubbles).
-            xi, yi, zi, ri = pos[i, 0], pos[i, 1], pos[i, 2], rad[i]
-            fx = fy = fz = 0.0
-            if tally:
+    below BRANCHLESS_MIN, took 1.3-1.4 x the time here even at 300 bubbles (docs/performance.md).
+
+    The pass is built for each combination of a periodic box or none and ``tally`` or not
+    (:func:`_owned_pass`): without the tests of both in the pair loop, 0.87 x the time of one
+    build testing them, without the tally (N = 10,000; docs/performance.md)."""
+    _owned_pass(is_periodic(box), bool(tally))(pos, rad, ids, nl_start, nl_index, x_start, x_a, x_b,
+                                                k_r, gravity, F, lam, n_nb, box)
+
+
+def _make_owned_pass(periodic, tally):
+    """:func:`repulsion_owned`'s pass for a periodic box or none and with its tally or without
+    (compile-time constants: numba removes the branches on them)."""
+
+    def repulsion_owned_pass(pos, rad, ids, nl_start, nl_index, x_start, x_a, x_b, k_r, gravity, F,
+                             lam, n_nb, box):
+        n = len(rad)
+        chunks = len(x_start) - 1
+        size = run_length(n, chunks)
+        for c in nb.prange(chunks):
+            lo, hi = c * size, min(n, (c + 1) * size)
+            for i in range(lo, hi):
+                F[i, 0], F[i, 1], F[i, 2] = gravity[0], gravity[1], gravity[2]
+                lam[i] = 0.0  # without the tally both stay 0
+                n_nb[i] = 0
+            for i in range(lo, hi):
+                # i's own sums in registers, written once a row (0.89 x the time of adding to F[i]
+                # pair by pair)
+                xi, yi, zi, ri = pos[i, 0], pos[i, 1], pos[i, 2], rad[i]
+                fx = fy = fz = 0.0
                 li = 0.0
                 mi = 0
                 for k in range(nl_start[i], nl_start[i + 1]):
                     j = nl_index[k]
                     if j >= lo and j < hi:
-                        m, gx, gy, gz, s = _pair_push(pos, rad, ids, i, j, xi, yi, zi, ri, k_r, box)
+                        m, gx, gy, gz, s = _pair_push(pos, rad, ids, i, j, xi, yi, zi, ri, k_r, box,
+                                                      periodic)
                         fx += gx
                         fy += gy
                         fz += gz
                         F[j, 0] -= gx
                         F[j, 1] -= gy
                         F[j, 2] -= gz
-                        li += s
-                        lam[j] += s
-                        mi += m
-                        n_nb[j] += m
-                lam[i] += li
-                n_nb[i] += mi
-            else:
-                for k in range(nl_start[i], nl_start[i + 1]):
-                    j = nl_index[k]
-                    if j >= lo and j < hi:
-                        _m, gx, gy, gz, _s = _pair_push(pos, rad, ids, i, j, xi, yi, zi, ri, k_r, box)
-                        fx += gx
-                        fy += gy
-                        fz += gz
-                        F[j, 0] -= gx
-                        F[j, 1] -= gy
-                        F[j, 2] -= gz
-            F[i, 0] += fx
-            F[i, 1] += fy
-            F[i, 2] += fz
-        for q in range(x_start[c], x_start[c + 1]):  # pairs across runs: the own bubble's half
-            a = x_a[q]
-            m, gx, gy, gz, s = _pair_push(pos, rad, ids, a, x_b[q], pos[a, 0], pos[a, 1], pos[a, 2], rad[a],
-                                          k_r, box)
-            F[a, 0] += gx
-            F[a, 1] += gy
-            F[a, 2] += gz
-            if tally:
-                lam[a] += s
-                n_nb[a] += m
+                        if tally:
+                            li += s
+                            lam[j] += s
+                            mi += m
+                            n_nb[j] += m
+                F[i, 0] += fx
+                F[i, 1] += fy
+                F[i, 2] += fz
+                if tally:
+                    lam[i] += li
+                    n_nb[i] += mi
+            for q in range(x_start[c], x_start[c + 1]):  # pairs across runs: the own bubble's half
+                a = x_a[q]
+                m, gx, gy, gz, s = _pair_push(pos, rad, ids, a, x_b[q], pos[a, 0], pos[a, 1], pos[a, 2],
+                                              rad[a], k_r, box, periodic)
+                F[a, 0] += gx
+                F[a, 1] += gy
+                F[a, 2] += gz
+                if tally:
+                    lam[a] += s
+                    n_nb[a] += m
+
+    return repulsion_owned_pass
+
+
+_owned_pass = specialised(_make_owned_pass)
 
 
 @nb.njit(cache=True, inline="always")
-def _pair_push(pos, rad, ids, i, j, xi, yi, zi, ri, k_r, box):
+def _pair_push(pos, rad, ids, i, j, xi, yi, zi, ri, k_r, box, periodic):
     """``(m, F^r_ij (3 components), s)`` for a listed pair, i's centre and radius given: §4.1's
     ``F^r_ij = k_r (1/d - 1/R)(p_i - p_j)`` with ``1/d - 1/R = (R - d) / (d R)``, one division
     where :func:`_contact` takes two for ``1/R`` and ``1/d`` and then forms the unit vector
     (with i's sums kept in registers: 0.75 x the half-list pass's time with the tally at
     N = 10,000, 0.86 x at 100,000; without it 0.99 x and 0.94 x: docs/performance.md); ``m`` and
     the stiffness ``s = 2 k_r / R`` as there, weighted by ``m``. Coincident centres take
-    :func:`_contact`'s fixed direction."""
+    :func:`_contact`'s fixed direction. ``periodic``: whether ``box`` is one
+    (:func:`foamlab.geometry.periodic.separation`)."""
     R = ri + rad[j]
-    dx, dy, dz, _ = min_image(xi - pos[j, 0], yi - pos[j, 1], zi - pos[j, 2], box)
+    dx, dy, dz = separation(xi - pos[j, 0], yi - pos[j, 1], zi - pos[j, 2], box, periodic)
     d2 = dx * dx + dy * dy + dz * dz
     m = 1 if d2 < R * R else 0
     d = np.sqrt(d2)
