@@ -202,7 +202,7 @@ _forces_pass = specialised(_make_forces_pass)
 
 
 def repulsion_owned(pos, rad, ids, nl_start, nl_index, x_start, x_a, x_b, k_r, gravity, F, lam,
-                    n_nb, box, tally=True):
+                    n_nb, box, tally=True, drag=0.0, v=None):
     """``F_i = F_g + sum_j F^r_ij`` over a half list (each pair once; for pipelines that need no
     contact graph: no attraction, no viscosity), each thread writing only the rows of its own run
     (``len(x_start) - 1`` runs of ``ceil(n / runs)`` rows): a pair within a run adds to both its
@@ -216,22 +216,42 @@ def repulsion_owned(pos, rad, ids, nl_start, nl_index, x_start, x_a, x_b, k_r, g
     flag (:func:`_pair_push`), at every size: branching on the contact, as the other passes do
     below BRANCHLESS_MIN, took 1.3-1.4 x the time here even at 300 bubbles (docs/performance.md).
 
-    The pass is built for each combination of a periodic box or none and ``tally`` or not
-    (:func:`_owned_pass`): without the tests of both in the pair loop, 0.87 x the time of one
-    build testing them, without the tally (N = 10,000; docs/performance.md)."""
-    _owned_pass(is_periodic(box), bool(tally))(pos, rad, ids, nl_start, nl_index, x_start, x_a, x_b,
-                                                k_r, gravity, F, lam, n_nb, box)
+    With ``v`` (where nothing adds to the forces after this pass: no surfaces, no shear flow,
+    and no velocity system: ``k_v = 0``), each run also turns its rows, complete once its pairs
+    across runs are in, into the §4.4 velocities ``v_i = F_i / drag`` (``drag = k_air``, every
+    bubble's ``D_i`` without surfaces) and works out
+    :func:`foamlab.sim.velocity.explicit_velocities_bounded`'s two figures, which it returns
+    (``max_i lam_i / drag``, ``max_i |v_i| / r_i`` or ``inf``; the same numbers bit for bit): the
+    velocity pass and its parallel region a step fewer. Else it returns None.
+
+    The pass is built for each combination of a periodic box or none, ``tally`` or not and ``v``
+    or not (:func:`_owned_pass`): without the tests of the box and the tally in the pair loop,
+    0.87 x the time of one build testing them, without the tally (N = 10,000;
+    docs/performance.md)."""
+    explicit = v is not None
+    s, q, bad = _owned_pass(is_periodic(box), bool(tally), explicit)(
+        pos, rad, ids, nl_start, nl_index, x_start, x_a, x_b, k_r, gravity, F, lam, n_nb, box,
+        float(drag), v if explicit else _NO_V)
+    if not explicit:
+        return None
+    return float(s), (float(np.sqrt(q)) if bad == 0 else np.inf)
 
 
-def _make_owned_pass(periodic, tally):
-    """:func:`repulsion_owned`'s pass for a periodic box or none and with its tally or without
-    (compile-time constants: numba removes the branches on them)."""
+_NO_V = np.zeros((0, 3))
+
+
+def _make_owned_pass(periodic, tally, explicit):
+    """:func:`repulsion_owned`'s pass for a periodic box or none, with its tally or without, and
+    with the explicit velocities or without (compile-time constants: numba removes the branches on
+    them)."""
 
     def repulsion_owned_pass(pos, rad, ids, nl_start, nl_index, x_start, x_a, x_b, k_r, gravity, F,
-                             lam, n_nb, box):
+                             lam, n_nb, box, drag, v):
         n = len(rad)
         chunks = len(x_start) - 1
         size = run_length(n, chunks)
+        s_max, q_max, bad = 0.0, 0.0, 0
+        w = 1.0 / drag if explicit else 0.0
         for c in nb.prange(chunks):
             lo, hi = c * size, min(n, (c + 1) * size)
             for i in range(lo, hi):
@@ -277,6 +297,17 @@ def _make_owned_pass(periodic, tally):
                 if tally:
                     lam[a] += s
                     n_nb[a] += m
+            if explicit:  # the run's rows are complete: velocities.explicit_velocities_bounded
+                for i in range(lo, hi):
+                    vx, vy, vz = F[i, 0] * w, F[i, 1] * w, F[i, 2] * w
+                    v[i, 0], v[i, 1], v[i, 2] = vx, vy, vz
+                    r2 = (vx * vx + vy * vy + vz * vz) / (rad[i] * rad[i])
+                    if not np.isfinite(r2):
+                        bad += 1
+                    else:
+                        q_max = max(q_max, r2)
+                    s_max = max(s_max, lam[i] / drag)
+        return s_max, q_max, bad
 
     return repulsion_owned_pass
 

@@ -267,14 +267,17 @@ class Simulator:
         lam = self._buffer("lam", (n,))  # stiffness bound per bubble (stable step), written by the forces
         D = self._buffer("D", (n,))      # kof_i + k_air
         D[:] = self._scene.foam.k_air
-        contacts = self._bubble_forces(t, y, F, lam)
+        # nothing after the half-list pass (no surfaces, no shear flow, no velocity system): the
+        # pass works out the velocities too (forces.repulsion_owned)
+        explicit = self._nl.half and not self._surf.count and "shear" not in self._effects and n > 1
+        contacts, done = self._bubble_forces(t, y, F, lam, explicit)
         if "shear" in self._effects and n:
             k_v = self._scene.foam.k_v if "viscosity" in self._effects else 0.0
             b = self._box
             forces.shear_flow(y, contacts[1], contacts[0], contacts[2], self._box_array(t),
                               b.shear_rate, 0.5 * (b.lo[1] + b.hi[1]), self._scene.foam.k_air, k_v, F)
         n_obj = self._object_forces(t, y, contacts[0], F, D, lam)
-        v, bounds = self._solve_velocities(F, D, contacts, lam, n_obj)
+        v, bounds = self._solve_velocities(F, D, contacts, lam, n_obj, done)
         self._last_eval = (F, D, contacts[0], n_obj)
         self._last_contacts = contacts
         if bounds is None:  # a velocity system was solved (n > 1): the bounds take their own pass
@@ -362,9 +365,11 @@ class Simulator:
         self.stats["phase_seconds"][name] += t1 - t0
         return t1
 
-    def _bubble_forces(self, t, y, F, lam):
+    def _bubble_forces(self, t, y, F, lam, explicit=False):
         """§4.1, §4.3: contacts from the Verlet list, repulsion, gravity, attraction.
-        Returns the contact graph ``(n_nb, c_start, c_index)``."""
+        Returns the contact graph ``(n_nb, c_start, c_index)`` and, with ``explicit`` (a half
+        list: the pass also works out the velocities ``F / k_air``), ``(v, bounds)`` of
+        velocity.explicit_velocities_bounded, else None."""
         rad, n = self._rad, len(self._rad)
         f = self._scene.foam
         g = self._gravity if "gravity" in self._effects else np.zeros(3)
@@ -373,7 +378,7 @@ class Simulator:
             F[:] = g
             lam[:] = 0.0
             n_nb[:] = 0
-            return n_nb, np.zeros(n + 1, np.int64), np.zeros(0, np.int32)
+            return (n_nb, np.zeros(n + 1, np.int64), np.zeros(0, np.int32)), None
         t0 = time.perf_counter()
         if self._nl.update(y, rad, t=t):
             self.stats["neighbour_rebuilds"] += 1
@@ -382,10 +387,12 @@ class Simulator:
         box = self._box_array(t)
         if nl.half:
             x_start, x_a, x_b = nl.cross(runs(n))
-            forces.repulsion_owned(y, rad, self._ids, nl.start, nl.index, x_start, x_a, x_b, f.k_r, g,
-                                   F, lam, n_nb, box, self._tally())
+            v = np.empty((n, 3)) if explicit else None
+            bounds = forces.repulsion_owned(y, rad, self._ids, nl.start, nl.index, x_start, x_a, x_b,
+                                            f.k_r, g, F, lam, n_nb, box, self._tally(), f.k_air, v)
             self._phase("forces", t0)
-            return n_nb, np.zeros(n + 1, np.int64), np.zeros(0, np.int32)
+            return (n_nb, np.zeros(n + 1, np.int64), np.zeros(0, np.int32)), \
+                (None if v is None else (v, bounds))
         c_index = np.empty(len(nl.index), np.int32)
         inv_n = self._buffer("inv_n", (n,))
         P = self._buffer("P", (n, forces.PACK))
@@ -394,7 +401,7 @@ class Simulator:
         k_a = f.k_a if "attraction" in self._effects else 0.0
         forces.contact_forces(P, self._ids, nl.start, n_nb, c_index, f.k_r, k_a, g, F, lam, box)
         self._phase("forces", t0)
-        return n_nb, nl.start, c_index
+        return (n_nb, nl.start, c_index), None
 
     def _tally(self) -> bool:
         """Whether the half-list pass must also sum each bubble's stiffness bound ``lam_i`` and
@@ -421,17 +428,20 @@ class Simulator:
         self._phase("objects", t0)
         return n_obj
 
-    def _solve_velocities(self, b, D, contacts, lam, n_obj):
+    def _solve_velocities(self, b, D, contacts, lam, n_obj, done=None):
         """§4.4: explicit when ``k_v = 0``, else Jacobi, CG or Chebyshev warm-started from the last
         solution; returns the velocities and, from the explicit pass, forces.stiffest's two
-        figures (else None)."""
+        figures (else None). ``done``: the velocities and figures the half-list pass worked out
+        (see :meth:`_bubble_forces`), taken as they are."""
         t0 = time.perf_counter()
         self.stats["evaluations"] += 1
         n_nb, c_start, c_index = contacts
         n = len(D)
         k_v = self._scene.foam.k_v
         bounds = None
-        if "viscosity" in self._effects and n > 1:
+        if done is not None:
+            v, bounds = done
+        elif "viscosity" in self._effects and n > 1:
             acc = self.accuracy
             if acc.solver == "cg":  # from the last solution into a new array, in the first pass
                 v = np.empty((n, 3))
