@@ -263,7 +263,9 @@ def advance(system, duration: float, ctl: StepControl, stats: dict):
     (``sum_j b_j k_j``, which ``(y_new - y) / h`` equals but for rounding). ``ab2`` keeps each
     step's first evaluation in ``system.ab_last`` (``(k, h, version, subcycled rows)``, set before
     ``accept``, which may reorder ``k`` with the unknowns and stamp the new version; a later
-    version drops it) from one step and one call to the next."""
+    version drops it) from one step and one call to the next. Optionally ``note_move(m)``, called
+    right before each ``accept`` with ``m = max_i |y_new_i - y_i| / r_i`` of that step (the move
+    the step's limit measured; a neighbour list can sum them instead of measuring again)."""
     multistep = ctl.integrator in MULTISTEP
     tab = EULER if multistep else TABLEAUS[ctl.integrator]
     adaptive = ctl.integrator in ADAPTIVE
@@ -274,6 +276,7 @@ def advance(system, duration: float, ctl: StepControl, stats: dict):
     k1, k1_version, vr = None, None, None
     step_limits = getattr(system, "step_limits", None) if not adaptive and ctl.cfl > 0 else None
     takes_mean = _takes_mean(system.accept)
+    note_move = getattr(system, "note_move", None)
     lone = None
     rejects = 0
     while t_end - system.t > eps:
@@ -356,6 +359,8 @@ def advance(system, duration: float, ctl: StepControl, stats: dict):
         if multistep:  # this step's first evaluation for the next step; accept keeps it valid
             system.ab_last = (k1, h, system.version, rows)  # (or changes the version: dropped)
         version = system.version
+        if note_move is not None:
+            note_move(moved)
         if takes_mean:
             system.accept(t + h, y_new, h, v_mean)
         else:

@@ -23,6 +23,8 @@ once or twice, with no corner flags, from memory read in order.
 
 from __future__ import annotations
 
+import math
+
 import numba as nb
 import numpy as np
 
@@ -562,9 +564,29 @@ class NeighbourList:
         self._t_build = 0.0
         self._cross_key = None
         self._cross = None
+        # the walk since the build: (the positions array it has reached, the sum of its steps'
+        # largest moves in radii); see note_step
+        self._walk = (None, math.inf)
+        self._r_max = 0.0
 
     def invalidate(self):
         self.ref = None
+        self._walk = (None, math.inf)
+
+    def note_step(self, before, after, moved: float) -> None:
+        """An accepted step took the positions ``before`` to ``after`` (new arrays), moving no
+        bubble further than ``moved`` of its own radius (the integrator's own measure of the step,
+        foamlab/sim/integrators.py ``note_move``). Summed from the build over the steps since,
+        ``S r_max`` bounds every bubble's displacement from the list's reference positions (the
+        triangle inequality), and while it stays under the half skin :meth:`stale` needs no pass
+        over the positions. The sum holds only along an unbroken chain of such steps from the
+        positions the list was built on: anything else (a step from other positions, a move not
+        measured, such as a centre put back on a surface) ends it until the next build."""
+        arr, total = self._walk
+        if arr is before and math.isfinite(moved) and moved >= 0.0:
+            self._walk = (after, total + moved)
+        else:
+            self._walk = (None, math.inf)
 
     def cross(self, chunks: int):
         """:func:`cross_pairs` of the current half list for ``chunks`` runs, worked out once a
@@ -585,6 +607,9 @@ class NeighbourList:
             if slide >= self.skin:
                 return True
             limit = 1.0 - slide / self.skin
+        arr, total = self._walk
+        if arr is pos and total * self._r_max * (1.0 + 1e-9) < limit * 0.5 * self.skin:
+            return False  # the steps since the build moved no bubble by half the skin (note_step)
         c = 2.0 * self._drift[1] - self._drift[0]  # the mean motion, extrapolated
         bound, mean = displacement_bound(pos, self.ref, c, 0.5 * self.skin)
         self._drift = (self._drift[1], mean)
@@ -604,6 +629,8 @@ class NeighbourList:
         self.ref = pos.copy()
         self._t_build = float(t)
         self._drift = (np.zeros(3), np.zeros(3))  # the mean displacement at the last two checks
+        self._walk = (pos, 0.0)
+        self._r_max = float(rad.max()) if n else 0.0
         if n == 0:
             self.start = np.zeros(1, np.int64)
             self.index = np.zeros(0, np.int32)

@@ -75,6 +75,7 @@ class Simulator:
         self.version = 0
         self.h_next = None
         self.ab_last = None  # ab2's last evaluation (foamlab/sim/integrators.py advance)
+        self._step_move = math.inf  # the integrator's largest move of the step being accepted
         self.stats = {"steps": 0, "rejected_steps": 0, "capped_steps": 0, "neighbour_rebuilds": 0,
                       "phase_seconds": {p: 0.0 for p in PHASES}, "solver_iterations": 0,
                       "residual": 0.0, "stable_dt": math.inf, "ruptured": 0, "born": 0,
@@ -472,6 +473,11 @@ class Simulator:
         v = self._v_last
         return v.copy() if len(v) == n else np.zeros((n, 3))
 
+    def note_move(self, moved: float) -> None:
+        """The integrator's ``max_i |y_new_i - y_i| / r_i`` of the step it accepts next
+        (foamlab/sim/integrators.py advance); :meth:`accept` hands it to the neighbour list."""
+        self._step_move = moved
+
     def accept(self, t: float, y: np.ndarray, h: float, v: np.ndarray | None = None) -> None:
         """Commit a step: centres that crossed an object surface are put back on it (docs/model.md),
         then new positions, their mean velocity over the step (``v`` from the integrator, unless a
@@ -484,6 +490,9 @@ class Simulator:
                 self.stats["kept_inside"] += int(kept)
                 self.version += 1  # the last stage was evaluated before the correction
                 self._restamp_history()  # ab2's last evaluation was taken before the step: valid
+        # a centre put back moved further than the integrator measured: the list checks again
+        self._nl.note_step(self._pos, y, self._step_move if not kept else math.inf)
+        self._step_move = math.inf
         self._vel = v if v is not None and not kept else step_velocity(y, self._pos, h)
         self._pos = y
         self.t = t
