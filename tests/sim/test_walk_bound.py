@@ -41,11 +41,15 @@ def _counting_check(monkeypatch):
     return calls
 
 
-def test_noted_small_steps_skip_the_pass_and_the_sum_ends_it(monkeypatch):
-    st = random_foam(200, seed=3)
-    pos, rad = st.positions, st.radii
+def _built(n, seed):
+    st = random_foam(n, seed=seed)
     nl = NeighbourList(skin=0.4)
-    nl.build(pos, rad)
+    nl.build(st.positions, st.radii)
+    return st.positions, st.radii, nl
+
+
+def test_noted_small_steps_skip_the_pass_and_the_sum_ends_it(monkeypatch):
+    pos, rad, nl = _built(200, 3)
     calls = _counting_check(monkeypatch)
     rng = np.random.default_rng(1)
     step = 0.02  # in radii: r_max 1.2, half skin 0.2, so 8 steps fit (8 * 0.024 < 0.2)
@@ -66,10 +70,7 @@ def test_noted_small_steps_skip_the_pass_and_the_sum_ends_it(monkeypatch):
 
 
 def test_a_broken_chain_or_an_unmeasured_move_checks_again(monkeypatch):
-    st = random_foam(100, seed=5)
-    pos, rad = st.positions, st.radii
-    nl = NeighbourList(skin=0.4)
-    nl.build(pos, rad)
+    pos, rad, nl = _built(100, 5)
     calls = _counting_check(monkeypatch)
     a = pos + 1e-3
     nl.note_step(pos, a, 1e-3)
