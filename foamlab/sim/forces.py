@@ -273,30 +273,16 @@ def _make_owned_pass(periodic, tally, explicit):
                         fx += gx
                         fy += gy
                         fz += gz
-                        F[j, 0] -= gx
-                        F[j, 1] -= gy
-                        F[j, 2] -= gz
+                        _add_share(F, lam, n_nb, j, -gx, -gy, -gz, s, m, tally)
                         if tally:
                             li += s
-                            lam[j] += s
                             mi += m
-                            n_nb[j] += m
-                F[i, 0] += fx
-                F[i, 1] += fy
-                F[i, 2] += fz
-                if tally:
-                    lam[i] += li
-                    n_nb[i] += mi
+                _add_share(F, lam, n_nb, i, fx, fy, fz, li, mi, tally)
             for q in range(x_start[c], x_start[c + 1]):  # pairs across runs: the own bubble's half
                 a = x_a[q]
                 m, gx, gy, gz, s = _pair_push(pos, rad, ids, a, x_b[q], pos[a, 0], pos[a, 1], pos[a, 2],
                                               rad[a], k_r, box, periodic)
-                F[a, 0] += gx
-                F[a, 1] += gy
-                F[a, 2] += gz
-                if tally:
-                    lam[a] += s
-                    n_nb[a] += m
+                _add_share(F, lam, n_nb, a, gx, gy, gz, s, m, tally)
             if explicit:  # the run's rows are complete: velocities.explicit_velocities_bounded
                 for i in range(lo, hi):
                     vx, vy, vz = F[i, 0] * w, F[i, 1] * w, F[i, 2] * w
@@ -313,6 +299,18 @@ def _make_owned_pass(periodic, tally, explicit):
 
 
 _owned_pass = specialised(_make_owned_pass)
+
+
+@nb.njit(cache=True, inline="always")
+def _add_share(F, lam, n_nb, i, fx, fy, fz, s, m, tally):
+    """Bubble i's share of the half-list pass's sums: ``F_i += f`` and, with ``tally``,
+    ``lam_i += s``, ``|NB_i| += m`` (``x + (-g)`` is ``x - g`` exactly: the same sums)."""
+    F[i, 0] += fx
+    F[i, 1] += fy
+    F[i, 2] += fz
+    if tally:
+        lam[i] += s
+        n_nb[i] += m
 
 
 @nb.njit(cache=True, inline="always")
