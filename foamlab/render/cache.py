@@ -451,6 +451,12 @@ def _cached_light(cache, px, py, pz, wx, wy, wz, scratch):
     return lc[0], lc[1], lc[2]
 
 
+@njit(cache=True, _nrt=False)
+def _is_mirror(kind, rule):
+    """Whether a recorded point is a film or a glass pane (a mirror with a reflectance)."""
+    return kind == FILM or kind == SEPARATING_FILM or (kind == OBJECT and rule == RULE_GLASS)
+
+
 # what _point_light says of a recorded point
 GOES_ON, STOPS, BODY = 0, 1, 2
 
@@ -469,7 +475,7 @@ def _point_light(k, kind, rule, dx, dy, dz, er, eg, eb, rr, rg, rb, recs, cache,
         tmp = work[10]
         environment_lookup(env[0], env[1], env[2], env[3], dx, dy, dz, tmp[8:11])
         return STOPS, tmp[8], tmp[9], tmp[10], 1.0, 1.0, 1.0
-    if kind == FILM or kind == SEPARATING_FILM or (kind == OBJECT and rule == RULE_GLASS):
+    if _is_mirror(kind, rule):
         return GOES_ON, rr * er, rg * eg, rb * eb, rr, rg, rb
     if kind == PLATEAU_BORDER:
         a = prm[P_PB_OPACITY]
@@ -481,12 +487,6 @@ def _point_light(k, kind, rule, dx, dy, dz, er, eg, eb, rr, rg, rb, recs, cache,
     sr, sg, sb = _object_light(dx, dy, dz, k, rec_pos, rec_n, rec_sph, cache, geo, grid, objs, lights, env, prm,
                                work, rec, scratch)
     return STOPS, sr, sg, sb, 1.0, 1.0, 1.0
-
-
-@njit(cache=True, _nrt=False)
-def _is_mirror(kind, rule):
-    """Whether a recorded point is a film or a glass pane (a mirror with a reflectance)."""
-    return kind == FILM or kind == SEPARATING_FILM or (kind == OBJECT and rule == RULE_GLASS)
 
 
 @njit(cache=True, _nrt=False)

@@ -230,6 +230,9 @@ class Simulator:
             if self._box.shear_rate != 0.0:
                 eff.append("shear")
         self._effects = tuple(eff)
+        # nothing after the half-list pass (no surfaces, no shear flow, no velocity system): the
+        # pass works out the velocities too (forces.repulsion_owned)
+        self._velocities_in_pass = half and not self._surf.count and "shear" not in eff
         # lone bubbles against objects step on their own (foamlab/sim/subcycle.py): fixed steps
         # only (an adaptive pair's error control already sizes its steps), not under shear (whose
         # flow term is not in the lone bubble's velocity)
@@ -268,10 +271,7 @@ class Simulator:
         lam = self._buffer("lam", (n,))  # stiffness bound per bubble (stable step), written by the forces
         D = self._buffer("D", (n,))      # kof_i + k_air
         D[:] = self._scene.foam.k_air
-        # nothing after the half-list pass (no surfaces, no shear flow, no velocity system): the
-        # pass works out the velocities too (forces.repulsion_owned)
-        explicit = self._nl.half and not self._surf.count and "shear" not in self._effects and n > 1
-        contacts, done = self._bubble_forces(t, y, F, lam, explicit)
+        contacts, done = self._bubble_forces(t, y, F, lam, self._velocities_in_pass)
         if "shear" in self._effects and n:
             k_v = self._scene.foam.k_v if "viscosity" in self._effects else 0.0
             b = self._box
