@@ -204,6 +204,7 @@ class Simulator:
         self._clear_of = None  # the surfaces may have changed: every clearance record is void
         self._gravity = np.array(f.gravity, float)
         self._box = PeriodicBox.of(scene)
+        self._drag_filled = None  # k_air or the surfaces may have changed: D is filled again
         skin = acc.skin * self._length
         # without attraction and viscosity nothing needs the contact graph: each pair once will do
         half = f.k_a == 0 and f.k_v == 0
@@ -270,7 +271,9 @@ class Simulator:
         F = self._buffer("F", (n, 3))   # becomes b_i = F^ra_i + g_i + F_g
         lam = self._buffer("lam", (n,))  # stiffness bound per bubble (stable step), written by the forces
         D = self._buffer("D", (n,))      # kof_i + k_air
-        D[:] = self._scene.foam.k_air
+        if self._surf.count or self._drag_filled is not D:  # without surfaces it stays k_air
+            D[:] = self._scene.foam.k_air
+            self._drag_filled = None if self._surf.count else D
         contacts, done = self._bubble_forces(t, y, F, lam, self._velocities_in_pass)
         if "shear" in self._effects and n:
             k_v = self._scene.foam.k_v if "viscosity" in self._effects else 0.0
@@ -323,7 +326,7 @@ class Simulator:
         ``rows`` from positions ``y``, each advanced by substeps of its own; returns the number of
         substeps."""
         s = self._surf
-        g = self._gravity if "gravity" in self._effects else np.zeros(3)
+        g = self._gravity if "gravity" in self._effects else _NO_GRAVITY
         acc = self.accuracy
         n = _subcycle.subcycle(rows, y, self._rad, h, s.kind, s.at(t), s.coef, s.velocity, g,
                                self._scene.foam.k_air, acc.cfl, acc.max_move, k)
@@ -338,6 +341,14 @@ class Simulator:
         if buf is None or buf.shape != shape or buf.dtype != dtype:
             buf = self._buffers[name] = np.empty(shape, dtype)
         return buf
+
+    def _zeros(self, name: str, n: int, dtype) -> np.ndarray:
+        """Zeros of length ``n`` kept between evaluations, for arrays the pipeline hands on but
+        never writes (the half list's empty contact graph, ``|NO_i|`` without surfaces)."""
+        z = self._buffers.get(name)
+        if z is None or len(z) != n or z.dtype != dtype:
+            z = self._buffers[name] = np.zeros(n, dtype)
+        return z
 
     def _inv_radii(self) -> np.ndarray:
         """``1 / r`` per bubble, recomputed only when the radii array is replaced (events and
@@ -373,13 +384,13 @@ class Simulator:
         velocity.explicit_velocities_bounded, else None."""
         rad, n = self._rad, len(self._rad)
         f = self._scene.foam
-        g = self._gravity if "gravity" in self._effects else np.zeros(3)
+        g = self._gravity if "gravity" in self._effects else _NO_GRAVITY
         n_nb = np.empty(n, np.int32)  # a new array each evaluation (_last_eval keeps it); filled below
         if n < 2:
             F[:] = g
             lam[:] = 0.0
             n_nb[:] = 0
-            return (n_nb, np.zeros(n + 1, np.int64), np.zeros(0, np.int32)), None
+            return (n_nb, self._zeros("c_start", n + 1, np.int64), _NO_CONTACTS), None
         t0 = time.perf_counter()
         if self._nl.update(y, rad, t=t):
             self.stats["neighbour_rebuilds"] += 1
@@ -392,7 +403,7 @@ class Simulator:
             bounds = forces.repulsion_owned(y, rad, self._ids, nl.start, nl.index, x_start, x_a, x_b,
                                             f.k_r, g, F, lam, n_nb, box, self._tally(), f.k_air, v)
             self._phase("forces", t0)
-            return (n_nb, np.zeros(n + 1, np.int64), np.zeros(0, np.int32)), \
+            return (n_nb, self._zeros("c_start", n + 1, np.int64), _NO_CONTACTS), \
                 (None if v is None else (v, bounds))
         c_index = np.empty(len(nl.index), np.int32)
         inv_n = self._buffer("inv_n", (n,))
@@ -418,7 +429,7 @@ class Simulator:
         Returns ``|NO_i|``."""
         n = len(self._rad)
         if not self._surf.count:
-            return np.zeros(n, np.int32)
+            return self._zeros("n_obj", n, np.int32)
         t0 = time.perf_counter()
         s = self._surf
         n_obj = np.empty(n, np.int32)
@@ -611,6 +622,8 @@ class Simulator:
 
 
 _NO_ORDER = np.zeros(0, np.int64)
+_NO_GRAVITY = np.zeros(3)
+_NO_CONTACTS = np.zeros(0, np.int32)
 
 
 def _unsort(a: np.ndarray, rank) -> np.ndarray:
