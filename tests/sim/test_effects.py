@@ -81,3 +81,31 @@ def test_set_params_from_another_thread_while_advancing():
     assert not errors
     assert sim.scene.foam.k_a == pytest.approx(0.1 * (199 % 3))
     assert np.all(np.isfinite(sim.state.positions))
+
+
+def test_kept_arrays_follow_the_parameters_and_stay_unwritten():
+    """The simulator keeps a few arrays between evaluations instead of making them anew: the drag
+    without surfaces (``k_air`` everywhere), and zeros it hands on but never writes (the half
+    list's empty contact graph, ``|NO_i|`` without surfaces). A changed ``k_air`` must reach the
+    drag, and the zeros must stay zeros after many steps; with and without viscosity, serial and
+    parallel kernels."""
+    from foamlab.sim import _jit
+
+    for n in (40, _jit.PARALLEL_MIN + 100):
+        for foam in ({}, {"k_v": 1.0, "k_a": 0.2}):
+            sim = Simulator(scene(foam), state=random_foam(n, box=6.0 * (n / 40) ** (1 / 3)))
+            sim.advance(0.05)
+            e = sim.evaluate()
+            np.testing.assert_array_equal(e["drag"], np.full(n, 0.1))
+            np.testing.assert_array_equal(e["n_obj"], np.zeros(n))
+            sim.set_params(k_air=0.25)
+            sim.advance(0.05)
+            e = sim.evaluate()
+            np.testing.assert_array_equal(e["drag"], np.full(n, 0.25))
+            # the explicit velocities follow the new drag: v = b / k_air (no viscosity)
+            if not foam:
+                np.testing.assert_allclose(e["velocities"], e["b"] / 0.25, rtol=1e-12, atol=0)
+            for name in ("c_start", "n_obj"):
+                kept = sim._buffers.get(name)
+                if kept is not None:
+                    assert not kept.any(), name
