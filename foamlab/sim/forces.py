@@ -181,8 +181,8 @@ def contact_forces(P, ids, c_start, n_nb, c_index, k_r, k_a, gravity, F, lam, bo
     every neighbour's ``|NB_j|``, hence the separate pass before), and the stiffness bound
     ``lam_i`` (:func:`_contact_sum`). Built for each kind of box and with attraction or without
     (:func:`_forces_pass`)."""
-    _forces_pass(is_periodic(box), bool(k_a != 0.0))(P, ids, c_start, n_nb, c_index, k_r, k_a, gravity, F,
-                                               lam, box)
+    _forces_pass(is_periodic(box), bool(k_a != 0.0))(P, ids, c_start, n_nb, c_index, k_r, k_a,
+                                                     gravity, F, lam, box)
 
 
 def _make_forces_pass(periodic, attract):

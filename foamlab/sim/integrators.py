@@ -121,7 +121,7 @@ def _combine(out, y, h, c, ks, vout):
 
 
 _NO_V = np.zeros(0)
-_ONE = np.ones(1)  # Euler's weights b
+_ONE = np.ones(1)  # the weights b of a one-stage method (consistency: they sum to 1)
 
 
 @kernel
@@ -165,7 +165,7 @@ def rk_step(f, t, y, h, k1, tab: Tableau, rows=None):
     flat = [k1.reshape(-1)]
     if s == 1:  # explicit Euler: the one stage is the mean velocity, nothing to store
         y_new = np.empty_like(y)
-        _combine(y_new, y, h, _ONE if tab.b == (1.0,) else np.asarray(tab.b, float), (flat[0],), _NO_V)
+        _combine(y_new, y, h, _ONE, (flat[0],), _NO_V)
         return y_new, None, None, k1
     ys = np.empty_like(y)
     stages = [k1]
